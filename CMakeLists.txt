@@ -1,0 +1,60 @@
+cmake_minimum_required(VERSION 3.18)
+project(teamstack VERSION 0.1.0 LANGUAGES CXX)
+
+option(TEAMSTACK_BUILD_PYTHON "Build the nanobind Python extension" OFF)
+option(TEAMSTACK_BUILD_TESTS "Build the C++ unit tests (ctest)" ON)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+
+# Eigen: a system Eigen found by CMake, or the one shipped by the cmeel-eigen wheel.
+find_package(Eigen3 3.3 QUIET NO_MODULE)
+if(NOT Eigen3_FOUND)
+  find_package(Python 3.9 COMPONENTS Interpreter REQUIRED)
+  execute_process(
+    COMMAND "${Python_EXECUTABLE}" -c
+      "import sys, os; print(next((os.path.join(p, 'cmeel.prefix') for p in sys.path if os.path.isdir(os.path.join(p, 'cmeel.prefix', 'include', 'eigen3'))), ''))"
+    OUTPUT_VARIABLE TEAMSTACK_CMEEL_PREFIX OUTPUT_STRIP_TRAILING_WHITESPACE)
+  if(TEAMSTACK_CMEEL_PREFIX)
+    list(APPEND CMAKE_PREFIX_PATH "${TEAMSTACK_CMEEL_PREFIX}")
+  endif()
+  find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+endif()
+
+add_library(teamstack_core STATIC
+  cpp/src/errors.cpp
+  cpp/src/path.cpp
+  cpp/src/tasks.cpp
+  cpp/src/gains.cpp
+  cpp/src/solver.cpp
+)
+add_library(teamstack::core ALIAS teamstack_core)
+target_include_directories(teamstack_core PUBLIC
+  $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/cpp/include>
+  $<INSTALL_INTERFACE:include>)
+target_link_libraries(teamstack_core PUBLIC Eigen3::Eigen)
+if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
+  target_compile_options(teamstack_core PRIVATE -Wall -Wextra -Wpedantic)
+endif()
+
+if(TEAMSTACK_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(cpp/tests)
+endif()
+
+if(TEAMSTACK_BUILD_PYTHON)
+  find_package(Python 3.9 COMPONENTS Interpreter Development.Module REQUIRED)
+  execute_process(COMMAND "${Python_EXECUTABLE}" -m nanobind --cmake_dir
+    OUTPUT_VARIABLE nanobind_ROOT OUTPUT_STRIP_TRAILING_WHITESPACE)
+  find_package(nanobind CONFIG REQUIRED)
+  nanobind_add_module(_core NB_STATIC bindings/module.cpp)
+  target_link_libraries(_core PRIVATE teamstack_core)
+  install(TARGETS _core LIBRARY DESTINATION teamstack)
+  nanobind_add_stub(_core_stub MODULE _core OUTPUT _core.pyi
+    PYTHON_PATH $<TARGET_FILE_DIR:_core> DEPENDS _core MARKER_FILE py.typed)
+  install(FILES ${CMAKE_CURRENT_BINARY_DIR}/_core.pyi ${CMAKE_CURRENT_BINARY_DIR}/py.typed DESTINATION teamstack)
+endif()

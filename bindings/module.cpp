@@ -1,0 +1,393 @@
+// Python bindings of the teamstack core (nanobind). Thin: conversion and
+// argument names only; the logic lives in cpp/.
+#include <nanobind/nanobind.h>
+#include <nanobind/ndarray.h>
+#include <nanobind/eigen/dense.h>
+#include <nanobind/stl/function.h>
+#include <nanobind/stl/optional.h>
+#include <nanobind/stl/shared_ptr.h>
+#include <nanobind/stl/string.h>
+#include <nanobind/stl/vector.h>
+
+#include <chrono>
+#include <optional>
+#include <sstream>
+
+#include "teamstack/errors.hpp"
+#include "teamstack/gains.hpp"
+#include "teamstack/path.hpp"
+#include "teamstack/solver.hpp"
+#include "teamstack/tasks.hpp"
+
+namespace nb = nanobind;
+using namespace nb::literals;
+using namespace teamstack;
+
+namespace {
+
+using CArray = nb::ndarray<const double, nb::c_contig, nb::device::cpu>;
+
+// Any array-like -> C-contiguous float64 array (numpy does the conversion of lists etc.).
+CArray as_array(nb::handle h, const char* what) {
+  if (h.is_none()) throw_invalid(std::string(what) + ": expected an array, got None");
+  try {
+    return nb::cast<CArray>(h);
+  } catch (const nb::cast_error&) {
+  }
+  nb::object np = nb::module_::import_("numpy");
+  nb::object a;
+  try {
+    a = np.attr("ascontiguousarray")(h, "dtype"_a = "float64");
+  } catch (const nb::python_error&) {
+    throw_invalid(std::string(what) + ": expected an array of numbers, got " +
+                  nb::cast<std::string>(nb::str(nb::handle(h.type()).attr("__name__"))));
+  }
+  return nb::cast<CArray>(a);
+}
+
+// Configuration q of shape (N, 2) or (2N,) -> 2N vector.
+Eigen::VectorXd as_q(nb::handle h, const char* what = "q") {
+  CArray a = as_array(h, what);
+  std::ostringstream s;
+  if (a.ndim() == 2 && a.shape(1) == 2 && a.shape(0) >= 1) {
+  } else if (a.ndim() == 1 && a.shape(0) >= 2 && a.shape(0) % 2 == 0) {
+  } else {
+    s << what << ": expected shape (N, 2) or (2N,) with N >= 1, got (";
+    for (size_t i = 0; i < a.ndim(); ++i) s << (i ? ", " : "") << a.shape(i);
+    s << (a.ndim() == 1 ? ",)" : ")");
+    throw_shape(s.str());
+  }
+  Eigen::VectorXd q = Eigen::Map<const Eigen::VectorXd>(a.data(), static_cast<Eigen::Index>(a.size()));
+  require_finite(q, what);
+  return q;
+}
+
+Eigen::Vector2d as_point(nb::handle h, const char* what) {
+  CArray a = as_array(h, what);
+  if (a.size() != 2 || a.ndim() > 1) {
+    std::ostringstream s;
+    s << what << ": expected a 2-vector (x, y), got an array of " << a.size() << " values";
+    throw_shape(s.str());
+  }
+  Eigen::Vector2d p(a.data()[0], a.data()[1]);
+  require_finite(p, what);
+  return p;
+}
+
+Eigen::MatrixXd as_matrix(nb::handle h, const char* what) {
+  CArray a = as_array(h, what);
+  if (a.ndim() != 2) {
+    std::ostringstream s;
+    s << what << ": expected a 2-D array (m, n), got " << a.ndim() << " dimension(s)";
+    throw_shape(s.str());
+  }
+  using RowMat = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  Eigen::MatrixXd M = Eigen::Map<const RowMat>(a.data(), a.shape(0), a.shape(1));
+  return M;
+}
+
+Eigen::VectorXd as_vector(nb::handle h, const char* what) {
+  CArray a = as_array(h, what);
+  if (a.ndim() > 1) {
+    std::ostringstream s;
+    s << what << ": expected a 1-D array, got " << a.ndim() << " dimensions";
+    throw_shape(s.str());
+  }
+  return Eigen::Map<const Eigen::VectorXd>(a.data(), static_cast<Eigen::Index>(a.size()));
+}
+
+Path as_path(nb::handle h, const char* what) {
+  if (nb::isinstance<Path>(h)) return nb::cast<Path>(h);
+  return Path::fixed(as_point(h, what));
+}
+
+std::vector<int> as_robots(const std::optional<std::vector<int>>& r) {
+  if (!r) return {};
+  if (r->empty()) throw_invalid("robots: expected a non-empty list of robot indices (or None for all robots)");
+  return *r;
+}
+
+nb::object vectorize(nb::handle t, double (*f)(const Gain&, double), const Gain& g) {
+  if (PyFloat_Check(t.ptr()) || PyLong_Check(t.ptr())) return nb::float_(f(g, nb::cast<double>(t)));
+  CArray a = as_array(t, "t");
+  double* out = new double[a.size()];
+  for (size_t i = 0; i < a.size(); ++i) out[i] = f(g, a.data()[i]);
+  nb::capsule owner(out, [](void* p) noexcept { delete[] static_cast<double*>(p); });
+  std::vector<size_t> shape(a.ndim());
+  for (size_t i = 0; i < a.ndim(); ++i) shape[i] = a.shape(i);
+  return nb::cast(nb::ndarray<nb::numpy, double>(out, a.ndim(), shape.data(), owner));
+}
+
+struct ConstantGain : Gain {
+  explicit ConstantGain(double alpha) : Gain(Gain::constant(alpha)) {}
+};
+struct TBGGain : Gain {
+  TBGGain(double t0, double tf, double alpha0, double delta) : Gain(Gain::tbg(t0, tf, alpha0, delta)) {}
+};
+
+const char* error_class(ErrorKind k) {
+  switch (k) {
+    case ErrorKind::InvalidArgument: return "InvalidArgumentError";
+    case ErrorKind::Shape: return "ShapeError";
+    case ErrorKind::RobotIndex: return "RobotIndexError";
+    case ErrorKind::UnknownTask: return "UnknownTaskError";
+    case ErrorKind::TransitionLimit: return "TransitionLimitError";
+    case ErrorKind::Numerical: return "NumericalError";
+  }
+  return "TeamstackError";
+}
+
+// A CallbackTask whose callables are Python objects. It keeps them as members so the
+// garbage collector can see (tp_traverse) and break (tp_clear) reference cycles
+// through them; the std::function hooks call them through `this`.
+struct PyCallbackTask : CallbackTask {
+  nb::object value_obj, jacobian_obj, dt_obj;
+
+  PyCallbackTask(int dim, nb::object value, nb::object jac, nb::object dt, std::vector<int> robots,
+                 std::string name, std::string kind)
+      : CallbackTask(dim, vector_hook(&PyCallbackTask::value_obj), matrix_hook(),
+                     dt.is_none() ? nullptr : vector_hook(&PyCallbackTask::dt_obj), std::move(robots),
+                     std::move(name), std::move(kind)) {
+    if (!PyCallable_Check(value.ptr())) throw_invalid("value: expected a callable value(q, t)");
+    if (!PyCallable_Check(jac.ptr())) throw_invalid("jacobian: expected a callable jacobian(q, t)");
+    if (!dt.is_none() && !PyCallable_Check(dt.ptr()))
+      throw_invalid("time_derivative: expected a callable time_derivative(q, t) or None");
+    value_obj = std::move(value);
+    jacobian_obj = std::move(jac);
+    dt_obj = std::move(dt);
+  }
+
+ private:
+  static nb::object call(const nb::object& fn, const Eigen::VectorXd& q, double t) {
+    if (!fn.is_valid()) throw_invalid("custom task: its callables were released");
+    return fn(q, t);
+  }
+  VectorFn vector_hook(nb::object PyCallbackTask::*member) {
+    return [this, member](const Eigen::VectorXd& q, double t) {
+      return nb::cast<Eigen::VectorXd>(call(this->*member, q, t));
+    };
+  }
+  MatrixFn matrix_hook() {
+    return [this](const Eigen::VectorXd& q, double t) {
+      return nb::cast<Eigen::MatrixXd>(call(jacobian_obj, q, t));
+    };
+  }
+};
+
+int callback_traverse(PyObject* self, visitproc visit, void* arg) {
+  Py_VISIT(Py_TYPE(self));
+  if (!nb::inst_ready(self)) return 0;
+  auto* t = nb::inst_ptr<PyCallbackTask>(self);
+  Py_VISIT(t->value_obj.ptr());
+  Py_VISIT(t->jacobian_obj.ptr());
+  Py_VISIT(t->dt_obj.ptr());
+  return 0;
+}
+
+int callback_clear(PyObject* self) {
+  auto* t = nb::inst_ptr<PyCallbackTask>(self);
+  t->value_obj.reset();
+  t->jacobian_obj.reset();
+  t->dt_obj.reset();
+  return 0;
+}
+
+PyType_Slot callback_slots[] = {{Py_tp_traverse, reinterpret_cast<void*>(callback_traverse)},
+                                {Py_tp_clear, reinterpret_cast<void*>(callback_clear)},
+                                {0, nullptr}};
+
+}  // namespace
+
+NB_MODULE(_core, m) {
+  m.doc() = "teamstack C++ core: tasks, gains and the hierarchical solver";
+
+  nb::register_exception_translator([](const std::exception_ptr& p, void*) {
+    try {
+      std::rethrow_exception(p);
+    } catch (const Error& e) {
+      nb::object cls = nb::module_::import_("teamstack.errors").attr(error_class(e.kind()));
+      PyErr_SetString(cls.ptr(), e.what());
+    }
+  });
+
+  // ------------------------------------------------------------ Path
+  nb::class_<Path>(m, "Path", "A point in the plane that may move: static, constant velocity or waypoints.")
+      .def_static("fixed", [](nb::handle p) { return Path::fixed(as_point(p, "position")); },
+                  "position"_a, "A fixed point (x, y) [m].")
+      .def_static("constant_velocity",
+                  [](nb::handle p, nb::handle v, double t0) {
+                    return Path::constant_velocity(as_point(p, "position"), as_point(v, "velocity"), t0);
+                  },
+                  "position"_a, "velocity"_a, "t0"_a = 0.0,
+                  "position(t) = position + velocity (t − t0) [m, m/s, s].")
+      .def_static("waypoints",
+                  [](nb::handle pts, nb::handle times) {
+                    Eigen::MatrixXd P = as_matrix(pts, "points");
+                    if (P.cols() != 2) throw_shape("points: expected shape (K, 2), got (" + std::to_string(P.rows()) + ", " + std::to_string(P.cols()) + ")");
+                    return Path::waypoints(P, as_vector(times, "times"));
+                  },
+                  "points"_a, "times"_a,
+                  "Piecewise-linear through points (K, 2) [m] at strictly increasing times (K,) [s], held at the ends.")
+      .def("position", &Path::position, "t"_a, "Position at time t [m], shape (2,).")
+      .def("velocity", &Path::velocity, "t"_a, "Velocity at time t [m/s], shape (2,).")
+      .def_prop_ro("is_static", &Path::is_static);
+
+  // ------------------------------------------------------------ tasks
+  nb::class_<Task>(m, "Task",
+                   "A task function e(q, t) of dimension m over some robots, with its analytic Jacobian.")
+      .def_prop_ro("dim", &Task::dim, "Task dimension m.")
+      .def_prop_ro("kind", &Task::kind)
+      .def_prop_ro("robots", [](const Task& t) -> nb::object {
+        if (t.acts_on_all()) return nb::none();
+        return nb::cast(t.robots());
+      }, "Robot indices the task acts on (None: all robots of the team).")
+      .def_prop_rw("name", &Task::name, &Task::set_name)
+      .def("value", [](const Task& t, nb::handle q, double time) { return t.value(as_q(q), time); },
+           "q"_a, "t"_a = 0.0, "Error e(q, t), shape (m,). q: (N, 2) or (2N,) [m]; t [s].")
+      .def("jacobian", [](const Task& t, nb::handle q, double time) { return t.jacobian(as_q(q), time); },
+           "q"_a, "t"_a = 0.0, "Jacobian de/dq, shape (m, 2N).")
+      .def("time_derivative",
+           [](const Task& t, nb::handle q, double time) { return t.time_derivative(as_q(q), time); },
+           "q"_a, "t"_a = 0.0, "Explicit time derivative de/dt of moving references, shape (m,).")
+      .def("__repr__", [](const Task& t) {
+        std::ostringstream s;
+        s << "<teamstack." << t.kind() << " task";
+        if (!t.name().empty()) s << " '" << t.name() << "'";
+        s << ", dim " << t.dim() << ">";
+        return s.str();
+      });
+
+  nb::class_<CircleTask, Task>(m, "Circle", "Keep a robot on a circle, eq. (10): e = ½‖q_i − x_c‖² − ½r² [m²].")
+      .def("__init__", [](CircleTask* self, int robot, nb::handle center, double radius, std::string name) {
+        new (self) CircleTask(robot, as_path(center, "center"), radius, std::move(name));
+      }, "robot"_a, "center"_a, "radius"_a, "name"_a = "")
+      .def_prop_ro("radius", &CircleTask::radius)
+      .def_prop_ro("center", &CircleTask::center);
+  nb::class_<ObstacleTask, Task>(m, "Obstacle",
+                                 "Keep a robot at distance d_s from a point, eq. (11): e = ‖q_i − x_o(t)‖ − d_s [m].")
+      .def("__init__", [](ObstacleTask* self, int robot, nb::handle obstacle, double ds, std::string name) {
+        new (self) ObstacleTask(robot, as_path(obstacle, "obstacle"), ds, std::move(name));
+      }, "robot"_a, "obstacle"_a, "safety_distance"_a, "name"_a = "")
+      .def_prop_ro("safety_distance", &ObstacleTask::safety_distance)
+      .def_prop_ro("obstacle", &ObstacleTask::obstacle);
+  nb::class_<PairAvoidanceTask, Task>(m, "PairAvoidance", "Keep two robots apart: e = ‖q_i − q_j‖ − d_s [m].")
+      .def(nb::init<int, int, double, std::string>(), "robot_i"_a, "robot_j"_a, "safety_distance"_a, "name"_a = "")
+      .def_prop_ro("safety_distance", &PairAvoidanceTask::safety_distance);
+  nb::class_<GoalTask, Task>(m, "Goal", "Reach a target, eq. (12): e = q_i − x_d(t) [m].")
+      .def("__init__", [](GoalTask* self, int robot, nb::handle target, std::string name) {
+        new (self) GoalTask(robot, as_path(target, "target"), std::move(name));
+      }, "robot"_a, "target"_a, "name"_a = "")
+      .def_prop_ro("target", &GoalTask::target);
+  nb::class_<MeanTask, Task>(m, "Mean", "Centroid of the robots, eqs. (13)-(14): e = (1/N)Σq_i − x_m^d [m].")
+      .def("__init__", [](MeanTask* self, nb::handle target, std::optional<std::vector<int>> robots, std::string name) {
+        new (self) MeanTask(as_path(target, "target"), as_robots(robots), std::move(name));
+      }, "target"_a, "robots"_a = nb::none(), "name"_a = "");
+  nb::class_<VarianceTask, Task>(m, "Variance", "Per-axis spread of the robots, eqs. (15)-(16) [m²].")
+      .def("__init__", [](VarianceTask* self, nb::handle target, std::optional<std::vector<int>> robots, std::string name) {
+        new (self) VarianceTask(as_point(target, "target"), as_robots(robots), std::move(name));
+      }, "target"_a, "robots"_a = nb::none(), "name"_a = "")
+      .def_prop_ro("target", &VarianceTask::target);
+  nb::class_<AdjacentDistanceTask, Task>(m, "AdjacentDistance",
+                                         "Sum of squared cyclic neighbour distances, eqs. (17)-(18) [m²].")
+      .def("__init__", [](AdjacentDistanceTask* self, double target, std::optional<std::vector<int>> robots, std::string name) {
+        new (self) AdjacentDistanceTask(target, as_robots(robots), std::move(name));
+      }, "target"_a, "robots"_a = nb::none(), "name"_a = "")
+      .def_prop_ro("target", &AdjacentDistanceTask::target);
+  nb::class_<PyCallbackTask, Task>(m, "CallbackTask", nb::type_slots(callback_slots),
+                                   "A task computed by user callables (see teamstack.tasks.Custom).")
+      .def("__init__", [](PyCallbackTask* self, int dim, nb::object value, nb::object jac, nb::object dt,
+                          std::optional<std::vector<int>> robots, std::string name, std::string kind) {
+        new (self) PyCallbackTask(dim, std::move(value), std::move(jac), std::move(dt), as_robots(robots),
+                                  std::move(name), std::move(kind));
+      }, "dim"_a, "value"_a, "jacobian"_a, "time_derivative"_a = nb::none(), "robots"_a = nb::none(),
+         "name"_a = "", "kind"_a = "custom");
+
+  m.def("regular_polygon_variance", &regular_polygon_variance, "radius"_a,
+        "Variance target (R²/2, R²/2) of a regular polygon of radius R [m²].");
+  m.def("regular_polygon_adjacent_distance", &regular_polygon_adjacent_distance, "num_robots"_a, "radius"_a,
+        "Adjacent-distance target 2N R² sin²(π/N) of a regular N-gon [m²].");
+
+  // ------------------------------------------------------------ gains
+  nb::class_<Gain>(m, "Gain", "Task gain: ė* = −α(t) e.")
+      .def_prop_ro("is_tbg", &Gain::is_tbg)
+      .def("alpha", [](const Gain& g, nb::handle t) { return vectorize(t, [](const Gain& g, double t) { return g.alpha(t); }, g); },
+           "t"_a, "α(t) [1/s]; t a float or an array [s].")
+      .def("zeta", [](const Gain& g, nb::handle t) { return vectorize(t, [](const Gain& g, double t) { return g.zeta(t); }, g); },
+           "t"_a, "Time base ζ(t) in [0, 1].")
+      .def("zeta_dot", [](const Gain& g, nb::handle t) { return vectorize(t, [](const Gain& g, double t) { return g.zeta_dot(t); }, g); },
+           "t"_a, "dζ/dt [1/s].")
+      .def("error_ratio", [](const Gain& g, nb::handle t) { return vectorize(t, [](const Gain& g, double t) { return g.error_ratio(t); }, g); },
+           "t"_a, "e(t)/e(t0) under ė = −α(t) e (closed form, eq. 29).")
+      .def_prop_ro("residual_ratio", &Gain::residual_ratio, "e(tf)/e(t0) = e^{−α0 T} δ/(1+δ) (TBG; 0 for constant).")
+      .def_prop_ro("peak_alpha", &Gain::peak_alpha, "Largest α(t) [1/s].")
+      .def("shifted", &Gain::shifted, "dt"_a, "The same gain with its window moved by dt [s].");
+  nb::class_<ConstantGain, Gain>(m, "Constant", "Constant gain α > 0 [1/s] (exponential convergence, eq. 5).")
+      .def(nb::init<double>(), "alpha"_a)
+      .def_prop_ro("value", [](const ConstantGain& g) { return g.alpha_constant(); })
+      .def("__repr__", [](const ConstantGain& g) { return "Constant(alpha=" + std::to_string(g.alpha_constant()) + ")"; });
+  nb::class_<TBGGain, Gain>(m, "TBG",
+                            "Terminal-attractor gain (eq. 19) converging at tf: α(t) = α0 + ζ̇/(1 − ζ + δ).")
+      .def(nb::init<double, double, double, double>(), "t0"_a, "tf"_a, "alpha0"_a = 0.0, "delta"_a = 0.01)
+      .def_prop_ro("t0", &Gain::t0)
+      .def_prop_ro("tf", &Gain::tf)
+      .def_prop_ro("alpha0", &Gain::alpha0)
+      .def_prop_ro("delta", &Gain::delta)
+      .def("__repr__", [](const TBGGain& g) {
+        std::ostringstream s;
+        s << "TBG(t0=" << g.t0() << ", tf=" << g.tf() << ", alpha0=" << g.alpha0() << ", delta=" << g.delta() << ")";
+        return s.str();
+      });
+
+  // ------------------------------------------------------------ solver
+  nb::class_<Level>(m, "Level", "One priority level: Jacobian J (m, n), desired rate ė* (m,), damping λ >= 0.")
+      .def("__init__", [](Level* self, nb::handle J, nb::handle rate, double damping) {
+        Eigen::MatrixXd Jm = as_matrix(J, "jacobian");
+        new (self) Level(std::move(Jm), as_vector(rate, "rate"), damping);
+      }, "jacobian"_a, "rate"_a, "damping"_a = 0.0)
+      .def_ro("jacobian", &Level::jacobian)
+      .def_ro("rate", &Level::rate)
+      .def_ro("damping", &Level::damping)
+      .def("__repr__", [](const Level& L) {
+        return "Level(rows=" + std::to_string(L.jacobian.rows()) + ", cols=" + std::to_string(L.jacobian.cols()) +
+               ", damping=" + std::to_string(L.damping) + ")";
+      });
+  nb::class_<LevelReport>(m, "LevelReport", "Per-level outcome of a hierarchy solve.")
+      .def_ro("rows", &LevelReport::rows)
+      .def_ro("rank", &LevelReport::rank, "Rank of J_k Q_{k−1}.")
+      .def_ro("residual", &LevelReport::residual, "‖J_k q̇ − ė*_k‖ at the final q̇.")
+      .def("__repr__", [](const LevelReport& r) {
+        std::ostringstream s;
+        s << "LevelReport(rows=" << r.rows << ", rank=" << r.rank << ", residual=" << r.residual << ")";
+        return s.str();
+      });
+  nb::class_<HierarchyResult>(m, "HierarchyResult", "Solution of a hierarchy: .qdot (n,) and .levels.")
+      .def_ro("qdot", &HierarchyResult::qdot)
+      .def_ro("levels", &HierarchyResult::levels);
+  m.def("solve_hierarchy",
+        [](const std::vector<Level>& levels, double rank_tolerance, double absolute_tolerance) {
+          SolverOptions o;
+          o.rank_tolerance = rank_tolerance;
+          o.absolute_tolerance = absolute_tolerance;
+          require_nonnegative(rank_tolerance, "rank_tolerance");
+          require_nonnegative(absolute_tolerance, "absolute_tolerance");
+          return solve_hierarchy(levels, o);
+        },
+        "levels"_a, "rank_tolerance"_a = 1e-10, "absolute_tolerance"_a = 1e-12,
+        "Solve the strict hierarchy of eqs. (8)-(9); levels[0] has the highest priority.");
+
+  m.def("_bench_solve",
+        [](const std::vector<Level>& levels, int repeats, int batch) {
+          HierarchySolver solver;
+          HierarchyResult res = solver.solve(levels);
+          std::vector<double> per_call(static_cast<size_t>(repeats));
+          for (int r = 0; r < repeats; ++r) {
+            const auto a = std::chrono::steady_clock::now();
+            for (int b = 0; b < batch; ++b) solver.solve_unchecked(levels, res);
+            const auto z = std::chrono::steady_clock::now();
+            per_call[r] = std::chrono::duration<double, std::nano>(z - a).count() / batch;
+          }
+          return per_call;
+        },
+        "levels"_a, "repeats"_a = 50, "batch"_a = 1000,
+        "Benchmark helper: time solve_hierarchy in a C++ loop; returns ns per call for each batch.");
+}

@@ -1,0 +1,105 @@
+// Strict-priority hierarchy of equality tasks (eqs. 7-9, DESIGN.md §2.3):
+//   J̄_k = J_k Q_{k−1},  q̇_k = q̇_{k−1} + J̄_k^{+λ_k}(ė*_k − J_k q̇_{k−1}),  Q_k = Q_{k−1} − J̄_k^+ J̄_k.
+// Computed with an orthonormal null-space basis Z_{k−1} (Q_{k−1} = Z Zᵀ) and, per level, a
+// Householder QR with column pivoting of (J_k Z)ᵀ that reveals the rank. With
+// (J_k Z)ᵀ P = Q R: the new null basis is (Z Q)[:, rank:], and the level's step lies in
+// span (Z Q)[:, :rank]. Undamped levels use the minimum-norm least-squares solution
+// (a complete orthogonal decomposition when rank < rows); damped levels solve
+// min ‖J̄ x − b‖² + λ²‖x‖². No explicit inverse is formed.
+#pragma once
+
+#include <vector>
+
+#include <Eigen/Core>
+
+namespace teamstack {
+
+struct SolverOptions {
+  /// A pivot below rank_tolerance × (largest pivot of the level) counts as zero.
+  double rank_tolerance = 1e-10;
+  /// A pivot below this absolute value counts as zero (task units per unit of q̇).
+  double absolute_tolerance = 1e-12;
+};
+
+/// One priority level: the stacked Jacobian J (m x n), desired rate ė* (m), damping λ >= 0.
+struct Level {
+  Level() = default;
+  Level(Eigen::MatrixXd jacobian, Eigen::VectorXd rate, double damping = 0.0);
+  Eigen::MatrixXd jacobian;
+  Eigen::VectorXd rate;
+  double damping = 0.0;
+};
+
+struct LevelReport {
+  int rows = 0;         ///< m_k
+  int rank = 0;         ///< rank of J_k Q_{k−1} (what the level could still act on)
+  double residual = 0;  ///< ‖J_k q̇ − ė*_k‖ at the final q̇
+};
+
+struct HierarchyResult {
+  Eigen::VectorXd qdot;
+  std::vector<LevelReport> levels;
+};
+
+/// Factorization of one level given the null-space basis of the levels above; reusable
+/// for several right-hand sides (the restricted solves of smooth transitions share them).
+class LevelFactor {
+ public:
+  /// Z: n x r column-major null basis of the levels above, or nullptr for the identity (r = n).
+  /// J: m x n column-major with leading dimension ldj.
+  void factor(const double* Z, int r, const double* J, int ldj, int m, int n, double damping,
+              const SolverOptions& options);
+  /// qdot (n) += step of this level for the level's right-hand side b (m) (b = ė* − J q̇_prev).
+  void solve(const double* b, double* qdot);
+
+  int rows() const { return m_; }
+  int cols() const { return n_; }
+  int rank() const { return rank_; }
+  int nullity() const { return r_ - rank_; }
+  /// n x nullity() column-major orthonormal basis of the null space of all levels so far.
+  const double* null_basis() const { return zq_.data() + static_cast<size_t>(rank_) * n_; }
+
+ private:
+  int n_ = 0, m_ = 0, r_ = 0, rank_ = 0;
+  double damping_ = 0.0;
+  bool cod_ = false;
+  std::vector<double> zq_;    // n x r: Z Q
+  std::vector<double> a_;     // r x m: QR of (J Z)ᵀ in place (R above, reflectors below)
+  std::vector<double> tau_;   // reflector coefficients
+  std::vector<int> perm_;     // column j of A P is row perm_[j] of J
+  std::vector<double> s_;     // rank x rank: Cholesky factor (damped) or R2 (COD)
+  std::vector<double> q2_;    // m x rank reflectors of the COD (undamped, rank < m)
+  std::vector<double> tau2_;
+  std::vector<double> work_;  // scratch: max(m, r)
+  std::vector<double> norms_;
+  std::vector<double> g_;     // scratch: rank
+};
+
+/// Reusable solver: keeps its workspace between calls (no allocation once shapes repeat).
+class HierarchySolver {
+ public:
+  explicit HierarchySolver(SolverOptions options = {}) : options_(options) {}
+  const SolverOptions& options() const { return options_; }
+  void set_options(const SolverOptions& o) { options_ = o; }
+
+  /// Validates shapes and values, then solves.
+  HierarchyResult solve(const std::vector<Level>& levels);
+  /// No validation; result.qdot and result.levels must be sized (n, p). Allocation-free
+  /// once the workspace has grown to the problem's shape.
+  void solve_unchecked(const std::vector<Level>& levels, HierarchyResult& result);
+
+  LevelFactor& factor(size_t k);
+
+ private:
+  SolverOptions options_;
+  std::vector<LevelFactor> factors_;
+  std::vector<double> rhs_;
+};
+
+/// One-shot convenience around HierarchySolver::solve.
+HierarchyResult solve_hierarchy(const std::vector<Level>& levels, const SolverOptions& options = {});
+
+/// Validates a set of levels (same column count, matching rate sizes, finite, λ >= 0); returns n.
+int validate_levels(const std::vector<Level>& levels);
+
+}  // namespace teamstack

@@ -1,0 +1,48 @@
+#include "teamstack/errors.hpp"
+
+#include <cmath>
+#include <sstream>
+
+namespace teamstack {
+
+void throw_invalid(const std::string& message) { throw Error(ErrorKind::InvalidArgument, message); }
+void throw_shape(const std::string& message) { throw Error(ErrorKind::Shape, message); }
+
+void require_finite(const Eigen::Ref<const Eigen::MatrixXd>& a, const char* what) {
+  for (Eigen::Index j = 0; j < a.cols(); ++j)
+    for (Eigen::Index i = 0; i < a.rows(); ++i)
+      if (!std::isfinite(a(i, j))) {
+        std::ostringstream s;
+        s << what << ": expected finite values, got " << a(i, j) << " at index ";
+        if (a.cols() == 1) s << i; else s << "(" << i << ", " << j << ")";
+        throw_invalid(s.str());
+      }
+}
+
+void require_finite(double v, const char* what) {
+  if (!std::isfinite(v)) {
+    std::ostringstream s;
+    s << what << ": expected a finite number, got " << v;
+    throw_invalid(s.str());
+  }
+}
+
+void require_positive(double v, const char* what) {
+  require_finite(v, what);
+  if (!(v > 0.0)) {
+    std::ostringstream s;
+    s << what << ": expected a value > 0, got " << v;
+    throw_invalid(s.str());
+  }
+}
+
+void require_nonnegative(double v, const char* what) {
+  require_finite(v, what);
+  if (!(v >= 0.0)) {
+    std::ostringstream s;
+    s << what << ": expected a value >= 0, got " << v;
+    throw_invalid(s.str());
+  }
+}
+
+}  // namespace teamstack

@@ -1,0 +1,356 @@
+#include "teamstack/solver.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <sstream>
+
+#include "teamstack/errors.hpp"
+
+namespace teamstack {
+
+namespace {
+
+template <class T>
+inline void grow(std::vector<T>& v, size_t n) {
+  if (v.size() < n) v.resize(n);
+}
+
+// Householder reflector H = I − τ v vᵀ (v[0] = 1 implicit) with H x = β e1, x = (x0, x[1:]).
+// Overwrites x[1:] with v[1:], returns τ, sets beta.
+inline double make_reflector(double* x, int len, double& beta) {
+  double xnorm2 = 0.0;
+  for (int i = 1; i < len; ++i) xnorm2 += x[i] * x[i];
+  const double alpha = x[0];
+  if (xnorm2 == 0.0) {
+    beta = alpha;
+    return 0.0;
+  }
+  beta = -std::copysign(std::sqrt(alpha * alpha + xnorm2), alpha);
+  const double tau = (beta - alpha) / beta;
+  const double scale = 1.0 / (alpha - beta);
+  for (int i = 1; i < len; ++i) x[i] *= scale;
+  return tau;
+}
+
+// y ← H y for the reflector (v with implicit leading 1) of length len.
+inline void apply_reflector(const double* v, double tau, double* y, int len) {
+  if (tau == 0.0) return;
+  double w = y[0];
+  for (int i = 1; i < len; ++i) w += v[i] * y[i];
+  w *= tau;
+  y[0] -= w;
+  for (int i = 1; i < len; ++i) y[i] -= w * v[i];
+}
+
+}  // namespace
+
+// ------------------------------------------------------------------ Level
+
+Level::Level(Eigen::MatrixXd J, Eigen::VectorXd r, double d)
+    : jacobian(std::move(J)), rate(std::move(r)), damping(d) {
+  if (rate.size() != jacobian.rows()) {
+    std::ostringstream s;
+    s << "rate: expected " << jacobian.rows() << " values (one per Jacobian row), got "
+      << rate.size();
+    throw_shape(s.str());
+  }
+  require_finite(jacobian, "jacobian");
+  require_finite(rate, "rate");
+  require_nonnegative(damping, "damping");
+}
+
+int validate_levels(const std::vector<Level>& levels) {
+  if (levels.empty()) throw_invalid("levels: expected at least one level, got none");
+  const Eigen::Index n = levels[0].jacobian.cols();
+  if (n < 1) throw_shape("levels[0].jacobian: expected at least one column, got 0");
+  for (size_t k = 0; k < levels.size(); ++k) {
+    const Level& L = levels[k];
+    if (L.jacobian.cols() != n) {
+      std::ostringstream s;
+      s << "levels[" << k << "].jacobian: expected " << n << " columns (as levels[0]), got "
+        << L.jacobian.cols();
+      throw_shape(s.str());
+    }
+    if (L.rate.size() != L.jacobian.rows()) {
+      std::ostringstream s;
+      s << "levels[" << k << "].rate: expected " << L.jacobian.rows() << " values, got "
+        << L.rate.size();
+      throw_shape(s.str());
+    }
+    if (!(L.damping >= 0.0) || !std::isfinite(L.damping)) {
+      std::ostringstream s;
+      s << "levels[" << k << "].damping: expected a finite value >= 0, got " << L.damping;
+      throw_invalid(s.str());
+    }
+    require_finite(L.jacobian, "jacobian");
+    require_finite(L.rate, "rate");
+  }
+  return static_cast<int>(n);
+}
+
+// ------------------------------------------------------------------ LevelFactor
+
+void LevelFactor::factor(const double* Z, int r, const double* J, int ldj, int m, int n,
+                         double damping, const SolverOptions& opt) {
+  n_ = n;
+  m_ = m;
+  r_ = r;
+  damping_ = damping;
+  rank_ = 0;
+  cod_ = false;
+  grow(zq_, static_cast<size_t>(n) * std::max(r, 1));
+  grow(a_, static_cast<size_t>(std::max(r, 1)) * std::max(m, 1));
+  grow(tau_, std::max(std::min(r, m), 1));
+  grow(perm_, std::max(m, 1));
+  grow(work_, std::max({m, r, n, 1}));
+  grow(norms_, std::max(m, 1));
+
+  // Z Q starts as Z (or the identity).
+  double* zq = zq_.data();
+  if (Z) {
+    std::copy(Z, Z + static_cast<size_t>(n) * r, zq);
+  } else {
+    std::fill(zq, zq + static_cast<size_t>(n) * n, 0.0);
+    for (int i = 0; i < n; ++i) zq[i * n + i] = 1.0;
+  }
+  if (m == 0 || r == 0) return;
+
+  // A = (J Z)ᵀ = Zᵀ Jᵀ, r x m, column j = Zᵀ (row j of J).
+  double* A = a_.data();
+  for (int j = 0; j < m; ++j) {
+    double* aj = A + static_cast<size_t>(j) * r;
+    if (Z) {
+      for (int i = 0; i < r; ++i) {
+        const double* zi = Z + static_cast<size_t>(i) * n;
+        double s = 0.0;
+        for (int l = 0; l < n; ++l) s += zi[l] * J[j + static_cast<size_t>(l) * ldj];
+        aj[i] = s;
+      }
+    } else {
+      for (int i = 0; i < n; ++i) aj[i] = J[j + static_cast<size_t>(i) * ldj];
+    }
+    perm_[j] = j;
+  }
+
+  // Householder QR with column pivoting, stopped at the numerical rank.
+  const int kmax = std::min(r, m);
+  double thresh = opt.absolute_tolerance;
+  for (int i = 0; i < kmax; ++i) {
+    int p = -1;
+    double best = -1.0;
+    for (int j = i; j < m; ++j) {
+      const double* aj = A + static_cast<size_t>(j) * r;
+      double s = 0.0;
+      for (int l = i; l < r; ++l) s += aj[l] * aj[l];
+      norms_[j] = s;
+      if (s > best) {
+        best = s;
+        p = j;
+      }
+    }
+    const double pivot = std::sqrt(best);
+    if (i == 0) thresh = std::max(opt.absolute_tolerance, opt.rank_tolerance * pivot);
+    if (!(pivot > thresh)) break;
+    if (p != i) {
+      std::swap_ranges(A + static_cast<size_t>(i) * r, A + static_cast<size_t>(i + 1) * r,
+                       A + static_cast<size_t>(p) * r);
+      std::swap(perm_[i], perm_[p]);
+    }
+    double* ai = A + static_cast<size_t>(i) * r + i;
+    double beta;
+    const double tau = make_reflector(ai, r - i, beta);
+    tau_[i] = tau;
+    for (int j = i + 1; j < m; ++j) apply_reflector(ai, tau, A + static_cast<size_t>(j) * r + i, r - i);
+    ai[0] = beta;
+    // Z Q: columns i..r-1 of zq ← zq[:, i:] H_i.
+    if (tau != 0.0) {
+      double* w = work_.data();
+      const double* zc = zq + static_cast<size_t>(i) * n;
+      for (int l = 0; l < n; ++l) w[l] = zc[l];
+      for (int c = 1; c < r - i; ++c) {
+        const double vc = ai[c];
+        const double* zcol = zq + static_cast<size_t>(i + c) * n;
+        for (int l = 0; l < n; ++l) w[l] += vc * zcol[l];
+      }
+      for (int l = 0; l < n; ++l) w[l] *= tau;
+      double* z0 = zq + static_cast<size_t>(i) * n;
+      for (int l = 0; l < n; ++l) z0[l] -= w[l];
+      for (int c = 1; c < r - i; ++c) {
+        const double vc = ai[c];
+        double* zcol = zq + static_cast<size_t>(i + c) * n;
+        for (int l = 0; l < n; ++l) zcol[l] -= vc * w[l];
+      }
+    }
+    rank_ = i + 1;
+  }
+  const int k = rank_;
+  if (k == 0) return;
+  grow(s_, static_cast<size_t>(k) * k);
+  grow(g_, k);
+  double* S = s_.data();
+  auto R = [&](int i, int j) { return A[i + static_cast<size_t>(j) * r]; };  // R̃ = A[:k, :m]
+
+  if (damping > 0.0) {
+    // S = chol(R̃ R̃ᵀ + λ² I), lower triangular, column-major k x k.
+    const double lam2 = damping * damping;
+    for (int i = 0; i < k; ++i)
+      for (int j = 0; j <= i; ++j) {
+        double s = (i == j) ? lam2 : 0.0;
+        for (int c = i; c < m; ++c) s += R(i, c) * R(j, c);  // R(j, c) = 0 for c < j <= i
+        S[i + static_cast<size_t>(j) * k] = s;
+      }
+    for (int j = 0; j < k; ++j) {
+      double d = S[j + static_cast<size_t>(j) * k];
+      for (int c = 0; c < j; ++c) d -= S[j + static_cast<size_t>(c) * k] * S[j + static_cast<size_t>(c) * k];
+      d = std::sqrt(std::max(d, lam2 * 1e-300));
+      S[j + static_cast<size_t>(j) * k] = d;
+      for (int i = j + 1; i < k; ++i) {
+        double s = S[i + static_cast<size_t>(j) * k];
+        for (int c = 0; c < j; ++c) s -= S[i + static_cast<size_t>(c) * k] * S[j + static_cast<size_t>(c) * k];
+        S[i + static_cast<size_t>(j) * k] = s / d;
+      }
+    }
+  } else if (k < m) {
+    // Complete orthogonal decomposition: R̃ᵀ (m x k, full column rank) = Q2 R2.
+    cod_ = true;
+    grow(q2_, static_cast<size_t>(m) * k);
+    grow(tau2_, k);
+    double* B = q2_.data();
+    for (int j = 0; j < k; ++j)
+      for (int i = 0; i < m; ++i) B[i + static_cast<size_t>(j) * m] = i >= j ? R(j, i) : 0.0;
+    for (int j = 0; j < k; ++j) {
+      double* bj = B + static_cast<size_t>(j) * m + j;
+      double beta;
+      const double tau = make_reflector(bj, m - j, beta);
+      tau2_[j] = tau;
+      for (int c = j + 1; c < k; ++c) apply_reflector(bj, tau, B + static_cast<size_t>(c) * m + j, m - j);
+      bj[0] = beta;
+    }
+    for (int j = 0; j < k; ++j)
+      for (int i = 0; i <= j; ++i) S[i + static_cast<size_t>(j) * k] = B[i + static_cast<size_t>(j) * m];
+  }
+}
+
+void LevelFactor::solve(const double* b, double* qdot) {
+  const int k = rank_;
+  if (k == 0) return;
+  const int m = m_, r = r_, n = n_;
+  const double* A = a_.data();
+  double* c = work_.data();
+  for (int j = 0; j < m; ++j) c[j] = b[perm_[j]];  // c = Pᵀ b
+  auto R = [&](int i, int j) { return A[i + static_cast<size_t>(j) * r]; };
+  const double* S = s_.data();
+  // y (k) is written over c[0:k].
+  if (damping_ > 0.0) {
+    // (R̃ R̃ᵀ + λ²I) y = R̃ c with S = chol.
+    double* g = g_.data();
+    for (int i = 0; i < k; ++i) {
+      double s = 0.0;
+      for (int j = i; j < m; ++j) s += R(i, j) * c[j];
+      g[i] = s;
+    }
+    for (int i = 0; i < k; ++i) {  // L z = g
+      double s = g[i];
+      for (int j = 0; j < i; ++j) s -= S[i + static_cast<size_t>(j) * k] * g[j];
+      g[i] = s / S[i + static_cast<size_t>(i) * k];
+    }
+    for (int i = k - 1; i >= 0; --i) {  // Lᵀ y = z
+      double s = g[i];
+      for (int j = i + 1; j < k; ++j) s -= S[j + static_cast<size_t>(i) * k] * g[j];
+      g[i] = s / S[i + static_cast<size_t>(i) * k];
+    }
+    for (int i = 0; i < k; ++i) c[i] = g[i];
+  } else if (!cod_) {
+    // k == m: R11ᵀ y = c (forward substitution).
+    for (int i = 0; i < k; ++i) {
+      double s = c[i];
+      for (int j = 0; j < i; ++j) s -= R(j, i) * c[j];
+      c[i] = s / R(i, i);
+    }
+  } else {
+    // min ‖R̃ᵀ y − c‖ with R̃ᵀ = Q2 R2: y = R2⁻¹ (Q2ᵀ c)[:k].
+    const double* B = q2_.data();
+    for (int j = 0; j < k; ++j) apply_reflector(B + static_cast<size_t>(j) * m + j, tau2_[j], c + j, m - j);
+    for (int i = k - 1; i >= 0; --i) {
+      double s = c[i];
+      for (int j = i + 1; j < k; ++j) s -= S[i + static_cast<size_t>(j) * k] * c[j];
+      c[i] = s / S[i + static_cast<size_t>(i) * k];
+    }
+  }
+  // q̇ += (Z Q)[:, :k] y
+  const double* zq = zq_.data();
+  for (int i = 0; i < k; ++i) {
+    const double yi = c[i];
+    const double* col = zq + static_cast<size_t>(i) * n;
+    for (int l = 0; l < n; ++l) qdot[l] += yi * col[l];
+  }
+}
+
+// ------------------------------------------------------------------ HierarchySolver
+
+LevelFactor& HierarchySolver::factor(size_t k) {
+  if (factors_.size() <= k) factors_.resize(k + 1);
+  return factors_[k];
+}
+
+HierarchyResult HierarchySolver::solve(const std::vector<Level>& levels) {
+  const int n = validate_levels(levels);
+  HierarchyResult res;
+  res.qdot.resize(n);
+  res.levels.resize(levels.size());
+  solve_unchecked(levels, res);
+  return res;
+}
+
+void HierarchySolver::solve_unchecked(const std::vector<Level>& levels, HierarchyResult& res) {
+  const int p = static_cast<int>(levels.size());
+  const int n = static_cast<int>(res.qdot.size());
+  if (factors_.size() < levels.size()) factors_.resize(levels.size());
+  double* qdot = res.qdot.data();
+  std::fill(qdot, qdot + n, 0.0);
+  const double* Z = nullptr;
+  int r = n;
+  for (int k = 0; k < p; ++k) {
+    const Level& L = levels[k];
+    const int m = static_cast<int>(L.jacobian.rows());
+    LevelFactor& F = factors_[k];
+    F.factor(Z, r, L.jacobian.data(), m, m, n, L.damping, options_);
+    res.levels[k].rows = m;
+    res.levels[k].rank = F.rank();
+    if (F.rank() > 0) {
+      grow(rhs_, m);
+      // b = ė* − J q̇_{k−1}
+      for (int i = 0; i < m; ++i) rhs_[i] = L.rate[i];
+      const double* Jd = L.jacobian.data();
+      for (int l = 0; l < n; ++l) {
+        const double ql = qdot[l];
+        if (ql == 0.0) continue;
+        const double* col = Jd + static_cast<size_t>(l) * m;
+        for (int i = 0; i < m; ++i) rhs_[i] -= col[i] * ql;
+      }
+      F.solve(rhs_.data(), qdot);
+    }
+    Z = F.null_basis();
+    r = F.nullity();
+  }
+  for (int k = 0; k < p; ++k) {
+    const Level& L = levels[k];
+    const int m = static_cast<int>(L.jacobian.rows());
+    double s2 = 0.0;
+    const double* Jd = L.jacobian.data();
+    for (int i = 0; i < m; ++i) {
+      double v = -L.rate[i];
+      for (int l = 0; l < n; ++l) v += Jd[i + static_cast<size_t>(l) * m] * qdot[l];
+      s2 += v * v;
+    }
+    res.levels[k].residual = std::sqrt(s2);
+  }
+}
+
+HierarchyResult solve_hierarchy(const std::vector<Level>& levels, const SolverOptions& options) {
+  thread_local HierarchySolver solver;
+  solver.set_options(options);
+  return solver.solve(levels);
+}
+
+}  // namespace teamstack

@@ -1,0 +1,3 @@
+add_executable(teamstack_tests test_main.cpp)
+target_link_libraries(teamstack_tests PRIVATE teamstack_core)
+add_test(NAME teamstack_tests COMMAND teamstack_tests)

@@ -1,0 +1,198 @@
+// C++ unit tests of the core (no Python). Each check compares against an
+// independent computation: finite differences, closed forms, or a projector
+// based reference built on Eigen's SVD.
+#include <Eigen/SVD>
+
+#include <cmath>
+#include <cstdio>
+#include <functional>
+#include <random>
+#include <string>
+
+#include "teamstack/errors.hpp"
+#include "teamstack/gains.hpp"
+#include "teamstack/solver.hpp"
+#include "teamstack/tasks.hpp"
+
+using namespace teamstack;
+
+static int g_failures = 0, g_checks = 0;
+#define CHECK(cond, msg)                                                        \
+  do {                                                                          \
+    ++g_checks;                                                                 \
+    if (!(cond)) {                                                              \
+      ++g_failures;                                                             \
+      std::printf("FAIL %s:%d: %s\n", __FILE__, __LINE__, std::string(msg).c_str()); \
+    }                                                                           \
+  } while (0)
+
+static Eigen::MatrixXd pinv(const Eigen::MatrixXd& A, double lambda, double rtol = 1e-10) {
+  if (A.rows() == 0) return Eigen::MatrixXd::Zero(A.cols(), 0);
+  Eigen::JacobiSVD<Eigen::MatrixXd> svd(A, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  const auto& s = svd.singularValues();
+  Eigen::MatrixXd S = Eigen::MatrixXd::Zero(A.cols(), A.rows());
+  const double smax = s.size() ? s[0] : 0.0;
+  for (Eigen::Index i = 0; i < s.size(); ++i) {
+    if (lambda > 0) S(i, i) = s[i] / (s[i] * s[i] + lambda * lambda);
+    else if (s[i] > std::max(1e-12, rtol * smax)) S(i, i) = 1.0 / s[i];
+  }
+  return svd.matrixV() * S * svd.matrixU().transpose();
+}
+
+// Projector form of eqs. (8)-(9), written independently of the solver.
+static Eigen::VectorXd reference(const std::vector<Level>& L) {
+  const Eigen::Index n = L[0].jacobian.cols();
+  Eigen::VectorXd q = Eigen::VectorXd::Zero(n);
+  Eigen::MatrixXd Q = Eigen::MatrixXd::Identity(n, n);
+  for (const auto& lv : L) {
+    const Eigen::MatrixXd Jb = lv.jacobian * Q;
+    q += pinv(Jb, lv.damping) * (lv.rate - lv.jacobian * q);
+    Q -= pinv(Jb, 0.0) * Jb;
+  }
+  return q;
+}
+
+static void test_solver() {
+  std::mt19937 rng(7);
+  std::normal_distribution<double> N01;
+  auto randm = [&](int r, int c) {
+    Eigen::MatrixXd M(r, c);
+    for (int i = 0; i < r; ++i)
+      for (int j = 0; j < c; ++j) M(i, j) = N01(rng);
+    return M;
+  };
+  auto randv = [&](int r) { return Eigen::VectorXd(randm(r, 1)); };
+  for (int trial = 0; trial < 200; ++trial) {
+    const int n = 2 + trial % 9;
+    std::vector<Level> levels;
+    const int p = 1 + trial % 4;
+    for (int k = 0; k < p; ++k) {
+      const int m = trial % 5 == 0 && k == 1 ? 0 : 1 + (trial + k) % 4;
+      Eigen::MatrixXd J = randm(m, n);
+      if (trial % 3 == 1 && m >= 2) J.row(m - 1) = 0.5 * J.row(0) - 2.0 * J.row(m - 2);  // rank-deficient
+      if (trial % 7 == 2 && k > 0 && levels[0].jacobian.rows() > 0 && m > 0)
+        J.row(0) = levels[0].jacobian.row(0);  // conflicting with the top level
+      const double lam = trial % 4 == 3 ? 0.05 : 0.0;
+      levels.emplace_back(J, randv(m), lam);
+    }
+    const auto res = solve_hierarchy(levels);
+    const Eigen::VectorXd ref = reference(levels);
+    const double err = (res.qdot - ref).cwiseAbs().maxCoeff();
+    CHECK(err < 1e-9, "solver vs reference, trial " + std::to_string(trial) + " err " + std::to_string(err));
+  }
+  // A lower level never changes the residual of a higher one (undamped).
+  for (int trial = 0; trial < 50; ++trial) {
+    std::vector<Level> levels{Level(randm(2, 6), randv(2)), Level(randm(3, 6), randv(3))};
+    const auto a = solve_hierarchy(levels);
+    levels.emplace_back(randm(4, 6), randv(4));
+    const auto b = solve_hierarchy(levels);
+    for (int k = 0; k < 2; ++k)
+      CHECK(std::abs(a.levels[k].residual - b.levels[k].residual) < 1e-9, "higher residual changed");
+  }
+  bool threw = false;
+  try {
+    Level bad(Eigen::MatrixXd::Ones(2, 3), Eigen::VectorXd::Ones(2), -1.0);
+  } catch (const Error& e) {
+    threw = e.kind() == ErrorKind::InvalidArgument;
+  }
+  CHECK(threw, "negative damping rejected");
+}
+
+static void test_tasks() {
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> U(-2.0, 2.0);
+  const int n = 5;
+  std::vector<TaskPtr> tasks{
+      std::make_shared<CircleTask>(1, Path::fixed({0.3, -0.2}), 1.0),
+      std::make_shared<ObstacleTask>(2, Path::constant_velocity({0.1, 0.4}, {0.2, -0.1}), 0.3),
+      std::make_shared<PairAvoidanceTask>(0, 3, 0.4),
+      std::make_shared<GoalTask>(4, Path::fixed({1.0, 2.0})),
+      std::make_shared<MeanTask>(Path::fixed({0.0, 1.0})),
+      std::make_shared<VarianceTask>(Eigen::Vector2d(0.5, 0.5), std::vector<int>{0, 2, 4}),
+      std::make_shared<AdjacentDistanceTask>(3.0),
+  };
+  for (int trial = 0; trial < 20; ++trial) {
+    Eigen::VectorXd q(2 * n);
+    for (int i = 0; i < 2 * n; ++i) q[i] = U(rng);
+    const double t = 0.7;
+    for (const auto& task : tasks) {
+      const Eigen::MatrixXd J = task->jacobian(q, t);
+      Eigen::MatrixXd Jfd(task->dim(), 2 * n);
+      const double h = 1e-6;
+      for (int j = 0; j < 2 * n; ++j) {
+        Eigen::VectorXd qp = q, qm = q;
+        qp[j] += h;
+        qm[j] -= h;
+        Jfd.col(j) = (task->value(qp, t) - task->value(qm, t)) / (2 * h);
+      }
+      CHECK((J - Jfd).cwiseAbs().maxCoeff() < 1e-6, task->kind() + " Jacobian vs finite differences");
+      const Eigen::VectorXd dt = (task->value(q, t + h) - task->value(q, t - h)) / (2 * h);
+      CHECK((task->time_derivative(q, t) - dt).cwiseAbs().maxCoeff() < 1e-6, task->kind() + " de/dt");
+    }
+  }
+  // A robot exactly on an obstacle: finite answer.
+  ObstacleTask on(0, Path::fixed({1.0, 1.0}), 0.5);
+  Eigen::VectorXd q(2);
+  q << 1.0, 1.0;
+  CHECK(on.jacobian(q, 0).allFinite() && std::abs(on.value(q, 0)[0] + 0.5) < 1e-15, "robot on obstacle");
+  // Regular hexagon closed forms.
+  Eigen::VectorXd hex(12);
+  const double R = 0.8;
+  for (int i = 0; i < 6; ++i) {
+    hex[2 * i] = 1.0 + R * std::cos(M_PI / 3 * i);
+    hex[2 * i + 1] = -2.0 + R * std::sin(M_PI / 3 * i);
+  }
+  CHECK(std::abs(VarianceTask(regular_polygon_variance(R)).value(hex, 0).norm()) < 1e-12, "hexagon variance");
+  CHECK(std::abs(AdjacentDistanceTask(3 * R * R).value(hex, 0)[0]) < 1e-12, "hexagon adjacent = 3R^2");
+  CHECK(std::abs(regular_polygon_adjacent_distance(6, R) - 3 * R * R) < 1e-12, "2N R^2 sin^2(pi/N)");
+  bool threw = false;
+  try {
+    GoalTask(7, Path::fixed({0, 0})).value(q, 0);
+  } catch (const Error& e) {
+    threw = e.kind() == ErrorKind::RobotIndex;
+  }
+  CHECK(threw, "robot index out of range");
+}
+
+static void test_gains() {
+  const Gain g = Gain::tbg(1.0, 3.0, 0.05, 0.01);
+  // Integrate ė = −α(t) e with RK4 and compare to eq. (29).
+  for (double e0 : {1e-3, 1.0, 1e3}) {
+    double e = e0, t = 1.0;
+    const double h = 1e-4;
+    while (t < 3.0 - 1e-12) {
+      auto f = [&](double tt, double ee) { return -g.alpha(tt) * ee; };
+      const double k1 = f(t, e), k2 = f(t + h / 2, e + h / 2 * k1), k3 = f(t + h / 2, e + h / 2 * k2),
+                   k4 = f(t + h, e + h * k3);
+      e += h / 6 * (k1 + 2 * k2 + 2 * k3 + k4);
+      t += h;
+      const double cf = e0 * g.error_ratio(t);
+      CHECK(std::abs(e - cf) <= 1e-6 * std::abs(cf), "TBG closed form");
+      if (std::abs(e - cf) > 1e-6 * std::abs(cf)) break;
+    }
+    CHECK(std::abs(e / e0 - std::exp(-0.05 * 2.0) * 0.01 / 1.01) < 1e-8, "TBG residual at tf");
+  }
+  CHECK(std::abs(g.alpha(1.0) - 0.05) < 1e-15, "alpha(t0) = alpha0");
+  // Peak gain: against dense sampling, and the small-δ asymptote 10·5^{−2/3}/(T δ^{1/3}) ≈ 3.42/(T δ^{1/3}).
+  double sampled = 0.0;
+  for (int i = 0; i <= 200000; ++i) sampled = std::max(sampled, g.alpha(1.0 + 2.0 * i / 200000.0));
+  CHECK(std::abs(g.peak_alpha() - sampled) < 1e-6 * sampled, "peak alpha vs sampling");
+  const Gain tiny = Gain::tbg(0.0, 2.0, 0.0, 1e-9);
+  const double asym = 10.0 * std::pow(5.0, -2.0 / 3.0) / (2.0 * std::cbrt(1e-9));
+  CHECK(std::abs(tiny.peak_alpha() - asym) < 1e-2 * asym, "peak alpha asymptote");
+  bool threw = false;
+  try {
+    Gain::tbg(1.0, 1.0, 0.0, 0.01);
+  } catch (const Error&) {
+    threw = true;
+  }
+  CHECK(threw, "tf <= t0 rejected");
+}
+
+int main() {
+  test_solver();
+  test_tasks();
+  test_gains();
+  std::printf("%d checks, %d failures\n", g_checks, g_failures);
+  return g_failures == 0 ? 0 : 1;
+}

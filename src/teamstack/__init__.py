@@ -1,0 +1,41 @@
+"""teamstack: strict-priority task-based control of multirobot teams.
+
+Tasks (:mod:`teamstack.tasks`) are stacked on priority levels and solved as a
+strict hierarchy (:func:`solve_hierarchy`); gains (:mod:`teamstack.gains`)
+prescribe when each task converges (TBG terminal attractors).
+"""
+
+from . import errors
+from .errors import (
+    InvalidArgumentError,
+    NumericalError,
+    RobotIndexError,
+    ScenarioError,
+    ShapeError,
+    TeamstackError,
+    TransitionLimitError,
+    UnknownTaskError,
+)
+from ._core import HierarchyResult, Level, LevelReport, Path, solve_hierarchy
+from . import gains, tasks
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "errors",
+    "gains",
+    "tasks",
+    "Level",
+    "LevelReport",
+    "HierarchyResult",
+    "Path",
+    "solve_hierarchy",
+    "TeamstackError",
+    "InvalidArgumentError",
+    "ShapeError",
+    "RobotIndexError",
+    "UnknownTaskError",
+    "TransitionLimitError",
+    "NumericalError",
+    "ScenarioError",
+]

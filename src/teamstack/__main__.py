@@ -1,0 +1,8 @@
+"""``python -m teamstack`` runs the command-line tool."""
+
+import sys
+
+from .cli import main
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,374 @@
+"""The ``teamstack`` command-line tool.
+
+    teamstack run SCENARIO [--out DIR] [--csv] [--no-plot] [--quiet]
+    teamstack plot DIR [--format png pdf]
+    teamstack animate DIR [--out FILE] [--fps N] [--max-frames N]
+    teamstack validate FILE
+    teamstack examples
+
+Exit codes: 0 success, 1 the package is not usable (e.g. its compiled core is
+missing), 2 bad input (invalid scenario, missing directory or file, bad
+option), 130 interrupted (Ctrl-C; nothing is left half-written).
+The heavy modules (the compiled core, matplotlib) are imported inside the
+commands that need them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any, Callable, List, Optional, Sequence
+
+from .errors import TeamstackError
+
+__all__ = ["main", "build_parser", "format_summary"]
+
+PROG = "teamstack"
+EXIT_OK = 0
+EXIT_UNUSABLE = 1
+EXIT_BAD_INPUT = 2
+EXIT_INTERRUPTED = 130
+
+
+class _ArgumentParser(argparse.ArgumentParser):
+    """argparse whose errors use the tool's format (``teamstack: error: ...``)."""
+
+    def error(self, message: str):  # type: ignore[override]
+        self.print_usage(sys.stderr)
+        self.exit(EXIT_BAD_INPUT, f"{PROG}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _ArgumentParser(
+        prog=PROG,
+        description="Hierarchical task-based control of robot teams: run scenarios, plot and animate results.",
+    )
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_ArgumentParser)
+
+    p = sub.add_parser("run", help="simulate a scenario and save the result (and its figures)")
+    p.add_argument("scenario", metavar="SCENARIO", help="bundled scenario name or path to a YAML file")
+    p.add_argument("--out", metavar="DIR", help="result directory (default: results/<scenario name>)")
+    p.add_argument("--csv", action="store_true", help="also write trajectory.csv")
+    p.add_argument("--no-plot", action="store_true", help="do not write the figures")
+    p.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
+    p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser("plot", help="write the figures of a saved result")
+    p.add_argument("directory", metavar="DIR", help="result directory written by 'teamstack run'")
+    p.add_argument("--format", nargs="+", default=["png", "pdf"], metavar="FMT",
+                   help="figure formats (default: png pdf)")
+    p.add_argument("--out", metavar="OUTDIR", help="where to write the figures (default: DIR)")
+    p.add_argument("--linear", action="store_true", help="linear (not logarithmic) error axis")
+    p.set_defaults(func=_cmd_plot)
+
+    p = sub.add_parser("animate", help="write an animation (GIF, or MP4 with imageio-ffmpeg) of a saved result")
+    p.add_argument("directory", metavar="DIR", help="result directory written by 'teamstack run'")
+    p.add_argument("--out", metavar="FILE", help="output .gif or .mp4 (default: DIR/animation.gif)")
+    p.add_argument("--fps", type=float, default=20.0, metavar="N", help="frames per second (default: 20)")
+    p.add_argument("--max-frames", type=int, default=300, metavar="N",
+                   help="at most this many frames; longer runs play faster (default: 300)")
+    p.set_defaults(func=_cmd_animate)
+
+    p = sub.add_parser("validate", help="check a scenario file without running it")
+    p.add_argument("file", metavar="FILE", help="scenario YAML file")
+    p.set_defaults(func=_cmd_validate)
+
+    p = sub.add_parser("examples", help="list the bundled scenarios")
+    p.set_defaults(func=_cmd_examples)
+    return parser
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Run the command line ``argv`` (default: ``sys.argv[1:]``); return the exit code."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(None if argv is None else list(argv))
+    except SystemExit as exc:  # --help (0) or a usage error (2)
+        return exc.code if isinstance(exc.code, int) else EXIT_BAD_INPUT
+    if not getattr(args, "func", None):
+        parser.print_help(sys.stderr)
+        return EXIT_BAD_INPUT
+    try:
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except TeamstackError as exc:
+        _error(str(exc))
+        return EXIT_BAD_INPUT
+    except OSError as exc:
+        _error(_os_message(exc))
+        return EXIT_BAD_INPUT
+    except _Unusable as exc:
+        _error(str(exc))
+        return EXIT_UNUSABLE
+
+
+class _Unusable(Exception):
+    """The package itself cannot work here (e.g. the compiled core is missing)."""
+
+
+def _error(message: str) -> None:
+    print(f"{PROG}: error: {message}", file=sys.stderr)
+
+
+def _os_message(exc: OSError) -> str:
+    if exc.filename is not None and exc.strerror:
+        return f"{exc.filename}: {exc.strerror}"
+    return str(exc)
+
+
+def _import_core():
+    """The top-level package with the compiled core (lazily)."""
+    try:
+        import teamstack
+        from teamstack import scenario as _scenario  # noqa: F401
+    except ImportError as exc:
+        raise _Unusable(f"cannot import the teamstack core ({exc}); is the package built and installed "
+                        "(pip install .)?") from None
+    return teamstack
+
+
+# ----------------------------------------------------------------------------
+# run
+# ----------------------------------------------------------------------------
+
+
+def _scenario_name(scenario: Any, given: str) -> str:
+    name = getattr(scenario, "name", None)
+    if name is None and isinstance(scenario, Mapping):
+        name = scenario.get("name")
+    if not name:
+        name = Path(given).stem if given.lower().endswith((".yaml", ".yml")) else given
+    name = str(name).replace(os.sep, "_")
+    if os.altsep:
+        name = name.replace(os.altsep, "_")
+    return name or "scenario"
+
+
+def _progress_bar(desc: str):
+    """A tqdm bar on stderr that appears only if the run lasts more than ~1 s.
+
+    Returns ``(callback, close)``; the callback takes the fraction done."""
+    from tqdm import tqdm
+
+    total = 1000
+    bar = tqdm(total=total, delay=1.0, file=sys.stderr, desc=desc, leave=False, dynamic_ncols=True,
+               bar_format="{desc}: {percentage:3.0f}%|{bar}| {elapsed}<{remaining}")
+
+    def progress(fraction_done: float) -> None:
+        try:
+            f = float(fraction_done)
+        except (TypeError, ValueError):
+            return
+        n = int(round(min(max(f, 0.0), 1.0) * total))
+        if n > bar.n:
+            bar.update(n - bar.n)
+
+    return progress, bar.close
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    teamstack = _import_core()
+    from .plots import plot_result
+    from .results import atomic_directory
+
+    scenario = teamstack.load_scenario(args.scenario)
+    name = _scenario_name(scenario, args.scenario)
+    out = Path(args.out) if args.out else Path("results") / name
+    if out.exists() and not out.is_dir():
+        raise TeamstackError(f"{out}: exists and is not a directory")
+
+    progress: Optional[Callable[[float], None]] = None
+    close: Callable[[], None] = lambda: None  # noqa: E731
+    if not args.quiet:
+        progress, close = _progress_bar(name)
+    start = time.perf_counter()
+    try:
+        result = teamstack.simulate(scenario, progress=progress)
+    finally:
+        close()
+    wall = time.perf_counter() - start
+
+    # Result files and figures appear together or not at all.
+    with atomic_directory(out) as tmp:
+        result.write_files(tmp, csv=args.csv)
+        if not args.no_plot:
+            plot_result(result, tmp)
+    if not args.quiet:
+        print(format_summary(result.summary, name=name, wall_time=wall))
+        print(f"wrote {out}")
+    return EXIT_OK
+
+
+def _fmt(x: Any, spec: str = ".3g", unit: str = "") -> str:
+    if x is None:
+        return "-"
+    return f"{x:{spec}}{unit}"
+
+
+def format_summary(summary: dict, *, name: str = "", wall_time: Optional[float] = None) -> str:
+    """A short human-readable report of ``SimulationResult.summary``."""
+    lines = []
+    head = f"{name}: " if name else ""
+    head += (f"{summary['n_robots']} robots, {summary['n_tasks']} tasks in {summary['n_levels']} levels; "
+             f"{summary['simulated_time']:.2f} s simulated in {summary['n_control_steps']} control steps")
+    if wall_time is not None:
+        head += f", wall time {wall_time:.2f} s"
+    lines.append(head)
+    tasks = summary.get("tasks", {})
+    if tasks:
+        width = max(12, max(len(n) for n in tasks))
+        lines.append(f"  {'task':<{width}}  lvl  {'tf [s]':>7}  {'|e(tf)|':>9}  {'residual':>9}  {'ratio':>6}"
+                     f"  {'|e(end)|':>9}")
+        for n, s in tasks.items():
+            lines.append(
+                f"  {n:<{width}}  {s['level']:>3}  {_fmt(s['tf'], '.2f'):>7}  {_fmt(s['error_at_tf'], '.3g'):>9}"
+                f"  {_fmt(s['residual'], '.3g'):>9}  {_fmt(s['error_at_tf_over_residual'], '.2f'):>6}"
+                f"  {_fmt(s['error_end'], '.3g'):>9}"
+            )
+    jump = summary["max_velocity_jump"]
+    if jump["robot"] is not None:
+        lines.append(f"max velocity jump: {jump['value']:.4g} m/s ({jump['robot']} at t = {jump['time']:.2f} s)")
+    for n, o in summary.get("obstacles", {}).items():
+        if o["min_distance"] is None:
+            continue
+        lines.append(f"obstacle {n}: min clearance {o['min_clearance']:+.3g} m (min distance "
+                     f"{o['min_distance']:.3g} m, safety {o['safety_distance']:.3g} m; {o['robot']} at "
+                     f"t = {o['time']:.2f} s)")
+    pairs = [p for p in summary.get("robot_pairs", []) if p["min_distance"] is not None]
+    if pairs:
+        p = min(pairs, key=lambda e: e["min_distance"])
+        lines.append(f"closest robots: {p['robots'][0]}-{p['robots'][1]} {p['min_distance']:.3g} m "
+                     f"at t = {p['time']:.2f} s")
+    timing = summary.get("step_wall_time_us", {})
+    if timing.get("median") is not None:
+        lines.append(f"control step: median {timing['median']:.0f} us, p99 {timing['p99']:.0f} us")
+    return "\n".join(lines)
+
+
+# ----------------------------------------------------------------------------
+# plot, animate
+# ----------------------------------------------------------------------------
+
+
+def _existing_dir(path: str) -> Path:
+    p = Path(path)
+    if not p.exists():
+        raise TeamstackError(f"{p}: no such directory")
+    if not p.is_dir():
+        raise TeamstackError(f"{p}: not a directory")
+    return p
+
+
+def _cmd_plot(args: argparse.Namespace) -> int:
+    directory = _existing_dir(args.directory)
+    from .plots import plot_result
+
+    paths = plot_result(directory, out_dir=args.out, formats=args.format, log_errors=not args.linear)
+    where = Path(args.out) if args.out else directory
+    print(f"wrote {len(paths)} figures to {where}")
+    return EXIT_OK
+
+
+def _cmd_animate(args: argparse.Namespace) -> int:
+    directory = _existing_dir(args.directory)
+    from .animate import animate_result
+
+    out = Path(args.out) if args.out else directory / "animation.gif"
+    animate_result(directory, out, fps=args.fps, max_frames=args.max_frames)
+    print(f"wrote {out}")
+    return EXIT_OK
+
+
+# ----------------------------------------------------------------------------
+# validate, examples
+# ----------------------------------------------------------------------------
+
+
+def _get(obj: Any, *names: str) -> Any:
+    for n in names:
+        if isinstance(obj, Mapping) and n in obj:
+            return obj[n]
+        if not isinstance(obj, Mapping) and hasattr(obj, n):
+            return getattr(obj, n)
+    return None
+
+
+def _count(obj: Any, count_name: str, items_name: str) -> Optional[int]:
+    n = _get(obj, count_name)
+    if isinstance(n, int):
+        return n
+    items = _get(obj, items_name)
+    try:
+        return len(items) if items is not None else None
+    except TypeError:
+        return None
+
+
+def _n_levels(info: Any) -> Optional[int]:
+    n = _count(info, "n_levels", "levels")
+    if n is not None:
+        return n
+    tasks = _get(info, "tasks")
+    if tasks is None:
+        return None
+    levels = {_get(t, "level", "priority") for t in tasks}
+    levels.discard(None)
+    return len(levels) if levels else None
+
+
+def _cmd_validate(args: argparse.Namespace) -> int:
+    path = Path(args.file)
+    if not path.is_file():
+        raise TeamstackError(f"{path}: no such file")
+    _import_core()
+    from teamstack import scenario as scenario_mod
+
+    info = scenario_mod.validate_file(path)
+    n_r, n_t, n_l = _count(info, "n_robots", "robots"), _count(info, "n_tasks", "tasks"), _n_levels(info)
+    if None in (n_r, n_t, n_l):
+        print(f"{args.file}: ok")
+    else:
+        print(f"{args.file}: ok ({n_r} robots, {n_t} tasks, {n_l} levels)")
+    return EXIT_OK
+
+
+def _cmd_examples(args: argparse.Namespace) -> int:
+    _import_core()
+    from teamstack import scenario as scenario_mod
+
+    entries: List[tuple] = []
+    listing = scenario_mod.list_scenarios()
+    if isinstance(listing, Mapping):
+        entries = [(str(k), _describe(v)) for k, v in listing.items()]
+    else:
+        for item in listing:
+            if isinstance(item, str):
+                entries.append((item, ""))
+            elif isinstance(item, (tuple, list)) and item:
+                entries.append((str(item[0]), str(item[1]) if len(item) > 1 else ""))
+            else:
+                entries.append((str(_get(item, "name") or item), _describe(item)))
+    if not entries:
+        print("no bundled scenarios")
+        return EXIT_OK
+    width = max(len(n) for n, _ in entries)
+    for n, d in entries:
+        print(f"{n:<{width}}  {d}".rstrip())
+    return EXIT_OK
+
+
+def _describe(item: Any) -> str:
+    if isinstance(item, str):
+        return item
+    d = _get(item, "description", "summary", "title")
+    return " ".join(str(d).split()) if d else ""
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

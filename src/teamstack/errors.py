@@ -1,0 +1,76 @@
+"""Exception hierarchy of teamstack.
+
+Every error raised on bad input is a subclass of :class:`TeamstackError`.
+Errors raised by the C++ core are translated to these classes by the
+extension module, so ``except teamstack.TeamstackError`` catches both.
+"""
+
+from __future__ import annotations
+
+__all__ = [
+    "TeamstackError",
+    "InvalidArgumentError",
+    "ShapeError",
+    "RobotIndexError",
+    "UnknownTaskError",
+    "TransitionLimitError",
+    "NumericalError",
+    "ScenarioError",
+]
+
+
+class TeamstackError(Exception):
+    """Root of every error raised by teamstack."""
+
+
+class InvalidArgumentError(TeamstackError, ValueError):
+    """An argument has a wrong value or is out of its valid range."""
+
+
+class ShapeError(InvalidArgumentError):
+    """An array argument has the wrong shape."""
+
+
+class RobotIndexError(TeamstackError, IndexError):
+    """A robot index (or name) does not exist in the team."""
+
+
+class UnknownTaskError(TeamstackError, LookupError):
+    """A stack edit names a task that is not in the stack."""
+
+
+class TransitionLimitError(TeamstackError):
+    """More tasks would be in transition at once than the configured cap."""
+
+
+class NumericalError(TeamstackError):
+    """A computation produced a non-finite value."""
+
+
+class ScenarioError(TeamstackError):
+    """A scenario file is invalid.
+
+    Attributes
+    ----------
+    path : str or None
+        The file the problem was found in.
+    line : int or None
+        1-based line number of the offending key, when known.
+    key : str or None
+        Dotted path of the offending key, e.g. ``tasks[2].gain.tf``.
+    """
+
+    def __init__(self, message: str, *, path=None, line=None, key=None):
+        self.path = None if path is None else str(path)
+        self.line = line
+        self.key = key
+        where = ""
+        if self.path is not None:
+            where = self.path
+            if line is not None:
+                where += f":{line}"
+            where += ": "
+        if key is not None:
+            where += f"{key}: "
+        super().__init__(where + message)
+        self.message = message

@@ -1,0 +1,534 @@
+"""Figures of a simulation result (the panels of the paper's figures).
+
+``plot_result(result_or_dir, out_dir)`` writes, each as PNG and PDF:
+
+``birdseye``     map: starts (squares), trajectories, final positions,
+                 obstacles with safety circles and paths, targets,
+                 formation, mean target and centroid
+``velocities``   vx, vy of every robot vs time (one subplot per robot)
+``errors``       task error norms vs time, one subplot per level, with each
+                 TBG task's tf (dashed) and δ-residual (dotted)
+``activations``  activation of every task that is not constantly 1
+``gains``        alpha(t) of the TBG tasks
+``overview``     birdseye + velocities + errors + activations in one figure
+
+Only matplotlib's object API is used (``Figure`` with an Agg canvas): no
+pyplot state, works headless.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Circle, Polygon
+
+from .errors import InvalidArgumentError
+
+__all__ = ["plot_result", "robot_colors", "PANELS"]
+
+PANELS = ("birdseye", "velocities", "errors", "activations", "gains", "overview")
+DPI = 150
+
+# Distinct, colour-blind-friendly-ish robot colours (tab10 without grey/red,
+# red is reserved for the mean target).
+_ROBOT_PALETTE = [
+    "#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#8c564b",
+    "#e377c2", "#17becf", "#bcbd22", "#393b79", "#637939",
+]
+_SHARED_PALETTE = ["#000000", "#555555", "#8c2d04", "#7f7f00", "#004d40", "#4a148c"]
+_LINESTYLES = ["-", "--", "-.", ":"]
+_OBSTACLE_COLOR = "#4d4d4d"
+
+
+def robot_colors(n: int) -> List[str]:
+    """One colour per robot, consistent across all figures and the animation."""
+    if n <= len(_ROBOT_PALETTE):
+        return _ROBOT_PALETTE[:n]
+    from matplotlib import colormaps
+
+    cmap = colormaps["turbo"]
+    return [cmap(0.05 + 0.9 * i / max(n - 1, 1)) for i in range(n)]
+
+
+def _as_result(result_or_dir: Any):
+    from .results import SimulationResult, load_result
+
+    if isinstance(result_or_dir, SimulationResult):
+        return result_or_dir, None
+    if isinstance(result_or_dir, (str, os.PathLike)):
+        return load_result(result_or_dir), Path(result_or_dir)
+    raise InvalidArgumentError(
+        f"expected a SimulationResult or a result directory, got {type(result_or_dir).__name__}"
+    )
+
+
+def _kind_unit(kind: str) -> str:
+    k = kind.lower()
+    if any(s in k for s in ("circle", "variance", "adjacen", "distance_sum")):
+        return "m²"
+    return "m"
+
+
+def _task_styles(result) -> List[Tuple[Any, str]]:
+    """(colour, linestyle) per task: the robot's colour for single-robot tasks,
+    a neutral colour for tasks over several robots; linestyles separate tasks
+    of the same colour on the same level."""
+    colors = robot_colors(result.n_robots)
+    by_robot = {r: c for r, c in zip(result.robot_names, colors)}
+    styles = []
+    used: Dict[Tuple[int, Any], int] = {}
+    shared = 0
+    for i, robots in enumerate(result.task_robots):
+        if len(robots) == 1:
+            c = by_robot[robots[0]]
+        else:
+            c = _SHARED_PALETTE[shared % len(_SHARED_PALETTE)]
+            shared += 1
+        key = (result.task_levels[i], c)
+        n = used.get(key, 0)
+        used[key] = n + 1
+        styles.append((c, _LINESTYLES[n % len(_LINESTYLES)]))
+    return styles
+
+
+def _has_mean_task(result) -> List[int]:
+    return [i for i, k in enumerate(result.task_kinds) if "mean" in k.lower() or "centroid" in k.lower()]
+
+
+def _moving(track: np.ndarray) -> bool:
+    finite = track[np.all(np.isfinite(track), axis=1)]
+    return finite.shape[0] > 1 and float(np.max(np.ptp(finite, axis=0))) > 1e-9
+
+
+def _formation_phase(center: np.ndarray, n: int, points: np.ndarray) -> float:
+    """Rotation of a regular n-gon about ``center`` that best fits ``points``
+    (circular mean of n·angle)."""
+    rel = points - center
+    ok = np.all(np.isfinite(rel), axis=1) & (np.linalg.norm(rel, axis=1) > 1e-9)
+    if not np.any(ok):
+        return math.pi / 2
+    ang = np.arctan2(rel[ok, 1], rel[ok, 0])
+    z = np.sum(np.exp(1j * n * ang))
+    return float(np.angle(z) / n) if abs(z) > 1e-12 else float(ang[0])
+
+
+def map_extent(result, margin: float = 0.08) -> Tuple[float, float, float, float]:
+    """(xmin, xmax, ymin, ymax) enclosing everything drawn on the map."""
+    pts = [result.q.reshape(-1, 2)]
+    pose_xy = result.pose[:, :, :2].reshape(-1, 2)
+    pts.append(pose_xy)
+    for o in range(len(result.obstacle_names)):
+        c = result.obstacle_position[:, o, :]
+        r = float(result.obstacle_safety[o])
+        pts.append(c + [r, r])
+        pts.append(c - [r, r])
+    g = result.geometry
+    for c in g.get("circles", []) + g.get("formation", []):
+        cc, r = np.asarray(c["center"]), float(c["radius"])
+        pts.append(np.array([cc + [r, r], cc - [r, r]]))
+    for tg in g.get("targets", []):
+        pts.append(np.asarray([tg["position"]]))
+    if g.get("mean_target") is not None:
+        pts.append(np.asarray([g["mean_target"]]))
+    allp = np.concatenate([p for p in pts if p.size], axis=0)
+    allp = allp[np.all(np.isfinite(allp), axis=1)]
+    if allp.size == 0:
+        return -1.0, 1.0, -1.0, 1.0
+    lo, hi = allp.min(axis=0), allp.max(axis=0)
+    span = max(float(np.max(hi - lo)), 0.5)
+    pad = margin * span
+    return lo[0] - pad, hi[0] + pad, lo[1] - pad, hi[1] + pad
+
+
+# ----------------------------------------------------------------------------
+# panels (each draws into given axes)
+# ----------------------------------------------------------------------------
+
+
+def draw_birdseye(ax, result, *, legend: bool = True, label_robots: bool = True) -> None:
+    colors = robot_colors(result.n_robots)
+    g = result.geometry
+    handles: List[Any] = []
+
+    # formation circles (tasks' circles) and regular-polygon formations
+    for c in g.get("circles", []):
+        ax.add_patch(Circle(c["center"], c["radius"], fill=False, color="0.35", lw=1.2, zorder=1))
+    if g.get("circles"):
+        handles.append(Line2D([], [], color="0.35", lw=1.2, label="formation circle"))
+    final = result.q[-1]
+    for f in g.get("formation", []):
+        center = np.asarray(f["center"], dtype=float)
+        n, r = int(f["n"]), float(f["radius"])
+        phase = _formation_phase(center, n, final)
+        ang = phase + 2 * math.pi * np.arange(n) / n
+        verts = center + r * np.stack([np.cos(ang), np.sin(ang)], axis=1)
+        ax.add_patch(Circle(center, r, fill=False, color="0.6", lw=0.8, ls=":", zorder=1))
+        ax.add_patch(Polygon(verts, closed=True, fill=False, color="0.45", lw=0.8, ls="--", zorder=1))
+        ax.plot(verts[:, 0], verts[:, 1], "o", ms=11, mfc="none", mec="0.15", mew=1.8, zorder=2)
+    if g.get("formation"):
+        handles.append(Line2D([], [], ls="none", marker="o", ms=9, mfc="none", mec="0.15", mew=1.8,
+                              label="formation vertices"))
+
+    # obstacles
+    for o, name in enumerate(result.obstacle_names):
+        track = result.obstacle_position[:, o, :]
+        ds = float(result.obstacle_safety[o])
+        moving = _moving(track)
+        if moving:
+            ax.plot(track[:, 0], track[:, 1], ls=":", color=_OBSTACLE_COLOR, lw=1.2, zorder=2)
+            ax.add_patch(Circle(track[0], ds, fill=False, ls="--", color=_OBSTACLE_COLOR, alpha=0.35, zorder=2))
+        pos = track[-1]
+        ax.add_patch(Circle(pos, ds, fill=False, ls="--", color=_OBSTACLE_COLOR, lw=1.2, zorder=2))
+        ax.plot(pos[0], pos[1], marker="X", color=_OBSTACLE_COLOR, ms=9, ls="none", zorder=3)
+        ax.annotate(name, pos, xytext=(6, 6), textcoords="offset points", fontsize=8, color=_OBSTACLE_COLOR)
+    if result.obstacle_names:
+        handles.append(Line2D([], [], ls="none", marker="X", color=_OBSTACLE_COLOR, ms=8, label="obstacle"))
+        handles.append(Line2D([], [], ls="--", color=_OBSTACLE_COLOR, label="safety distance"))
+        if any(_moving(result.obstacle_position[:, o, :]) for o in range(len(result.obstacle_names))):
+            handles.append(Line2D([], [], ls=":", color=_OBSTACLE_COLOR, label="obstacle path"))
+
+    # targets
+    by_robot = dict(zip(result.robot_names, colors))
+    for tg in g.get("targets", []):
+        p = tg["position"]
+        ax.plot(p[0], p[1], "o", ms=13, mfc="none", mec=by_robot[tg["robot"]], mew=2.0, zorder=4)
+    if g.get("targets"):
+        handles.append(Line2D([], [], ls="none", marker="o", ms=10, mfc="none", mec="k", mew=2.0, label="target"))
+
+    # trajectories
+    for i, name in enumerate(result.robot_names):
+        c = colors[i]
+        path = result.q[:, i, :]
+        (line,) = ax.plot(path[:, 0], path[:, 1], color=c, lw=1.8, label=name, zorder=5)
+        handles.insert(i, line)
+        ax.plot(path[0, 0], path[0, 1], "s", ms=9, color=c, mec="k", mew=0.8, zorder=6)
+        ax.plot(path[-1, 0], path[-1, 1], "o", ms=6, color=c, mec="k", mew=0.8, zorder=6)
+        if label_robots:
+            ax.annotate(name, path[0], xytext=(-4, 7), textcoords="offset points", fontsize=9,
+                        color=c, fontweight="bold", ha="right")
+    handles.append(Line2D([], [], ls="none", marker="s", ms=8, color="0.7", mec="k", label="start"))
+    handles.append(Line2D([], [], ls="none", marker="o", ms=6, color="0.7", mec="k", label="final position"))
+
+    # mean target and centroid
+    means = _has_mean_task(result)
+    if g.get("mean_target") is not None:
+        m = g["mean_target"]
+        ax.plot(m[0], m[1], "^", ms=12, color="red", mec="k", zorder=7)
+        handles.append(Line2D([], [], ls="none", marker="^", ms=10, color="red", mec="k", label="mean target"))
+    if means:
+        members = [result.robot_names.index(r) for r in result.task_robots[means[0]]]
+        cen = result.q[:, members, :].mean(axis=1)
+        ks = np.unique(np.linspace(0, result.n_samples - 1, 6).round().astype(int))
+        ax.plot(cen[ks, 0], cen[ks, 1], "^", ms=8, color="k", zorder=7)
+        handles.append(Line2D([], [], ls="none", marker="^", ms=8, color="k", label="centroid (6 times)"))
+
+    xmin, xmax, ymin, ymax = map_extent(result)
+    ax.set_xlim(xmin, xmax)
+    ax.set_ylim(ymin, ymax)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title("Bird's-eye view")
+    ax.grid(True, alpha=0.3)
+    if legend:
+        ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8, frameon=False)
+
+
+def _mark_phases(ax, result) -> None:
+    """Light vertical lines at each TBG tf (context for time plots)."""
+    for tf in sorted({tf for tf in result.tbg_tf if tf is not None}):
+        if result.t[0] <= tf <= result.t[-1]:
+            ax.axvline(tf, color="0.8", lw=0.8, ls="--", zorder=0)
+
+
+def draw_velocity(ax, result, i: int, *, show_xlabel: bool = True) -> None:
+    c = robot_colors(result.n_robots)[i]
+    ax.plot(result.t, result.qdot[:, i, 0], color=c, lw=1.5, label="$v_x$")
+    ax.plot(result.t, result.qdot[:, i, 1], color=c, lw=1.5, ls="--", label="$v_y$")
+    ax.axhline(0, color="0.6", lw=0.6)
+    _mark_phases(ax, result)
+    ax.set_ylabel(f"{result.robot_names[i]}\nvelocity [m/s]")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="upper right", fontsize=8, ncol=2)
+    if show_xlabel:
+        ax.set_xlabel("time [s]")
+
+
+def draw_velocity_component(ax, result, comp: int) -> None:
+    colors = robot_colors(result.n_robots)
+    for i, name in enumerate(result.robot_names):
+        ax.plot(result.t, result.qdot[:, i, comp], color=colors[i], lw=1.3, label=name)
+    ax.axhline(0, color="0.6", lw=0.6)
+    _mark_phases(ax, result)
+    ax.set_ylabel(f"$v_{'xy'[comp]}$ [m/s]")
+    ax.grid(True, alpha=0.3)
+
+
+def _error_curve(result, i: int) -> np.ndarray:
+    norm = result.error_norm(result.task_names[i]).copy()
+    norm[result.activation[:, i] <= 0] = np.nan  # show a task's error only while it acts
+    return norm
+
+
+def draw_errors(ax, result, indices: Sequence[int], *, log: bool, label_level: bool = False,
+                markers: bool = True) -> None:
+    styles = _task_styles(result)
+    any_tbg = False
+    for i in indices:
+        c, ls = styles[i]
+        y = _error_curve(result, i)
+        if log:
+            y = np.where(y > 0, y, np.nan)
+        name = result.task_names[i]
+        label = f"L{result.task_levels[i]} {name}" if label_level else name
+        label += f" [{_kind_unit(result.task_kinds[i])}]"
+        ax.plot(result.t, y, color=c, ls=ls, lw=1.6, label=label)
+        if markers and result.is_tbg(i):
+            any_tbg = True
+            tf = result.tbg_tf[i]
+            if result.t[0] <= tf <= result.t[-1]:
+                ax.axvline(tf, color=c, ls="--", lw=1.0, alpha=0.8)
+            res = result.tbg_residual(i)
+            if res is not None and (res > 0 or not log):
+                t0 = max(result.tbg_t0[i], float(result.t[0]))
+                ax.hlines(res, t0, result.t[-1], colors=[c], linestyles=":", lw=1.3)
+    if log:
+        ax.set_yscale("log")
+    ax.set_ylabel("‖e‖")
+    ax.grid(True, alpha=0.3, which="both" if not log else "major")
+    handles, _ = ax.get_legend_handles_labels()
+    if any_tbg:
+        handles += [
+            Line2D([], [], color="0.3", ls="--", lw=1.0, label="$t_f$ (prescribed time)"),
+            Line2D([], [], color="0.3", ls=":", lw=1.3, label="δ-residual at $t_f$"),
+        ]
+    if handles:
+        ax.legend(handles=handles, loc="upper right", fontsize=7, ncol=1 if len(handles) < 7 else 2)
+
+
+def _transitioning(result) -> List[int]:
+    a = result.activation
+    return [i for i in range(result.n_tasks) if np.any(np.abs(a[:, i] - 1.0) > 1e-12)]
+
+
+def draw_activations(ax, result) -> None:
+    styles = _task_styles(result)
+    idx = _transitioning(result)
+    for i in idx:
+        c, ls = styles[i]
+        ax.plot(result.t, result.activation[:, i], color=c, ls=ls, lw=1.6,
+                label=f"L{result.task_levels[i]} {result.task_names[i]}")
+    ax.set_ylim(-0.05, 1.08)
+    ax.set_ylabel("activation $a_k$")
+    ax.grid(True, alpha=0.3)
+    if idx:
+        ax.legend(loc="best", fontsize=7, ncol=1 if len(idx) < 7 else 2)
+    else:
+        ax.text(0.5, 0.5, "every task fully active throughout", transform=ax.transAxes,
+                ha="center", va="center", color="0.4")
+
+
+def draw_gains(ax, result) -> None:
+    styles = _task_styles(result)
+    idx = [i for i in range(result.n_tasks) if result.is_tbg(i)]
+    for i in idx:
+        c, ls = styles[i]
+        ax.plot(result.t, result.gain[:, i], color=c, ls=ls, lw=1.6,
+                label=f"L{result.task_levels[i]} {result.task_names[i]} ($t_f$ = {result.tbg_tf[i]:g} s)")
+        tf = result.tbg_tf[i]
+        if result.t[0] <= tf <= result.t[-1]:
+            ax.axvline(tf, color=c, ls="--", lw=1.0, alpha=0.8)
+    ax.set_ylabel("gain α(t) [1/s]")
+    ax.grid(True, alpha=0.3)
+    if idx:
+        ax.legend(loc="best", fontsize=7, ncol=1 if len(idx) < 7 else 2)
+    else:
+        ax.text(0.5, 0.5, "no task has a prescribed-time (TBG) gain", transform=ax.transAxes,
+                ha="center", va="center", color="0.4")
+
+
+# ----------------------------------------------------------------------------
+# figures
+# ----------------------------------------------------------------------------
+
+
+def _new_figure(size: Tuple[float, float]) -> Figure:
+    fig = Figure(figsize=size, dpi=DPI)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _title(result) -> str:
+    name = None
+    if isinstance(result.scenario, dict):
+        name = result.scenario.get("name")
+    return f"{name}: " if name else ""
+
+
+def fig_birdseye(result) -> Figure:
+    fig = _new_figure((8.5, 6.5))
+    ax = fig.add_subplot(1, 1, 1)
+    draw_birdseye(ax, result)
+    ax.set_title(f"{_title(result)}bird's-eye view")
+    return fig
+
+
+def fig_velocities(result) -> Figure:
+    n = result.n_robots
+    fig = _new_figure((9.0, max(2.0 * n + 0.8, 3.5)))
+    axes = fig.subplots(n, 1, sharex=True, squeeze=False)[:, 0]
+    for i, ax in enumerate(axes):
+        draw_velocity(ax, result, i, show_xlabel=(i == n - 1))
+    axes[0].set_title(f"{_title(result)}commanded velocities of the controlled points")
+    return fig
+
+
+def fig_errors(result, log: bool) -> Figure:
+    levels = result.levels
+    n = max(len(levels), 1)
+    fig = _new_figure((9.0, max(2.4 * n + 0.8, 3.5)))
+    axes = fig.subplots(n, 1, sharex=True, squeeze=False)[:, 0]
+    if not levels:
+        axes[0].text(0.5, 0.5, "no tasks", transform=axes[0].transAxes, ha="center", va="center")
+    for ax, level in zip(axes, levels):
+        idx = [i for i, lv in enumerate(result.task_levels) if lv == level]
+        draw_errors(ax, result, idx, log=log)
+        ax.set_ylabel(f"level {level}\n‖e‖")
+    axes[-1].set_xlabel("time [s]")
+    axes[0].set_title(f"{_title(result)}task error norms (shown while the task is active)")
+    return fig
+
+
+def fig_activations(result) -> Figure:
+    fig = _new_figure((9.0, 3.6))
+    ax = fig.add_subplot(1, 1, 1)
+    draw_activations(ax, result)
+    ax.set_xlabel("time [s]")
+    ax.set_title(f"{_title(result)}task activations (tasks not constantly active)")
+    return fig
+
+
+def fig_gains(result) -> Figure:
+    fig = _new_figure((9.0, 3.6))
+    ax = fig.add_subplot(1, 1, 1)
+    draw_gains(ax, result)
+    ax.set_xlabel("time [s]")
+    ax.set_title(f"{_title(result)}TBG gains α(t)")
+    return fig
+
+
+def fig_overview(result, log: bool) -> Figure:
+    fig = _new_figure((17.0, 9.0))
+    gs = fig.add_gridspec(2, 3, width_ratios=[1.25, 1.0, 1.0])
+    ax_map = fig.add_subplot(gs[:, 0])
+    draw_birdseye(ax_map, result, legend=False)
+    ax_vx = fig.add_subplot(gs[0, 1])
+    ax_vy = fig.add_subplot(gs[1, 1], sharex=ax_vx)
+    draw_velocity_component(ax_vx, result, 0)
+    draw_velocity_component(ax_vy, result, 1)
+    ax_vx.set_title("commanded velocities")
+    ax_vx.legend(loc="upper right", fontsize=7, ncol=2)
+    ax_vy.set_xlabel("time [s]")
+    ax_err = fig.add_subplot(gs[0, 2], sharex=ax_vx)
+    draw_errors(ax_err, result, range(result.n_tasks), log=log, label_level=True)
+    ax_err.set_title("task error norms")
+    ax_act = fig.add_subplot(gs[1, 2], sharex=ax_vx)
+    draw_activations(ax_act, result)
+    ax_act.set_title("task activations")
+    ax_act.set_xlabel("time [s]")
+    fig.suptitle(f"{_title(result)}overview" if _title(result) else "Overview", fontsize=13)
+    return fig
+
+
+# ----------------------------------------------------------------------------
+# entry point
+# ----------------------------------------------------------------------------
+
+
+def _save(fig: Figure, path: Path, fmt: str) -> None:
+    """Save atomically: render to a temporary sibling, then rename."""
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    try:
+        fig.tight_layout()
+        fig.savefig(tmp, format=fmt, dpi=DPI, bbox_inches="tight")
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            tmp.unlink()
+        except FileNotFoundError:
+            pass
+        raise
+
+
+def plot_result(
+    result_or_dir: Any,
+    out_dir: Optional[Union[str, os.PathLike]] = None,
+    formats: Sequence[str] = ("png", "pdf"),
+    *,
+    log_errors: bool = True,
+    panels: Sequence[str] = PANELS,
+) -> List[Path]:
+    """Write the figures of a result and return the written paths.
+
+    Parameters
+    ----------
+    result_or_dir : SimulationResult or path
+        A result, or a directory written by ``SimulationResult.save``.
+    out_dir : path, optional
+        Where to write; defaults to the result directory (required when a
+        ``SimulationResult`` object is given). Created if missing.
+    formats : sequence of str
+        File formats, e.g. ``("png", "pdf")``; any format matplotlib writes.
+    log_errors : bool
+        Logarithmic y axis for the error norms (shows the δ-residual).
+    panels : sequence of str
+        Subset of ``PANELS`` to write.
+    """
+    result, src_dir = _as_result(result_or_dir)
+    if out_dir is None:
+        if src_dir is None:
+            raise InvalidArgumentError("plot_result: out_dir is required when a SimulationResult is given")
+        out_dir = src_dir
+    out = Path(out_dir)
+    if isinstance(formats, str):
+        formats = (formats,)
+    formats = [f.lower().lstrip(".") for f in formats]
+    if not formats:
+        raise InvalidArgumentError("plot_result: expected at least one format, e.g. ('png', 'pdf')")
+    supported = FigureCanvasAgg(Figure()).get_supported_filetypes()
+    for f in formats:
+        if f not in supported:
+            raise InvalidArgumentError(f"unknown figure format {f!r}; valid formats: {', '.join(sorted(supported))}")
+    for p in panels:
+        if p not in PANELS:
+            raise InvalidArgumentError(f"unknown panel {p!r}; valid panels: {', '.join(PANELS)}")
+    if out.exists() and not out.is_dir():
+        raise InvalidArgumentError(f"{out}: exists and is not a directory")
+    out.mkdir(parents=True, exist_ok=True)
+
+    builders = {
+        "birdseye": lambda: fig_birdseye(result),
+        "velocities": lambda: fig_velocities(result),
+        "errors": lambda: fig_errors(result, log_errors),
+        "activations": lambda: fig_activations(result),
+        "gains": lambda: fig_gains(result),
+        "overview": lambda: fig_overview(result, log_errors),
+    }
+    written: List[Path] = []
+    for panel in panels:
+        fig = builders[panel]()
+        try:
+            for fmt in formats:
+                path = out / f"{panel}.{fmt}"
+                _save(fig, path, fmt)
+                written.append(path)
+        finally:
+            fig.clear()
+    return written

@@ -1,0 +1,759 @@
+"""The result of one simulation: arrays, a summary of the measurable claims, files.
+
+A :class:`SimulationResult` holds everything a run produced, sampled at the
+control rate (K samples, N robots, T tasks, O obstacles):
+
+=====================  ==========  ==============================================
+field                  shape       meaning
+=====================  ==========  ==============================================
+``t``                  (K,)        time [s], strictly increasing
+``q``                  (K, N, 2)   controlled points [m]
+``qdot``               (K, N, 2)   commanded velocities of the points [m/s]
+``pose``               (K, N, 3)   axle centre x, y [m] and heading [rad]
+                                   (heading NaN for single integrators)
+``activation``         (K, T)      activation a_k(t) in [0, 1]
+``gain``               (K, T)      gain alpha(t) [1/s] (NaN allowed when inactive)
+``task_error[name]``   (K, m)      task error e(t) of the named task
+``obstacle_position``  (K, O, 2)   obstacle centres [m]
+``obstacle_safety``    (O,)        safety distances d_s [m]
+``step_wall_time``     (K,)        wall time of each control step [s]
+``solve_count``        (K,)        hierarchy solves of each control step
+=====================  ==========  ==============================================
+
+plus per-task metadata (name, level, kind, robots, TBG window and delta),
+the scenario description and the geometry used for drawing.
+
+On disk a result is a directory with ``trajectory.npz`` (the arrays),
+``summary.json`` (:attr:`SimulationResult.summary` plus a ``meta`` block) and,
+optionally, ``trajectory.csv``. :meth:`SimulationResult.save` writes the
+directory atomically and :func:`load_result` reads it back exactly.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import shutil
+import tempfile
+import uuid
+from pathlib import Path
+from typing import Any, Dict, Iterator, List, Mapping, Optional, Sequence
+
+import numpy as np
+
+from .errors import InvalidArgumentError, RobotIndexError, ShapeError, TeamstackError
+
+__all__ = [
+    "SimulationResult",
+    "load_result",
+    "atomic_directory",
+    "ResultNotFoundError",
+    "RESULT_FORMAT",
+    "RESULT_FORMAT_VERSION",
+]
+
+RESULT_FORMAT = "teamstack-result"
+RESULT_FORMAT_VERSION = 1
+
+TRAJECTORY_FILE = "trajectory.npz"
+SUMMARY_FILE = "summary.json"
+CSV_FILE = "trajectory.csv"
+_ERROR_PREFIX = "error__"
+
+_GEOMETRY_KEYS = ("circles", "targets", "mean_target", "formation")
+
+
+class ResultNotFoundError(TeamstackError, FileNotFoundError):
+    """A result directory, or one of its files, does not exist."""
+
+
+# ----------------------------------------------------------------------------
+# helpers
+# ----------------------------------------------------------------------------
+
+
+def _float_array(name: str, value: Any, shape: Sequence[Optional[int]], spec: str) -> np.ndarray:
+    """Copy ``value`` to a read-only float64 array of the given shape.
+
+    ``shape`` may contain None for a free dimension; ``spec`` is the symbolic
+    shape used in the error message, e.g. ``"(K, N, 2)"``.
+    """
+    try:
+        arr = np.array(value, dtype=np.float64, copy=True)
+    except (TypeError, ValueError) as exc:
+        raise InvalidArgumentError(f"{name}: expected a numeric array of shape {spec}; {exc}") from None
+    _check_shape(name, arr, shape, spec)
+    arr.setflags(write=False)
+    return arr
+
+
+def _check_shape(name: str, arr: np.ndarray, shape: Sequence[Optional[int]], spec: str) -> None:
+    ok = arr.ndim == len(shape) and all(s is None or s == d for s, d in zip(shape, arr.shape))
+    if not ok:
+        expected = "(" + ", ".join("?" if s is None else str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"
+        raise ShapeError(f"{name}: expected shape {spec} = {expected}, got {tuple(arr.shape)}")
+
+
+def _name_list(field: str, value: Any) -> List[str]:
+    if value is None:
+        return []
+    if isinstance(value, str):
+        raise InvalidArgumentError(f"{field}: expected a list of strings, got the string {value!r}")
+    out = [str(v) for v in value]
+    seen = set()
+    for v in out:
+        if not v:
+            raise InvalidArgumentError(f"{field}: names must be non-empty strings")
+        if v in seen:
+            raise InvalidArgumentError(f"{field}: duplicate name {v!r}; names must be unique")
+        seen.add(v)
+    return out
+
+
+def _optional_floats(field: str, value: Any, n: int) -> List[Optional[float]]:
+    if value is None:
+        return [None] * n
+    out: List[Optional[float]] = []
+    for v in value:
+        if v is None:
+            out.append(None)
+            continue
+        f = float(v)
+        if math.isnan(f):
+            out.append(None)
+        elif math.isinf(f):
+            raise InvalidArgumentError(f"{field}: expected finite numbers or None, got {f}")
+        else:
+            out.append(f)
+    if len(out) != n:
+        raise ShapeError(f"{field}: expected one entry per task (T = {n}), got {len(out)}")
+    return out
+
+
+def _jsonable(value: Any, where: str) -> Any:
+    """Plain-Python, JSON-able copy of ``value`` (numpy scalars/arrays become
+    numbers/lists, tuples become lists, non-finite floats become None)."""
+    if value is None or isinstance(value, (bool, str)):
+        return value
+    if isinstance(value, (np.bool_,)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        f = float(value)
+        return f if math.isfinite(f) else None
+    if isinstance(value, np.ndarray):
+        return _jsonable(value.tolist(), where)
+    if isinstance(value, Mapping):
+        out = {}
+        for k, v in value.items():
+            if not isinstance(k, str):
+                raise InvalidArgumentError(f"{where}: mapping keys must be strings, got {k!r}")
+            out[k] = _jsonable(v, f"{where}.{k}")
+        return out
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v, f"{where}[{i}]") for i, v in enumerate(value)]
+    if isinstance(value, os.PathLike):
+        return os.fspath(value)
+    raise InvalidArgumentError(f"{where}: value of type {type(value).__name__} is not JSON-able")
+
+
+def _point(value: Any, where: str) -> List[float]:
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.shape != (2,):
+        raise ShapeError(f"{where}: expected a point [x, y], got shape {arr.shape}")
+    return [float(arr[0]), float(arr[1])]
+
+
+def _normalize_geometry(geometry: Optional[Mapping[str, Any]], robot_names: Sequence[str]) -> Dict[str, Any]:
+    geometry = {} if geometry is None else dict(geometry)
+    out: Dict[str, Any] = {"circles": [], "targets": [], "mean_target": None, "formation": []}
+    for i, c in enumerate(geometry.get("circles") or []):
+        out["circles"].append(
+            {"center": _point(c["center"], f"geometry.circles[{i}].center"), "radius": float(c["radius"])}
+        )
+    for i, tg in enumerate(geometry.get("targets") or []):
+        robot = str(tg["robot"])
+        if robot not in robot_names:
+            raise RobotIndexError(
+                f"geometry.targets[{i}].robot: unknown robot {robot!r}; robots are {list(robot_names)}"
+            )
+        out["targets"].append({"robot": robot, "position": _point(tg["position"], f"geometry.targets[{i}].position")})
+    if geometry.get("mean_target") is not None:
+        out["mean_target"] = _point(geometry["mean_target"], "geometry.mean_target")
+    for i, f in enumerate(geometry.get("formation") or []):
+        n = int(f["n"])
+        if n < 2:
+            raise InvalidArgumentError(f"geometry.formation[{i}].n: expected at least 2 vertices, got {n}")
+        out["formation"].append(
+            {"center": _point(f["center"], f"geometry.formation[{i}].center"), "radius": float(f["radius"]), "n": n}
+        )
+    # Keys this module does not draw are kept (JSON-normalized) for other tools.
+    for key, value in geometry.items():
+        if key not in _GEOMETRY_KEYS:
+            out[key] = _jsonable(value, f"geometry.{key}")
+    return out
+
+
+def _finite_or_none(x: Any) -> Optional[float]:
+    if x is None:
+        return None
+    f = float(x)
+    return f if math.isfinite(f) else None
+
+
+def _nearest_index(t: np.ndarray, time: float) -> int:
+    return int(np.argmin(np.abs(t - time)))
+
+
+# ----------------------------------------------------------------------------
+# the result
+# ----------------------------------------------------------------------------
+
+
+class SimulationResult:
+    """Arrays and metadata of one simulation run (see the module docstring).
+
+    Only ``t``, ``q``, ``qdot`` and ``robot_names`` are required; everything
+    else defaults to "nothing of that kind" (no tasks, no obstacles, unknown
+    step times as NaN, heading NaN).
+
+    The arrays are copied to read-only float64 (``solve_count``: int64) arrays.
+    Shape problems raise :class:`teamstack.errors.ShapeError` naming the field
+    and the expected shape.
+
+    TBG metadata, one entry per task, None where not applicable:
+    ``tbg_t0``/``tbg_tf`` (the prescribed-time window [s]), ``delta`` and
+    ``tbg_alpha0`` (alpha0 [1/s]; when the whole list is omitted it is taken
+    as 0 for every TBG task, which makes the δ-residual an upper bound).
+    """
+
+    def __init__(
+        self,
+        *,
+        t: Any,
+        q: Any,
+        qdot: Any,
+        robot_names: Sequence[str],
+        pose: Any = None,
+        task_names: Optional[Sequence[str]] = None,
+        task_levels: Optional[Sequence[int]] = None,
+        task_kinds: Optional[Sequence[str]] = None,
+        task_robots: Optional[Sequence[Sequence[str]]] = None,
+        task_error: Optional[Mapping[str, Any]] = None,
+        activation: Any = None,
+        gain: Any = None,
+        tbg_tf: Optional[Sequence[Optional[float]]] = None,
+        tbg_t0: Optional[Sequence[Optional[float]]] = None,
+        delta: Optional[Sequence[Optional[float]]] = None,
+        tbg_alpha0: Optional[Sequence[Optional[float]]] = None,
+        obstacle_names: Optional[Sequence[str]] = None,
+        obstacle_position: Any = None,
+        obstacle_safety: Any = None,
+        step_wall_time: Any = None,
+        solve_count: Any = None,
+        scenario: Optional[Mapping[str, Any]] = None,
+        geometry: Optional[Mapping[str, Any]] = None,
+    ) -> None:
+        # --- time and robots -------------------------------------------------
+        self.t = _float_array("t", t, (None,), "(K,)")
+        K = self.t.shape[0]
+        if K < 1:
+            raise ShapeError("t: expected at least one sample, got shape (0,)")
+        if not np.all(np.isfinite(self.t)):
+            raise InvalidArgumentError("t: times must be finite")
+        if K > 1 and not np.all(np.diff(self.t) > 0):
+            raise InvalidArgumentError("t: times must be strictly increasing")
+
+        self.robot_names = _name_list("robot_names", robot_names)
+        N = len(self.robot_names)
+        if N < 1:
+            raise InvalidArgumentError("robot_names: expected at least one robot")
+        self.q = _float_array("q", q, (K, N, 2), "(K, N, 2)")
+        self.qdot = _float_array("qdot", qdot, (K, N, 2), "(K, N, 2)")
+        if pose is None:
+            pose_arr = np.full((K, N, 3), np.nan)
+            pose_arr[:, :, :2] = self.q
+            pose = pose_arr
+        self.pose = _float_array("pose", pose, (K, N, 3), "(K, N, 3)")
+
+        # --- tasks -------------------------------------------------------------
+        self.task_names = _name_list("task_names", task_names)
+        T = len(self.task_names)
+
+        def per_task(field: str, value: Any, default: Any) -> list:
+            if value is None:
+                if T and default is _REQUIRED:
+                    raise InvalidArgumentError(f"{field}: required when tasks are given (T = {T})")
+                return [default] * T
+            value = list(value)
+            if len(value) != T:
+                raise ShapeError(f"{field}: expected one entry per task (T = {T}), got {len(value)}")
+            return value
+
+        levels = per_task("task_levels", task_levels, _REQUIRED)
+        self.task_levels: List[int] = []
+        for name, lv in zip(self.task_names, levels):
+            lvi = int(lv)
+            if lvi != lv or lvi < 1:
+                raise InvalidArgumentError(f"task_levels: level of task {name!r} must be an integer >= 1, got {lv!r}")
+            self.task_levels.append(lvi)
+        self.task_kinds = [str(k) for k in per_task("task_kinds", task_kinds, "unknown")]
+        robots = per_task("task_robots", task_robots, None)
+        self.task_robots: List[List[str]] = []
+        for name, rs in zip(self.task_names, robots):
+            rs = list(self.robot_names) if rs is None else [str(r) for r in rs]
+            for r in rs:
+                if r not in self.robot_names:
+                    raise RobotIndexError(
+                        f"task_robots: task {name!r} names unknown robot {r!r}; robots are {self.robot_names}"
+                    )
+            self.task_robots.append(rs)
+
+        task_error = {} if task_error is None else dict(task_error)
+        missing = [n for n in self.task_names if n not in task_error]
+        extra = [n for n in task_error if n not in self.task_names]
+        if missing or extra:
+            raise InvalidArgumentError(
+                f"task_error: keys must be the task names; missing {missing}, unexpected {extra}"
+            )
+        self.task_error: Dict[str, np.ndarray] = {
+            n: _float_array(f"task_error[{n!r}]", task_error[n], (K, None), "(K, m)") for n in self.task_names
+        }
+        for n, e in self.task_error.items():
+            if e.shape[1] < 1:
+                raise ShapeError(f"task_error[{n!r}]: expected shape (K, m) with m >= 1, got {e.shape}")
+
+        self.activation = _float_array(
+            "activation", np.ones((K, T)) if activation is None else activation, (K, T), "(K, T)"
+        )
+        act = self.activation
+        if np.any(~np.isfinite(act)) or np.any(act < -1e-9) or np.any(act > 1 + 1e-9):
+            raise InvalidArgumentError("activation: values must be finite and within [0, 1]")
+        self.gain = _float_array("gain", np.full((K, T), np.nan) if gain is None else gain, (K, T), "(K, T)")
+
+        self.tbg_tf = _optional_floats("tbg_tf", tbg_tf, T)
+        self.tbg_t0 = _optional_floats("tbg_t0", tbg_t0, T)
+        self.delta = _optional_floats("delta", delta, T)
+        if tbg_alpha0 is None:
+            self.tbg_alpha0 = [0.0 if tf is not None else None for tf in self.tbg_tf]
+        else:
+            self.tbg_alpha0 = _optional_floats("tbg_alpha0", tbg_alpha0, T)
+        for i, name in enumerate(self.task_names):
+            tf, t0, d, a0 = self.tbg_tf[i], self.tbg_t0[i], self.delta[i], self.tbg_alpha0[i]
+            if tf is not None:
+                if t0 is None:
+                    raise InvalidArgumentError(f"tbg_t0: task {name!r} has tf = {tf} but no t0")
+                if not tf > t0:
+                    raise InvalidArgumentError(f"tbg_tf: task {name!r} needs tf > t0, got t0 = {t0}, tf = {tf}")
+            if d is not None and not d > 0:
+                raise InvalidArgumentError(f"delta: task {name!r} needs delta > 0, got {d}")
+            if a0 is not None and a0 < 0:
+                raise InvalidArgumentError(f"tbg_alpha0: task {name!r} needs alpha0 >= 0, got {a0}")
+
+        # --- obstacles -------------------------------------------------------
+        self.obstacle_names = _name_list("obstacle_names", obstacle_names)
+        O = len(self.obstacle_names)
+        self.obstacle_position = _float_array(
+            "obstacle_position",
+            np.zeros((K, O, 2)) if obstacle_position is None else obstacle_position,
+            (K, O, 2),
+            "(K, O, 2)",
+        )
+        self.obstacle_safety = _float_array(
+            "obstacle_safety", np.zeros(O) if obstacle_safety is None else obstacle_safety, (O,), "(O,)"
+        )
+
+        # --- timing ------------------------------------------------------------
+        self.step_wall_time = _float_array(
+            "step_wall_time", np.full(K, np.nan) if step_wall_time is None else step_wall_time, (K,), "(K,)"
+        )
+        sc = np.zeros(K, dtype=np.int64) if solve_count is None else np.asarray(solve_count)
+        _check_shape("solve_count", sc, (K,), "(K,)")
+        if sc.size and not np.issubdtype(sc.dtype, np.integer):
+            if not np.all(np.equal(np.mod(sc, 1), 0)):
+                raise InvalidArgumentError("solve_count: expected integer counts")
+        self.solve_count = np.array(sc, dtype=np.int64, copy=True)
+        self.solve_count.setflags(write=False)
+
+        # --- descriptions ----------------------------------------------------
+        self.scenario = None if scenario is None else _jsonable(scenario, "scenario")
+        self.geometry = _normalize_geometry(geometry, self.robot_names)
+        self._summary: Optional[Dict[str, Any]] = None
+
+    # ------------------------------------------------------------------ sizes
+    @property
+    def n_samples(self) -> int:
+        """Number of samples K."""
+        return int(self.t.shape[0])
+
+    @property
+    def n_robots(self) -> int:
+        return len(self.robot_names)
+
+    @property
+    def n_tasks(self) -> int:
+        return len(self.task_names)
+
+    @property
+    def levels(self) -> List[int]:
+        """The distinct task levels, highest priority (1) first."""
+        return sorted(set(self.task_levels))
+
+    def error_norm(self, task: str) -> np.ndarray:
+        """‖e(t)‖ of the named task, shape (K,)."""
+        if task not in self.task_error:
+            raise InvalidArgumentError(f"unknown task {task!r}; tasks are {self.task_names}")
+        return np.linalg.norm(self.task_error[task], axis=1)
+
+    def is_tbg(self, index: int) -> bool:
+        """Whether task ``index`` has a prescribed-time (TBG) gain."""
+        return self.tbg_tf[index] is not None
+
+    def tbg_residual(self, index: int) -> Optional[float]:
+        """Predicted error norm at tf: ‖e(t0)‖·exp(−α0·T)·δ/(1+δ), or None.
+
+        ‖e(t0)‖ is the error norm at the sample nearest t0 (the first sample
+        where the task is active if that one is not finite).
+        """
+        tf, t0, d, a0 = self.tbg_tf[index], self.tbg_t0[index], self.delta[index], self.tbg_alpha0[index]
+        if tf is None or t0 is None or d is None:
+            return None
+        norm = self.error_norm(self.task_names[index])
+        e0 = float(norm[_nearest_index(self.t, t0)])
+        if not math.isfinite(e0):
+            e0 = float(norm[self._start_index(index)])
+        if not math.isfinite(e0):
+            return None
+        return e0 * math.exp(-(a0 or 0.0) * (tf - t0)) * d / (1.0 + d)
+
+    def _start_index(self, index: int) -> int:
+        active = np.nonzero(self.activation[:, index] > 0)[0]
+        return int(active[0]) if active.size else 0
+
+    def _tf_index(self, index: int) -> Optional[int]:
+        tf = self.tbg_tf[index]
+        if tf is None:
+            return None
+        # A tf outside the simulated interval has no sample "at tf".
+        half = 0.5 * float(np.median(np.diff(self.t))) if self.n_samples > 1 else 0.0
+        if tf < self.t[0] - half or tf > self.t[-1] + half:
+            return None
+        return _nearest_index(self.t, tf)
+
+    # ---------------------------------------------------------------- summary
+    @property
+    def summary(self) -> Dict[str, Any]:
+        """JSON-able dict of the numbers that check the paper's claims.
+
+        Keys: ``tasks`` (per task: level, kind, robots, t0/tf/delta/alpha0,
+        ``error_start`` with ``t_start`` — first active sample —,
+        ``error_at_tf`` with ``t_at_tf`` — sample nearest tf, null without tf
+        or when tf lies outside the run —, ``error_end``, ``residual`` — the
+        δ-residual, null without TBG — and ``error_at_tf_over_residual``),
+        ``max_velocity_jump`` (value [m/s], time of the later sample [s],
+        robot), ``obstacles`` (per obstacle: min distance and min clearance
+        = distance − safety distance [m], robot and time), ``robot_pairs``
+        (min distance per pair [m] and time), ``step_wall_time_us`` (median,
+        p99, max, total), ``simulated_time`` [s], ``n_control_steps``,
+        ``n_robots``, ``n_tasks``, ``n_levels``. Non-finite numbers are null.
+        """
+        if self._summary is None:
+            self._summary = self._compute_summary()
+        return json.loads(json.dumps(self._summary))  # a fresh copy each time
+
+    def _compute_summary(self) -> Dict[str, Any]:
+        t = self.t
+        tasks: Dict[str, Any] = {}
+        for i, name in enumerate(self.task_names):
+            norm = self.error_norm(name)
+            k0 = self._start_index(i)
+            kf = self._tf_index(i)
+            residual = self.tbg_residual(i)
+            e_tf = None if kf is None else _finite_or_none(norm[kf])
+            ratio = None
+            if e_tf is not None and residual is not None and residual > 0:
+                ratio = e_tf / residual
+            tasks[name] = {
+                "level": self.task_levels[i],
+                "kind": self.task_kinds[i],
+                "robots": list(self.task_robots[i]),
+                "t0": self.tbg_t0[i],
+                "tf": self.tbg_tf[i],
+                "delta": self.delta[i],
+                "alpha0": self.tbg_alpha0[i],
+                "t_start": float(t[k0]),
+                "error_start": _finite_or_none(norm[k0]),
+                "t_at_tf": None if kf is None else float(t[kf]),
+                "error_at_tf": e_tf,
+                "error_end": _finite_or_none(norm[-1]),
+                "residual": residual,
+                "error_at_tf_over_residual": ratio,
+            }
+
+        # velocity jumps
+        jump: Dict[str, Any] = {"value": 0.0, "time": None, "robot": None}
+        if self.n_samples > 1:
+            dv = np.linalg.norm(np.diff(self.qdot, axis=0), axis=2)  # (K-1, N)
+            if np.any(np.isfinite(dv)):
+                k, i = np.unravel_index(int(np.nanargmax(dv)), dv.shape)
+                jump = {"value": float(dv[k, i]), "time": float(t[k + 1]), "robot": self.robot_names[i]}
+
+        # obstacles
+        obstacles: Dict[str, Any] = {}
+        for o, name in enumerate(self.obstacle_names):
+            d = np.linalg.norm(self.q - self.obstacle_position[:, o, None, :], axis=2)  # (K, N)
+            ds = float(self.obstacle_safety[o])
+            if np.any(np.isfinite(d)):
+                k, i = np.unravel_index(int(np.nanargmin(d)), d.shape)
+                obstacles[name] = {
+                    "safety_distance": ds,
+                    "min_distance": float(d[k, i]),
+                    "min_clearance": float(d[k, i]) - ds,
+                    "robot": self.robot_names[i],
+                    "time": float(t[k]),
+                }
+            else:
+                obstacles[name] = {"safety_distance": ds, "min_distance": None, "min_clearance": None,
+                                   "robot": None, "time": None}
+
+        # robot pairs
+        pairs: List[Dict[str, Any]] = []
+        N = self.n_robots
+        for i in range(N - 1):
+            d = np.linalg.norm(self.q[:, i + 1:, :] - self.q[:, i, None, :], axis=2)  # (K, N-i-1)
+            for jj in range(d.shape[1]):
+                col = d[:, jj]
+                if np.any(np.isfinite(col)):
+                    k = int(np.nanargmin(col))
+                    entry = {"min_distance": float(col[k]), "time": float(t[k])}
+                else:
+                    entry = {"min_distance": None, "time": None}
+                pairs.append({"robots": [self.robot_names[i], self.robot_names[i + 1 + jj]], **entry})
+
+        swt = self.step_wall_time[np.isfinite(self.step_wall_time)] * 1e6
+        timing = {
+            "median": float(np.median(swt)) if swt.size else None,
+            "p99": float(np.percentile(swt, 99)) if swt.size else None,
+            "max": float(np.max(swt)) if swt.size else None,
+            "total": float(np.sum(swt)) if swt.size else None,
+        }
+        return {
+            "n_robots": N,
+            "n_tasks": self.n_tasks,
+            "n_levels": len(self.levels),
+            "simulated_time": float(t[-1] - t[0]),
+            "n_control_steps": self.n_samples,
+            "solve_count_max": int(self.solve_count.max()) if self.n_samples else 0,
+            "tasks": tasks,
+            "max_velocity_jump": jump,
+            "obstacles": obstacles,
+            "robot_pairs": pairs,
+            "step_wall_time_us": timing,
+        }
+
+    # ---------------------------------------------------------------- files
+    def meta(self) -> Dict[str, Any]:
+        """The metadata block stored in ``summary.json`` under ``meta``."""
+        return {
+            "format": RESULT_FORMAT,
+            "version": RESULT_FORMAT_VERSION,
+            "robot_names": list(self.robot_names),
+            "task_names": list(self.task_names),
+            "task_levels": list(self.task_levels),
+            "task_kinds": list(self.task_kinds),
+            "task_robots": [list(r) for r in self.task_robots],
+            "tbg_t0": list(self.tbg_t0),
+            "tbg_tf": list(self.tbg_tf),
+            "delta": list(self.delta),
+            "tbg_alpha0": list(self.tbg_alpha0),
+            "obstacle_names": list(self.obstacle_names),
+            "geometry": json.loads(json.dumps(self.geometry)),
+            "scenario": json.loads(json.dumps(self.scenario)),
+        }
+
+    def _arrays(self) -> Dict[str, np.ndarray]:
+        arrays: Dict[str, np.ndarray] = {
+            "t": self.t,
+            "q": self.q,
+            "qdot": self.qdot,
+            "pose": self.pose,
+            "activation": self.activation,
+            "gain": self.gain,
+            "step_wall_time": self.step_wall_time,
+            "solve_count": self.solve_count,
+            "obstacle_position": self.obstacle_position,
+            "obstacle_safety": self.obstacle_safety,
+            "robot_names": np.array(self.robot_names, dtype=np.str_),
+            "task_names": np.array(self.task_names, dtype=np.str_),
+            "task_kinds": np.array(self.task_kinds, dtype=np.str_),
+            "obstacle_names": np.array(self.obstacle_names, dtype=np.str_),
+        }
+        for name in self.task_names:
+            arrays[_ERROR_PREFIX + name] = self.task_error[name]
+        return arrays
+
+    def write_files(self, directory: os.PathLike, *, csv: bool = False) -> List[Path]:
+        """Write the result files into an existing ``directory`` (not atomic).
+
+        Use :meth:`save` unless you manage atomicity yourself, e.g. with
+        :func:`atomic_directory`. Returns the written paths.
+        """
+        directory = Path(directory)
+        npz_path = directory / TRAJECTORY_FILE
+        np.savez(npz_path, **self._arrays())
+        paths = [npz_path]
+        doc = dict(self.summary)
+        doc["meta"] = self.meta()
+        summary_path = directory / SUMMARY_FILE
+        with open(summary_path, "w", encoding="utf-8") as fh:
+            json.dump(doc, fh, indent=2, allow_nan=False)
+            fh.write("\n")
+        paths.append(summary_path)
+        if csv:
+            csv_path = directory / CSV_FILE
+            columns = ["t"]
+            for r in self.robot_names:
+                columns += [f"{r}_x", f"{r}_y", f"{r}_vx", f"{r}_vy"]
+            K, N = self.n_samples, self.n_robots
+            table = np.empty((K, 1 + 4 * N))
+            table[:, 0] = self.t
+            table[:, 1:] = np.concatenate([self.q, self.qdot], axis=2).reshape(K, 4 * N)
+            np.savetxt(csv_path, table, delimiter=",", header=",".join(columns), comments="", fmt="%.10g")
+            paths.append(csv_path)
+        return paths
+
+    def save(self, directory: os.PathLike, *, csv: bool = False) -> Path:
+        """Write the result to ``directory`` atomically and return its path.
+
+        Everything is written into a temporary sibling directory which is
+        renamed into place only when complete; an existing ``directory`` is
+        replaced as a whole on success and left untouched on failure.
+        """
+        directory = Path(directory)
+        with atomic_directory(directory) as tmp:
+            self.write_files(tmp, csv=csv)
+        return directory
+
+    def __repr__(self) -> str:
+        return (
+            f"SimulationResult({self.n_robots} robots, {self.n_tasks} tasks, "
+            f"{self.n_samples} samples, t = [{self.t[0]:g}, {self.t[-1]:g}] s)"
+        )
+
+
+_REQUIRED = object()
+
+
+@contextlib.contextmanager
+def atomic_directory(directory: os.PathLike) -> Iterator[Path]:
+    """Context manager yielding a temporary directory that replaces
+    ``directory`` when the block completes without an exception.
+
+    The temporary directory is a hidden sibling of ``directory`` (same file
+    system, so the final rename is atomic). On any exception, including
+    KeyboardInterrupt, it is removed and an existing ``directory`` is left
+    untouched. An existing ``directory`` is replaced as a whole: it is moved
+    aside, the new one moved in, then the old one deleted.
+    """
+    directory = Path(directory)
+    if directory.exists() and not directory.is_dir():
+        raise InvalidArgumentError(f"{directory}: exists and is not a directory")
+    parent = directory.parent
+    parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{directory.name}.tmp-", dir=parent))
+    try:
+        yield tmp
+        if directory.exists():
+            old = parent / f".{directory.name}.old-{uuid.uuid4().hex[:8]}"
+            os.replace(directory, old)
+            try:
+                os.replace(tmp, directory)
+            except BaseException:
+                os.replace(old, directory)
+                raise
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(tmp, directory)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+def load_result(directory: os.PathLike) -> SimulationResult:
+    """Read a result directory written by :meth:`SimulationResult.save`.
+
+    Raises :class:`ResultNotFoundError` when the directory or one of its
+    files is missing and :class:`teamstack.errors.InvalidArgumentError`
+    when their content is not a teamstack result.
+    """
+    directory = Path(directory)
+    if not directory.is_dir():
+        raise ResultNotFoundError(f"{directory}: no such result directory")
+    npz_path = directory / TRAJECTORY_FILE
+    summary_path = directory / SUMMARY_FILE
+    for p in (npz_path, summary_path):
+        if not p.is_file():
+            raise ResultNotFoundError(f"{p}: missing; not a teamstack result directory (expected "
+                                      f"{TRAJECTORY_FILE} and {SUMMARY_FILE})")
+    try:
+        with open(summary_path, encoding="utf-8") as fh:
+            doc = json.load(fh)
+    except (OSError, ValueError) as exc:
+        raise InvalidArgumentError(f"{summary_path}: cannot read: {exc}") from None
+    meta = doc.get("meta") if isinstance(doc, dict) else None
+    if not isinstance(meta, dict) or meta.get("format") != RESULT_FORMAT:
+        raise InvalidArgumentError(f"{summary_path}: not a teamstack result summary (no meta.format = "
+                                   f"{RESULT_FORMAT!r})")
+    version = meta.get("version")
+    if version != RESULT_FORMAT_VERSION:
+        raise InvalidArgumentError(f"{summary_path}: result format version {version!r} is not supported "
+                                   f"(this teamstack reads version {RESULT_FORMAT_VERSION})")
+    try:
+        with np.load(npz_path, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+    except (OSError, ValueError) as exc:
+        raise InvalidArgumentError(f"{npz_path}: cannot read: {exc}") from None
+
+    def arr(key: str) -> np.ndarray:
+        if key not in arrays:
+            raise InvalidArgumentError(f"{npz_path}: missing array {key!r}")
+        return arrays[key]
+
+    task_names = [str(s) for s in arr("task_names")]
+    if task_names != list(meta.get("task_names", [])):
+        raise InvalidArgumentError(f"{directory}: task names differ between {TRAJECTORY_FILE} and {SUMMARY_FILE}")
+    try:
+        return _result_from_files(arr, meta, task_names)
+    except (KeyError, TypeError) as exc:
+        raise InvalidArgumentError(f"{summary_path}: malformed meta block: {exc!r}") from None
+
+
+def _result_from_files(arr, meta: Dict[str, Any], task_names: List[str]) -> SimulationResult:
+    return SimulationResult(
+        t=arr("t"),
+        q=arr("q"),
+        qdot=arr("qdot"),
+        pose=arr("pose"),
+        robot_names=[str(s) for s in arr("robot_names")],
+        task_names=task_names,
+        task_levels=meta["task_levels"],
+        task_kinds=[str(s) for s in arr("task_kinds")],
+        task_robots=meta["task_robots"],
+        task_error={n: arr(_ERROR_PREFIX + n) for n in task_names},
+        activation=arr("activation"),
+        gain=arr("gain"),
+        tbg_tf=meta["tbg_tf"],
+        tbg_t0=meta["tbg_t0"],
+        delta=meta["delta"],
+        tbg_alpha0=meta["tbg_alpha0"],
+        obstacle_names=[str(s) for s in arr("obstacle_names")],
+        obstacle_position=arr("obstacle_position"),
+        obstacle_safety=arr("obstacle_safety"),
+        step_wall_time=arr("step_wall_time"),
+        solve_count=arr("solve_count"),
+        scenario=meta.get("scenario"),
+        geometry=meta.get("geometry"),
+    )

@@ -1,0 +1,1343 @@
+"""Scenario files: schema, strict validation and the parsed scenario tree.
+
+A scenario is a YAML file describing a team of planar robots, the obstacles
+around them, a strict hierarchy of tasks and the simulation settings. The
+loader validates every key (type, unit, range, cross references) and turns the
+file into a tree of frozen dataclasses with every default filled in, so the
+simulation can build the controller without further checks.
+
+The file format is documented in ``docs/scenarios.md``.
+
+Every problem with a file is reported as a single
+:class:`~teamstack.errors.ScenarioError` whose message names the file, the
+1-based line, the dotted key (``tasks[2].gain.tf``; list indices are
+0-based), what was expected and what was given. Nothing else is raised on a
+bad file. Questionable but valid settings (a TBG gain too sharp for the
+control period) emit a :class:`ScenarioWarning`.
+
+This module is pure Python (PyYAML only) and does not import the compiled
+extension.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+import os
+import re
+import warnings
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any, Iterable, NoReturn, Sequence
+
+import yaml
+
+from .errors import RobotIndexError, ScenarioError
+
+__all__ = [
+    "Scenario",
+    "RobotSpec",
+    "ObstacleSpec",
+    "TaskSpec",
+    "GainSpec",
+    "ActivationSpec",
+    "TransitionSpec",
+    "LevelSpec",
+    "SimulationSpec",
+    "ScenarioWarning",
+    "load_scenario",
+    "parse_scenario",
+    "validate_file",
+    "list_scenarios",
+    "MODELS",
+    "PRESETS",
+    "TASK_KINDS",
+    "LOCAL_KINDS",
+    "GLOBAL_KINDS",
+    "GAIN_TYPES",
+    "POLICIES",
+    "SHAPES",
+    "INTEGRATORS",
+]
+
+# --------------------------------------------------------------------------
+# Vocabulary
+# --------------------------------------------------------------------------
+
+MODELS: tuple[str, ...] = ("single_integrator", "unicycle")
+"""Robot kinematic models."""
+
+PRESETS: dict[str, dict[str, float]] = {
+    # iRobot Create 1 and Create 2 (DESIGN §2.7).
+    "create1": {"axle_length": 0.258, "wheel_diameter": 0.078, "max_wheel_speed": 0.5},
+    "create2": {"axle_length": 0.235, "wheel_diameter": 0.072, "max_wheel_speed": 0.5},
+}
+"""Unicycle presets: wheel geometry and wheel-speed limit, in m and m/s."""
+
+TASK_KINDS: tuple[str, ...] = (
+    "circle",
+    "obstacle",
+    "pair_avoidance",
+    "goal",
+    "mean",
+    "variance",
+    "adjacent_distance",
+)
+"""Task kinds (DESIGN §2.2)."""
+
+LOCAL_KINDS: tuple[str, ...] = ("circle", "obstacle", "goal")
+"""Kinds that act on one robot; several robots expand to one task each."""
+
+GLOBAL_KINDS: tuple[str, ...] = ("mean", "variance", "adjacent_distance")
+"""Kinds that act on a group of robots at once."""
+
+GAIN_TYPES: tuple[str, ...] = ("constant", "tbg")
+POLICIES: tuple[str, ...] = ("early", "paper")
+SHAPES: tuple[str, ...] = ("cosine", "quintic", "abrupt")
+INTEGRATORS: tuple[str, ...] = ("rk4", "euler")
+
+DEFAULT_LOOKAHEAD = 0.1
+DEFAULT_ALPHA = 1.0
+DEFAULT_ALPHA0 = 0.0
+DEFAULT_DELTA = 0.01
+DEFAULT_DT = 0.001
+DEFAULT_TRANSITION_CAP = 12
+EARLY_MARGIN = 0.2
+"""Default ``activation_distance - safety_distance`` of the early policy [m]."""
+
+#: Peak of the TBG gain is ~ TBG_PEAK / (T * delta**(1/3)) (DESIGN §2.4).
+TBG_PEAK = 3.42
+
+_MULTIPLE_RTOL = 1e-9
+_MAX_NODES = 200_000
+
+_TOP_KEYS = (
+    "name",
+    "description",
+    "robots",
+    "obstacles",
+    "tasks",
+    "simulation",
+    "levels",
+    "notes",
+    "geometry_note",
+)
+_ROBOT_KEYS = ("name", "model", "pose")
+_UNICYCLE_KEYS = (
+    "preset",
+    "lookahead",
+    "axle_length",
+    "wheel_diameter",
+    "max_wheel_speed",
+    "wheel_time_constant",
+)
+_OBSTACLE_KEYS = ("name", "position", "safety_distance", "velocity", "waypoints", "speed", "times")
+_TASK_KEYS = ("name", "kind", "robots", "level", "gain", "active", "trigger", "transition", "damping")
+_KIND_PARAMS: dict[str, tuple[str, ...]] = {
+    "circle": ("center", "radius"),
+    "obstacle": ("obstacle",),
+    "pair_avoidance": ("safety_distance",),
+    "goal": ("target", "targets"),
+    "mean": ("target",),
+    "variance": ("target", "formation_radius"),
+    "adjacent_distance": ("target", "formation_radius"),
+}
+_GAIN_KEYS: dict[str, tuple[str, ...]] = {
+    "constant": ("type", "alpha"),
+    "tbg": ("type", "t0", "tf", "alpha0", "delta"),
+}
+_SIMULATION_KEYS = ("duration", "dt", "control_period", "integrator", "seed", "transition_cap")
+_ALL = "all"
+
+
+class ScenarioWarning(UserWarning):
+    """A scenario is valid but a setting is likely to misbehave."""
+
+
+# --------------------------------------------------------------------------
+# The parsed scenario
+# --------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """One robot of the team.
+
+    ``pose`` is ``(x, y, theta)`` in m, m, rad; for a unicycle it is the axle
+    centre (the controlled point lies ``lookahead`` ahead of it), for a single
+    integrator theta is 0. Unicycle-only fields are ``None``/0 for single
+    integrators (``lookahead`` is 0: the controlled point is the robot).
+    """
+
+    name: str
+    model: str
+    pose: tuple[float, float, float]
+    lookahead: float = DEFAULT_LOOKAHEAD
+    axle_length: float | None = None
+    wheel_diameter: float | None = None
+    max_wheel_speed: float | None = None
+    wheel_time_constant: float = 0.0
+    preset: str | None = None
+
+
+@dataclass(frozen=True)
+class ObstacleSpec:
+    """A disc-free point obstacle with a safety distance.
+
+    ``motion`` is ``'static'``, ``'velocity'`` (``position + velocity * t``)
+    or ``'waypoints'``: piecewise-linear through ``waypoints`` at ``times``
+    (``waypoints[0]`` is ``position`` and ``times[0]`` is 0), holding the last
+    waypoint afterwards.
+    """
+
+    name: str
+    position: tuple[float, float]
+    safety_distance: float
+    motion: str = "static"
+    velocity: tuple[float, float] | None = None
+    waypoints: tuple[tuple[float, float], ...] | None = None
+    times: tuple[float, ...] | None = None
+
+    def position_at(self, t: float) -> tuple[float, float]:
+        """Reference position of the obstacle at time ``t`` [s]."""
+        if self.motion == "velocity" and self.velocity is not None:
+            return (self.position[0] + self.velocity[0] * t, self.position[1] + self.velocity[1] * t)
+        if self.motion == "waypoints" and self.waypoints and self.times:
+            pts, ts = self.waypoints, self.times
+            if t <= ts[0]:
+                return pts[0]
+            for k in range(1, len(ts)):
+                if t <= ts[k]:
+                    s = (t - ts[k - 1]) / (ts[k] - ts[k - 1])
+                    (x0, y0), (x1, y1) = pts[k - 1], pts[k]
+                    return (x0 + s * (x1 - x0), y0 + s * (y1 - y0))
+            return pts[-1]
+        return self.position
+
+    def velocity_at(self, t: float) -> tuple[float, float]:
+        """Reference velocity of the obstacle at time ``t`` [m/s].
+
+        On a waypoint time the velocity of the segment that starts there is
+        returned (right limit); before ``times[0]`` and after the last
+        waypoint it is zero.
+        """
+        if self.motion == "velocity" and self.velocity is not None:
+            return self.velocity
+        if self.motion == "waypoints" and self.waypoints and self.times:
+            pts, ts = self.waypoints, self.times
+            for k in range(1, len(ts)):
+                if ts[k - 1] <= t < ts[k]:
+                    dt = ts[k] - ts[k - 1]
+                    return ((pts[k][0] - pts[k - 1][0]) / dt, (pts[k][1] - pts[k - 1][1]) / dt)
+        return (0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class GainSpec:
+    """Gain of a task: ``constant`` (ė* = -alpha e) or ``tbg`` (DESIGN §2.4).
+
+    For a constant gain ``t0``/``tf`` are ``None``; for a TBG gain ``alpha``
+    is ``None``. ``alpha0`` and ``delta`` always hold a value.
+    """
+
+    type: str = "constant"
+    alpha: float | None = DEFAULT_ALPHA
+    t0: float | None = None
+    tf: float | None = None
+    alpha0: float = DEFAULT_ALPHA0
+    delta: float = DEFAULT_DELTA
+
+
+@dataclass(frozen=True)
+class ActivationSpec:
+    """When a task is active.
+
+    ``always``; ``window`` (active from ``start`` to ``end`` [s], either may
+    be ``None`` = unbounded); or ``trigger`` (state-based switching of
+    obstacle and pair-avoidance tasks with ``policy`` ``'early'`` or
+    ``'paper'`` and ``activation_distance`` [m], DESIGN §2.6).
+    """
+
+    mode: str = "always"
+    start: float | None = None
+    end: float | None = None
+    policy: str | None = None
+    activation_distance: float | None = None
+
+
+@dataclass(frozen=True)
+class TransitionSpec:
+    """Shape and duration [s] of a task's activation ramps.
+
+    Normalised: ``shape == 'abrupt'`` if and only if ``duration == 0``.
+    """
+
+    shape: str = "abrupt"
+    duration: float = 0.0
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """One task of the hierarchy (after expansion of multi-robot shorthands).
+
+    ``params`` holds the kind-specific values, validated and normalised:
+
+    ============== ==================================================
+    circle         ``center`` (x, y), ``radius``
+    obstacle       ``obstacle`` (name of an :class:`ObstacleSpec`)
+    pair_avoidance ``safety_distance``
+    goal           ``target`` (x, y)
+    mean           ``target`` (x, y)
+    variance       ``target`` (vx, vy)
+    adjacent_dist. ``target`` (float)
+    ============== ==================================================
+    """
+
+    name: str
+    kind: str
+    robots: tuple[str, ...]
+    level: int
+    params: dict[str, Any] = field(default_factory=dict, hash=False)
+    gain: GainSpec = GainSpec()
+    activation: ActivationSpec = ActivationSpec()
+    transition: TransitionSpec = TransitionSpec()
+    damping: float = 0.0
+
+
+@dataclass(frozen=True)
+class LevelSpec:
+    """A priority level (1 = highest) and its damping factor λ."""
+
+    level: int
+    damping: float = 0.0
+
+
+@dataclass(frozen=True)
+class SimulationSpec:
+    """Simulation settings (times in s)."""
+
+    duration: float
+    dt: float = DEFAULT_DT
+    control_period: float = DEFAULT_DT
+    integrator: str = "rk4"
+    seed: int = 0
+    transition_cap: int = DEFAULT_TRANSITION_CAP
+
+    @property
+    def control_steps(self) -> int:
+        """Integration steps per control period (``control_period / dt``)."""
+        return max(1, round(self.control_period / self.dt))
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A fully validated scenario."""
+
+    name: str
+    description: str
+    source: str | None
+    robots: tuple[RobotSpec, ...]
+    obstacles: tuple[ObstacleSpec, ...]
+    tasks: tuple[TaskSpec, ...]
+    simulation: SimulationSpec
+    levels: tuple[LevelSpec, ...]
+
+    @property
+    def robot_names(self) -> tuple[str, ...]:
+        """Robot names in team order."""
+        return tuple(r.name for r in self.robots)
+
+    def robot_index(self, name: str) -> int:
+        """Index of robot ``name`` in the team (its block of ``q``).
+
+        Raises
+        ------
+        RobotIndexError
+            If no robot has that name.
+        """
+        for i, robot in enumerate(self.robots):
+            if robot.name == name:
+                return i
+        raise RobotIndexError(
+            f"no robot named {name!r}{_did_you_mean(name, self.robot_names)} "
+            f"(robots: {', '.join(self.robot_names)})"
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """A plain, JSON-serialisable copy (lists for tuples, ``None`` kept)."""
+        out = _plain(self)
+        assert isinstance(out, dict)
+        return out
+
+
+def _plain(obj: Any) -> Any:
+    """Recursively convert dataclasses/tuples/mappings to dicts and lists."""
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {f.name: _plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, (tuple, list)):
+        return [_plain(x) for x in obj]
+    if isinstance(obj, dict):
+        return {str(k): _plain(v) for k, v in obj.items()}
+    return obj
+
+
+# --------------------------------------------------------------------------
+# YAML with line numbers
+# --------------------------------------------------------------------------
+
+
+class _Loader(yaml.SafeLoader):
+    """SafeLoader whose floats also accept ``1e-3`` and ``1.0e3``.
+
+    PyYAML follows YAML 1.1, which reads ``1e-3`` as a string; scenario files
+    are full of such values, so floats are resolved the YAML 1.2 way.
+    """
+
+
+_FLOAT_TAG = "tag:yaml.org,2002:float"
+_Loader.yaml_implicit_resolvers = {
+    first: [(tag, rx) for tag, rx in resolvers if tag != _FLOAT_TAG]
+    for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()
+}
+_Loader.add_implicit_resolver(
+    _FLOAT_TAG,
+    re.compile(
+        r"""^(?:[-+]?(?:[0-9][0-9_]*\.[0-9_]*|\.[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)?
+            |[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+
+            |[-+]?\.(?:inf|Inf|INF)
+            |\.(?:nan|NaN|NAN))$""",
+        re.X,
+    ),
+    list("-+0123456789."),
+)
+
+_MAP_TAG = "tag:yaml.org,2002:map"
+_SEQ_TAG = "tag:yaml.org,2002:seq"
+
+
+class _Invalid(Exception):
+    """Internal: a validation failure, turned into ScenarioError by the caller."""
+
+    def __init__(self, message: str, line: int | None, key: str | None) -> None:
+        super().__init__(message)
+        self.message = message
+        self.line = line
+        self.key = key
+
+
+@dataclass
+class _Node:
+    """A YAML value with its location.
+
+    ``kind`` is ``'map'`` (``value``: dict key -> _Node, ``key_lines``: key ->
+    line of the key), ``'seq'`` (``value``: list of _Node) or ``'scalar'``.
+    ``line`` is the line of the key this value belongs to (for a mapping
+    value) or of the value itself (sequence items, the document root).
+    """
+
+    kind: str
+    value: Any
+    line: int
+    key: str
+    key_lines: dict[Any, int] = field(default_factory=dict)
+
+    def get(self, name: str) -> _Node | None:
+        """Child ``name`` of a mapping, or None."""
+        return self.value.get(name) if self.kind == "map" else None
+
+    def child_key(self, name: Any) -> str:
+        """Dotted key of a (possibly missing) child."""
+        return f"{self.key}.{name}" if self.key else str(name)
+
+
+class _Builder:
+    """Converts a composed PyYAML node graph to a :class:`_Node` tree."""
+
+    def __init__(self) -> None:
+        self._cons = _Loader("")
+        self._active: set[int] = set()
+        self._count = 0
+
+    def build(self, ynode: yaml.Node, key: str, line: int | None = None) -> _Node:
+        """Convert ``ynode``; ``line`` overrides the node's own line."""
+        self._count += 1
+        if self._count > _MAX_NODES:
+            _fail(line, key, f"the document is too large (more than {_MAX_NODES} values, "
+                  "after expanding aliases)")
+        own_line = ynode.start_mark.line + 1
+        where = own_line if line is None else line
+        if isinstance(ynode, yaml.ScalarNode):
+            try:
+                value = self._cons.construct_object(ynode)
+            except yaml.MarkedYAMLError as exc:
+                _fail(own_line, key, f"invalid value: {exc.problem}")
+            except Exception as exc:  # PyYAML scalar constructors raise ValueError & co.
+                _fail(own_line, key, f"invalid value {ynode.value!r} for tag {ynode.tag!r} ({exc})")
+            return _Node("scalar", value, where, key)
+        if id(ynode) in self._active:
+            _fail(own_line, key, "recursive alias: a value contains itself")
+        self._active.add(id(ynode))
+        try:
+            if isinstance(ynode, yaml.SequenceNode):
+                if ynode.tag != _SEQ_TAG:
+                    _fail(own_line, key, f"unsupported YAML tag {ynode.tag!r} (expected a plain list)")
+                items = [
+                    self.build(item, f"{key}[{i}]") for i, item in enumerate(ynode.value)
+                ]
+                return _Node("seq", items, where, key)
+            assert isinstance(ynode, yaml.MappingNode)
+            if ynode.tag != _MAP_TAG:
+                _fail(own_line, key, f"unsupported YAML tag {ynode.tag!r} (expected a plain mapping)")
+            try:
+                self._cons.flatten_mapping(ynode)  # resolve '<<' merge keys
+            except yaml.MarkedYAMLError as exc:
+                _fail(own_line, key, f"invalid merge key: {exc.problem}")
+            out: dict[Any, _Node] = {}
+            lines: dict[Any, int] = {}
+            for knode, vnode in ynode.value:
+                kline = knode.start_mark.line + 1
+                if not isinstance(knode, yaml.ScalarNode):
+                    _fail(kline, key or None, "mapping keys must be plain names, got a "
+                          f"{'list' if isinstance(knode, yaml.SequenceNode) else 'mapping'}")
+                try:
+                    k = self._cons.construct_object(knode)
+                    hash(k)
+                except yaml.MarkedYAMLError as exc:
+                    _fail(kline, key or None, f"invalid key: {exc.problem}")
+                except Exception as exc:  # see above
+                    _fail(kline, key or None, f"invalid key {knode.value!r} ({exc})")
+                ckey = f"{key}.{k}" if key else str(k)
+                if k in out:
+                    _fail(kline, ckey, f"duplicate key {k!r} (first given on line {lines[k]})")
+                lines[k] = kline
+                out[k] = self.build(vnode, ckey, kline)
+            return _Node("map", out, where, key, lines)
+        finally:
+            self._active.discard(id(ynode))
+
+
+def _compose(text: str) -> _Node | None:
+    """Parse YAML text into a :class:`_Node` tree (None for an empty document)."""
+    try:
+        ynode = yaml.compose(text, Loader=_Loader)
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        line = None if mark is None else mark.line + 1
+        problem = exc.problem or str(exc)
+        context = f" ({exc.context})" if exc.context else ""
+        raise _Invalid(f"invalid YAML syntax: {problem}{context}", line, None) from None
+    except yaml.reader.ReaderError as exc:
+        line = text.count("\n", 0, exc.position) + 1
+        raise _Invalid(f"invalid YAML: {exc.reason} (character {exc.character!r})", line, None) from None
+    except yaml.YAMLError as exc:
+        raise _Invalid(f"invalid YAML: {exc}", None, None) from None
+    if ynode is None:
+        return None
+    try:
+        return _Builder().build(ynode, "")
+    except RecursionError:
+        raise _Invalid("the document is nested too deeply", ynode.start_mark.line + 1, None) from None
+
+
+# --------------------------------------------------------------------------
+# Small validators
+# --------------------------------------------------------------------------
+
+
+def _fail(where: _Node | int | None, key: str | None, message: str) -> NoReturn:
+    """Raise :class:`_Invalid` at a node (or line) and key."""
+    line = where.line if isinstance(where, _Node) else where
+    raise _Invalid(message, line, key or None)
+
+
+def _did_you_mean(word: object, choices: Iterable[str]) -> str:
+    """``"; did you mean 'x'?"`` for the closest choice, or ``""``."""
+    if not isinstance(word, str):
+        return ""
+    pool = list(choices)
+    lowered = {c.lower(): c for c in pool}
+    match = difflib.get_close_matches(word.lower(), list(lowered), n=1, cutoff=0.6)
+    return f"; did you mean '{lowered[match[0]]}'?" if match else ""
+
+
+def _describe(node: _Node) -> str:
+    """Human description of a given value, for "got ..." messages."""
+    if node.kind == "map":
+        return "a mapping"
+    if node.kind == "seq":
+        return f"a list of {len(node.value)}"
+    v = node.value
+    if v is None:
+        return "nothing (null)"
+    if isinstance(v, bool):
+        return f"boolean {str(v).lower()}"
+    if isinstance(v, (int, float)):
+        return f"{v!r}"
+    if isinstance(v, str):
+        return f"string {v!r}"
+    return f"{type(v).__name__} {v!r}"
+
+
+def _fmt(x: float) -> str:
+    """Compact number formatting for messages."""
+    return f"{x:g}"
+
+
+def _check_keys(
+    node: _Node,
+    allowed: Sequence[str],
+    required: Sequence[str] = (),
+    *,
+    what: str,
+    elsewhere: dict[str, str] | None = None,
+) -> None:
+    """Reject unknown keys (with a suggestion) and missing required keys.
+
+    ``elsewhere`` maps keys that are valid in a sibling context (another task
+    kind, another gain type) to an explanation used instead of "unknown key".
+    """
+    for k in node.value:
+        if k in allowed:
+            continue
+        kline = node.key_lines[k]
+        ckey = node.child_key(k)
+        if elsewhere and k in elsewhere:
+            _fail(kline, ckey, elsewhere[k])
+        shown = repr(k) if isinstance(k, str) else f"{k!r} (a {type(k).__name__})"
+        _fail(kline, ckey, f"unknown key {shown} in {what}{_did_you_mean(k, allowed)} "
+              f"(valid keys: {', '.join(allowed)})")
+    for k in required:
+        if k not in node.value:
+            _fail(node, node.child_key(k), f"missing required key {k!r} in {what}")
+
+
+def _mapping(node: _Node, what: str) -> _Node:
+    if node.kind != "map":
+        _fail(node, node.key, f"expected {what} (a mapping of keys to values), got {_describe(node)}")
+    return node
+
+
+def _sequence(node: _Node, what: str) -> list[_Node]:
+    if node.kind != "seq":
+        _fail(node, node.key, f"expected {what} (a list), got {_describe(node)}")
+    return node.value
+
+
+def _string(node: _Node, what: str = "a non-empty string") -> str:
+    v = node.value
+    if node.kind != "scalar" or not isinstance(v, str) or not v.strip():
+        _fail(node, node.key, f"expected {what}, got {_describe(node)}")
+    return v
+
+
+def _choice(node: _Node, choices: Sequence[str], what: str) -> str:
+    v = node.value
+    if node.kind != "scalar" or not isinstance(v, str):
+        _fail(node, node.key, f"expected a {what} (one of: {', '.join(choices)}), got {_describe(node)}")
+    if v not in choices:
+        _fail(node, node.key, f"unknown {what} {v!r}{_did_you_mean(v, choices)} "
+              f"(valid: {', '.join(choices)})")
+    return v
+
+
+def _range_text(gt: float | None, ge: float | None) -> str:
+    if gt is not None:
+        return f"a number > {_fmt(gt)}"
+    if ge is not None:
+        return f"a number >= {_fmt(ge)}"
+    return "a number"
+
+
+def _number(node: _Node, *, gt: float | None = None, ge: float | None = None, unit: str = "") -> float:
+    """A finite real number (int or float, not bool, not string) in range."""
+    expected = _range_text(gt, ge) + (f" [{unit}]" if unit else "")
+    v = node.value
+    if node.kind != "scalar" or isinstance(v, bool) or not isinstance(v, (int, float)):
+        hint = ""
+        if node.kind == "scalar" and isinstance(v, str):
+            try:
+                float(v)
+                hint = " (numbers must not be quoted)"
+            except ValueError:
+                pass
+        _fail(node, node.key, f"expected {expected}, got {_describe(node)}{hint}")
+    try:
+        x = float(v)
+    except OverflowError:
+        x = math.inf
+    if not math.isfinite(x):
+        _fail(node, node.key, f"expected a finite number, got {_describe(node)}")
+    if (gt is not None and not x > gt) or (ge is not None and not x >= ge):
+        _fail(node, node.key, f"expected {expected}, got {_fmt(x)}")
+    return x
+
+
+def _integer(node: _Node, *, ge: int | None = None) -> int:
+    """An integer (not bool, not float) in range."""
+    v = node.value
+    expected = "an integer" + (f" >= {ge}" if ge is not None else "")
+    if node.kind != "scalar" or isinstance(v, bool) or not isinstance(v, int):
+        _fail(node, node.key, f"expected {expected}, got {_describe(node)}")
+    if ge is not None and v < ge:
+        _fail(node, node.key, f"expected {expected}, got {v}")
+    return int(v)
+
+
+def _vector(node: _Node, lengths: Sequence[int], what: str, *, ge: float | None = None) -> tuple[float, ...]:
+    """A list of numbers of one of the allowed lengths."""
+    shape = " or ".join(f"[{', '.join(['x', 'y', 'theta'][:n])}]" if what == "pose" else f"{n} numbers"
+                        for n in lengths)
+    if node.kind != "seq":
+        _fail(node, node.key, f"expected {what} as {shape}, got {_describe(node)}")
+    if len(node.value) not in lengths:
+        _fail(node, node.key, f"expected {what} as {shape}, got {_describe(node)}")
+    return tuple(_number(item, ge=ge) for item in node.value)
+
+
+def _point(node: _Node, what: str = "a point [x, y]") -> tuple[float, float]:
+    x, y = _vector(node, (2,), what)
+    return (x, y)
+
+
+def _unique_name(node: _Node, seen: dict[str, int], what: str) -> str:
+    name = _string(node, f"a non-empty string ({what} name)")
+    if name in seen:
+        _fail(node, node.key, f"duplicate {what} name {name!r} (first defined on line {seen[name]})")
+    seen[name] = node.line
+    return name
+
+
+# --------------------------------------------------------------------------
+# Sections
+# --------------------------------------------------------------------------
+
+
+def _parse_simulation(node: _Node) -> SimulationSpec:
+    _mapping(node, "the simulation settings")
+    _check_keys(node, _SIMULATION_KEYS, ("duration",), what="simulation")
+    duration = _number(node.value["duration"], gt=0.0, unit="s")
+    dt = DEFAULT_DT
+    if (n := node.get("dt")) is not None:
+        dt = _number(n, gt=0.0, unit="s")
+        if dt > duration:
+            _fail(n, n.key, f"expected dt <= duration = {_fmt(duration)} s, got {_fmt(dt)}")
+    control_period = dt
+    if (n := node.get("control_period")) is not None:
+        control_period = _number(n, gt=0.0, unit="s")
+        if control_period < dt:
+            _fail(n, n.key, f"expected control_period >= dt = {_fmt(dt)} s, got {_fmt(control_period)}")
+        ratio = control_period / dt
+        steps = round(ratio)
+        if abs(ratio - steps) > _MULTIPLE_RTOL * ratio:
+            lo, hi = max(1, math.floor(ratio)), math.ceil(ratio)
+            _fail(n, n.key,
+                  f"expected an integer multiple of dt = {_fmt(dt)} s (the control is held "
+                  f"between ticks), got {_fmt(control_period)} = {ratio:.6g} dt; use e.g. "
+                  f"control_period {_fmt(lo * dt)} or {_fmt(hi * dt)}, or dt = control_period/{hi} "
+                  f"= {control_period / hi:.10g}")
+    integrator = "rk4"
+    if (n := node.get("integrator")) is not None:
+        integrator = _choice(n, INTEGRATORS, "integrator")
+    seed = 0
+    if (n := node.get("seed")) is not None:
+        seed = _integer(n, ge=0)
+    cap = DEFAULT_TRANSITION_CAP
+    if (n := node.get("transition_cap")) is not None:
+        cap = _integer(n, ge=1)
+    return SimulationSpec(duration, dt, control_period, integrator, seed, cap)
+
+
+def _parse_robot(node: _Node, seen: dict[str, int]) -> RobotSpec:
+    _mapping(node, "a robot")
+    _check_keys(node, _ROBOT_KEYS + _UNICYCLE_KEYS, ("name", "model", "pose"), what="a robot")
+    name_node = node.value["name"]
+    name = _unique_name(name_node, seen, "robot")
+    if name == _ALL:
+        _fail(name_node, name_node.key, "'all' is reserved (tasks use `robots: all` for the whole team); "
+              "choose another robot name")
+    model = _choice(node.value["model"], MODELS, "robot model")
+    pose_node = node.value["pose"]
+    if model == "single_integrator":
+        for k in _UNICYCLE_KEYS:
+            if k in node.value:
+                _fail(node.key_lines[k], node.child_key(k),
+                      f"{k!r} applies only to unicycle robots; this robot's model is single_integrator")
+        x, y = _vector(pose_node, (2,), "pose")
+        return RobotSpec(name, model, (x, y, 0.0), lookahead=0.0)
+
+    pose = _vector(pose_node, (2, 3), "pose")
+    theta = pose[2] if len(pose) == 3 else 0.0
+    values: dict[str, float | None] = {
+        "axle_length": None, "wheel_diameter": None, "max_wheel_speed": None,
+    }
+    preset: str | None = None
+    if (n := node.get("preset")) is not None:
+        preset = _choice(n, tuple(PRESETS), "robot preset")
+        values.update(PRESETS[preset])
+    lookahead = DEFAULT_LOOKAHEAD
+    if (n := node.get("lookahead")) is not None:
+        lookahead = _number(n, gt=0.0, unit="m")
+    for k in ("axle_length", "wheel_diameter"):
+        if (n := node.get(k)) is not None:
+            values[k] = _number(n, gt=0.0, unit="m")
+    if (n := node.get("max_wheel_speed")) is not None:
+        values["max_wheel_speed"] = None if n.value is None and n.kind == "scalar" else _number(
+            n, gt=0.0, unit="m/s")
+    tau = 0.0
+    if (n := node.get("wheel_time_constant")) is not None:
+        tau = _number(n, ge=0.0, unit="s")
+    if values["axle_length"] is None:
+        _fail(node, node.child_key("axle_length"),
+              f"missing required key 'axle_length' in a unicycle robot without a preset "
+              f"(give axle_length [m] or preset: {' or '.join(PRESETS)})")
+    return RobotSpec(
+        name, model, (pose[0], pose[1], theta), lookahead,
+        values["axle_length"], values["wheel_diameter"], values["max_wheel_speed"], tau, preset,
+    )
+
+
+def _parse_obstacle(node: _Node, seen: dict[str, int]) -> ObstacleSpec:
+    _mapping(node, "an obstacle")
+    _check_keys(node, _OBSTACLE_KEYS, ("name", "position", "safety_distance"), what="an obstacle")
+    name = _unique_name(node.value["name"], seen, "obstacle")
+    position = _point(node.value["position"], "position [x, y]")
+    safety = _number(node.value["safety_distance"], gt=0.0, unit="m")
+    vel_node, wp_node = node.get("velocity"), node.get("waypoints")
+    speed_node, times_node = node.get("speed"), node.get("times")
+    if vel_node is not None and wp_node is not None:
+        _fail(wp_node, wp_node.key, "velocity and waypoints are mutually exclusive: give one motion")
+    if wp_node is None:
+        for extra in (speed_node, times_node):
+            if extra is not None:
+                _fail(extra, extra.key, f"{extra.key.rsplit('.', 1)[-1]!r} needs 'waypoints'")
+    if vel_node is not None:
+        return ObstacleSpec(name, position, safety, "velocity", _point(vel_node, "velocity [vx, vy]"))
+    if wp_node is None:
+        return ObstacleSpec(name, position, safety)
+
+    items = _sequence(wp_node, "waypoints [[x, y], ...]")
+    if not items:
+        _fail(wp_node, wp_node.key, "expected at least one waypoint, got an empty list")
+    points = [_point(item, "a waypoint [x, y]") for item in items]
+    if speed_node is not None and times_node is not None:
+        _fail(times_node, times_node.key, "speed and times are mutually exclusive: give one")
+    if speed_node is None and times_node is None:
+        _fail(wp_node, node.child_key("speed"),
+              "waypoints need either 'speed' [m/s] or 'times' [s] (one per waypoint)")
+    times: list[float] = [0.0]
+    if speed_node is not None:
+        speed = _number(speed_node, gt=0.0, unit="m/s")
+        prev = position
+        for item, p in zip(items, points):
+            dist = math.hypot(p[0] - prev[0], p[1] - prev[1])
+            if dist == 0.0:
+                _fail(item, item.key, "waypoint repeats the previous point (the first waypoint follows "
+                      "'position'); with 'speed' consecutive points must differ")
+            times.append(times[-1] + dist / speed)
+            prev = p
+    else:
+        assert times_node is not None
+        t_items = _sequence(times_node, "times [t1, t2, ...]")
+        if len(t_items) != len(points):
+            _fail(times_node, times_node.key,
+                  f"expected {len(points)} times (one per waypoint), got {_describe(times_node)}")
+        for item in t_items:
+            t = _number(item, unit="s")
+            if not t > times[-1]:
+                first = len(times) == 1
+                _fail(item, item.key,
+                      "expected waypoint times > 0 (the obstacle is at 'position' at t = 0), got "
+                      f"{_fmt(t)}" if first else
+                      f"expected strictly increasing times (> {_fmt(times[-1])}), got {_fmt(t)}")
+            times.append(t)
+    return ObstacleSpec(name, position, safety, "waypoints", None,
+                        tuple([position] + points), tuple(times))
+
+
+def _parse_gain(node: _Node | None) -> GainSpec:
+    if node is None:
+        return GainSpec("constant", DEFAULT_ALPHA, None, None, DEFAULT_ALPHA0, DEFAULT_DELTA)
+    _mapping(node, "a gain")
+    type_node = node.get("type")
+    if type_node is None:
+        _fail(node, node.child_key("type"), "missing required key 'type' in a gain (constant or tbg)")
+    gtype = _choice(type_node, GAIN_TYPES, "gain type")
+    other = "tbg" if gtype == "constant" else "constant"
+    elsewhere = {
+        k: f"{k!r} is not a parameter of a {gtype} gain ({gtype} takes: "
+           f"{', '.join(_GAIN_KEYS[gtype][1:])}; {k!r} belongs to a {other} gain)"
+        for k in _GAIN_KEYS[other] if k not in _GAIN_KEYS[gtype]
+    }
+    required = ("tf",) if gtype == "tbg" else ()
+    _check_keys(node, _GAIN_KEYS[gtype], required, what=f"a {gtype} gain", elsewhere=elsewhere)
+    if gtype == "constant":
+        alpha = DEFAULT_ALPHA if (n := node.get("alpha")) is None else _number(n, gt=0.0, unit="1/s")
+        return GainSpec("constant", alpha, None, None, DEFAULT_ALPHA0, DEFAULT_DELTA)
+    t0 = 0.0 if (n := node.get("t0")) is None else _number(n, unit="s")
+    tf_node = node.value["tf"]
+    tf = _number(tf_node, unit="s")
+    if not tf > t0:
+        _fail(tf_node, tf_node.key, f"expected tf > t0 = {_fmt(t0)} s, got {_fmt(tf)}")
+    alpha0 = DEFAULT_ALPHA0 if (n := node.get("alpha0")) is None else _number(n, ge=0.0, unit="1/s")
+    delta = DEFAULT_DELTA if (n := node.get("delta")) is None else _number(n, gt=0.0)
+    return GainSpec("tbg", None, t0, tf, alpha0, delta)
+
+
+def _parse_transition(node: _Node | None) -> TransitionSpec:
+    if node is None:
+        return TransitionSpec("abrupt", 0.0)
+    _mapping(node, "a transition")
+    _check_keys(node, ("shape", "duration"), what="a transition")
+    shape = "cosine" if (n := node.get("shape")) is None else _choice(n, SHAPES, "transition shape")
+    duration = 0.0
+    if (n := node.get("duration")) is not None:
+        duration = _number(n, ge=0.0, unit="s")
+        if shape == "abrupt" and duration > 0.0:
+            _fail(n, n.key, f"an abrupt transition has no duration: expected 0 (or omit it), got {_fmt(duration)}")
+    return TransitionSpec("abrupt", 0.0) if duration == 0.0 else TransitionSpec(shape, duration)
+
+
+def _parse_window(node: _Node) -> ActivationSpec:
+    _mapping(node, "an activation window {start, end}")
+    _check_keys(node, ("start", "end"), what="an activation window")
+    bounds: dict[str, float | None] = {"start": None, "end": None}
+    for k in ("start", "end"):
+        n = node.get(k)
+        if n is not None and not (n.kind == "scalar" and n.value is None):
+            bounds[k] = _number(n, ge=0.0, unit="s")
+    start, end = bounds["start"], bounds["end"]
+    if start is None and end is None:
+        _fail(node, node.key, "expected at least one of 'start' and 'end' [s] (omit 'active' for an "
+              "always active task)")
+    if start is not None and end is not None and not end > start:
+        end_node = node.value["end"]
+        _fail(end_node, end_node.key, f"expected end > start = {_fmt(start)} s, got {_fmt(end)}")
+    return ActivationSpec("window", start, end, None, None)
+
+
+def _parse_trigger(node: _Node, safety: float) -> ActivationSpec:
+    _mapping(node, "a trigger {policy, activation_distance}")
+    _check_keys(node, ("policy", "activation_distance"), what="a trigger")
+    policy = "early" if (n := node.get("policy")) is None else _choice(n, POLICIES, "activation policy")
+    if (n := node.get("activation_distance")) is None:
+        distance = safety + EARLY_MARGIN if policy == "early" else safety
+    else:
+        distance = _number(n, gt=0.0, unit="m")
+        if policy == "early" and not distance > safety:
+            _fail(n, n.key, f"expected activation_distance > safety_distance = {_fmt(safety)} m for the "
+                  f"early policy, got {_fmt(distance)}")
+        if policy == "paper" and not distance >= safety:
+            _fail(n, n.key, f"expected activation_distance >= safety_distance = {_fmt(safety)} m, "
+                  f"got {_fmt(distance)}")
+    return ActivationSpec("trigger", None, None, policy, distance)
+
+
+@dataclass
+class _TaskContext:
+    """What task parsing needs from the rest of the file."""
+
+    robots: tuple[str, ...]
+    obstacles: dict[str, ObstacleSpec]
+    control_period: float
+
+
+def _robot_names(node: _Node, ctx: _TaskContext) -> tuple[list[str], bool]:
+    """Robot names of a task's ``robots`` value and whether it was ``all``."""
+    valid = ", ".join(ctx.robots)
+    if node.kind == "scalar" and node.value == _ALL:
+        return list(ctx.robots), True
+    if node.kind == "scalar" and isinstance(node.value, str):
+        items = [node]
+    elif node.kind == "seq":
+        items = node.value
+        if not items:
+            _fail(node, node.key, f"expected at least one robot name, got an empty list (robots: {valid})")
+    else:
+        _fail(node, node.key, f"expected a robot name, a list of names or 'all', got {_describe(node)}")
+    names: list[str] = []
+    for item in items:
+        name = _string(item, "a robot name")
+        if name not in ctx.robots:
+            _fail(item, item.key, f"unknown robot {name!r}{_did_you_mean(name, ctx.robots + (_ALL,))} "
+                  f"(robots: {valid})")
+        if name in names:
+            _fail(item, item.key, f"robot {name!r} is listed twice")
+        names.append(name)
+    return names, False
+
+
+def _parse_task(node: _Node, ctx: _TaskContext, warn: list[tuple[int | None, str, str]]) -> list[tuple[TaskSpec, _Node]]:
+    """Validate one task entry and expand it; returns (task, name node) pairs."""
+    _mapping(node, "a task")
+    kind_node = node.get("kind")
+    if kind_node is None:
+        _fail(node, node.child_key("kind"), f"missing required key 'kind' in a task "
+              f"(one of: {', '.join(TASK_KINDS)})")
+    kind = _choice(kind_node, TASK_KINDS, "task kind")
+    params_of = _KIND_PARAMS[kind]
+    elsewhere = {}
+    for other, keys in _KIND_PARAMS.items():
+        for k in keys:
+            if k not in params_of and k not in elsewhere:
+                takes = ", ".join(params_of) or "no parameters"
+                elsewhere[k] = f"{k!r} is not a parameter of a {kind} task ({kind} takes: {takes})"
+    required = ["name", "level"]
+    if kind in ("circle", "obstacle", "pair_avoidance") or (kind == "goal" and "targets" not in node.value):
+        required.append("robots")
+    _check_keys(node, _TASK_KEYS + params_of, required, what=f"a {kind} task", elsewhere=elsewhere)
+
+    name_node = node.value["name"]
+    name = _string(name_node, "a non-empty string (task name)")
+    level = _integer(node.value["level"], ge=1)
+    damping = 0.0 if (n := node.get("damping")) is None else _number(n, ge=0.0)
+
+    robots_node = node.get("robots")
+    if robots_node is not None:
+        robots, as_all = _robot_names(robots_node, ctx)
+    else:
+        robots, as_all = list(ctx.robots), kind in GLOBAL_KINDS
+
+    def need(key: str) -> _Node:
+        n = node.get(key)
+        if n is None:
+            _fail(node, node.child_key(key), f"missing required key {key!r} in a {kind} task")
+        return n
+
+    def one_of(a: str, b: str) -> tuple[_Node | None, _Node | None]:
+        na, nb = node.get(a), node.get(b)
+        if na is not None and nb is not None:
+            _fail(nb, nb.key, f"give either {a!r} or {b!r}, not both")
+        if na is None and nb is None:
+            _fail(node, node.child_key(a), f"missing required key {a!r} (or {b!r}) in a {kind} task")
+        return na, nb
+
+    # Per-robot parameters (only goal with `targets` varies by robot).
+    per_robot: dict[str, dict[str, Any]] = {}
+    params: dict[str, Any] = {}
+    safety = 0.0
+    if kind == "circle":
+        params = {"center": _point(need("center"), "center [x, y]"),
+                  "radius": _number(need("radius"), gt=0.0, unit="m")}
+    elif kind == "obstacle":
+        obs_node = need("obstacle")
+        obs = _string(obs_node, "an obstacle name")
+        if obs not in ctx.obstacles:
+            if not ctx.obstacles:
+                _fail(obs_node, obs_node.key, f"unknown obstacle {obs!r}: no obstacles are defined")
+            _fail(obs_node, obs_node.key, f"unknown obstacle {obs!r}{_did_you_mean(obs, ctx.obstacles)} "
+                  f"(obstacles: {', '.join(ctx.obstacles)})")
+        params = {"obstacle": obs}
+        safety = ctx.obstacles[obs].safety_distance
+    elif kind == "pair_avoidance":
+        safety = _number(need("safety_distance"), gt=0.0, unit="m")
+        params = {"safety_distance": safety}
+        if len(robots) < 2:
+            assert robots_node is not None
+            _fail(robots_node, robots_node.key,
+                  f"a pair_avoidance task needs exactly 2 robots (or more / 'all' for one task per pair), "
+                  f"got {len(robots)}{'' if not as_all else ' robot in the team'}")
+    elif kind == "goal":
+        target_node, targets_node = one_of("target", "targets")
+        if target_node is not None:
+            if len(robots) != 1:
+                assert robots_node is not None
+                _fail(robots_node, robots_node.key,
+                      f"a goal task with 'target' takes one robot, got {len(robots)}; for several "
+                      "robots give 'targets: {robot: [x, y], ...}'")
+            params = {"target": _point(target_node, "target [x, y]")}
+        else:
+            assert targets_node is not None
+            _mapping(targets_node, "targets {robot: [x, y], ...}")
+            if not targets_node.value:
+                _fail(targets_node, targets_node.key, "expected at least one robot target, got an empty mapping")
+            for rname, tnode in targets_node.value.items():
+                kline, tkey = targets_node.key_lines[rname], targets_node.child_key(rname)
+                if rname not in ctx.robots:
+                    _fail(kline, tkey, f"unknown robot {rname!r}{_did_you_mean(rname, ctx.robots)} "
+                          f"(robots: {', '.join(ctx.robots)})")
+                if robots_node is not None and rname not in robots:
+                    _fail(kline, tkey, f"robot {rname!r} is not in this task's robots "
+                          f"({', '.join(robots)})")
+                per_robot[rname] = {"target": _point(tnode, "target [x, y]")}
+            if robots_node is None:
+                robots, as_all = list(per_robot), False
+            else:
+                for r in robots:
+                    if r not in per_robot:
+                        _fail(targets_node, targets_node.key, f"no target for robot {r!r}")
+    elif kind == "mean":
+        params = {"target": _point(need("target"), "target [x, y]")}
+    else:  # variance, adjacent_distance
+        if len(robots) < 2:
+            where = robots_node if robots_node is not None else node
+            _fail(where, node.child_key("robots"),
+                  f"a {kind} task needs at least 2 robots, got {len(robots)}")
+        target_node, radius_node = one_of("target", "formation_radius")
+        n_robots = len(robots)
+        if kind == "variance":
+            if target_node is not None:
+                vx, vy = _vector(target_node, (2,), "target [vx, vy]", ge=0.0)
+                params = {"target": (vx, vy)}
+            else:
+                assert radius_node is not None
+                r = _number(radius_node, gt=0.0, unit="m")
+                params = {"target": (r * r / 2.0, r * r / 2.0)}
+        else:
+            if target_node is not None:
+                params = {"target": _number(target_node, ge=0.0, unit="m^2")}
+            else:
+                assert radius_node is not None
+                r = _number(radius_node, gt=0.0, unit="m")
+                params = {"target": 2.0 * n_robots * r * r * math.sin(math.pi / n_robots) ** 2}
+
+    gain = _parse_gain(node.get("gain"))
+    if gain.type == "tbg":
+        assert gain.tf is not None and gain.t0 is not None
+        span = gain.tf - gain.t0
+        needed = (TBG_PEAK * ctx.control_period / span) ** 3
+        if needed > gain.delta:
+            gnode = node.value["gain"]
+            peak = TBG_PEAK / (span * gain.delta ** (1.0 / 3.0))
+            warn.append((gnode.line, gnode.key,
+                         f"TBG gain with tf - t0 = {_fmt(span)} s and delta = {_fmt(gain.delta)}: the sampled "
+                         f"loop is too coarse for that delta at control_period = {_fmt(ctx.control_period)} s "
+                         f"(alpha peaks at ~{peak:.3g} 1/s, alpha_max * control_period = "
+                         f"{peak * ctx.control_period:.2f}); use delta >= {needed:.3g}, a longer "
+                         "tf - t0 or a shorter control_period"))
+
+    active_node, trigger_node = node.get("active"), node.get("trigger")
+    if trigger_node is not None:
+        if kind not in ("obstacle", "pair_avoidance"):
+            _fail(trigger_node, trigger_node.key,
+                  f"only obstacle and pair_avoidance tasks accept 'trigger'; this is a {kind} task "
+                  "(use 'active: {start, end}' for a time window)")
+        if active_node is not None:
+            _fail(trigger_node, trigger_node.key, "give either 'active' (time window) or 'trigger', not both")
+        activation = _parse_trigger(trigger_node, safety)
+    elif active_node is not None:
+        activation = _parse_window(active_node)
+    else:
+        activation = ActivationSpec()
+    transition = _parse_transition(node.get("transition"))
+
+    def make(task_name: str, members: Sequence[str], extra: dict[str, Any]) -> tuple[TaskSpec, _Node]:
+        return (TaskSpec(task_name, kind, tuple(members), level, {**params, **extra},
+                         gain, activation, transition, damping), name_node)
+
+    if kind in LOCAL_KINDS:
+        expand = as_all or len(robots) > 1
+        return [make(f"{name}_{r}" if expand else name, (r,), per_robot.get(r, {})) for r in robots]
+    if kind == "pair_avoidance":
+        if not as_all and len(robots) == 2:
+            return [make(name, robots, {})]
+        return [make(f"{name}_{a}_{b}", (a, b), {})
+                for i, a in enumerate(robots) for b in robots[i + 1:]]
+    return [make(name, robots, {})]
+
+
+def _parse_levels(node: _Node | None, tasks: Sequence[TaskSpec]) -> tuple[LevelSpec, ...]:
+    damping: dict[int, float] = {}
+    for task in tasks:
+        damping[task.level] = max(damping.get(task.level, 0.0), task.damping)
+    if node is not None:
+        _mapping(node, "levels {level: {damping: ...}}")
+        used = ", ".join(str(k) for k in sorted(damping))
+        for k, lnode in node.value.items():
+            kline, lkey = node.key_lines[k], node.child_key(k)
+            if isinstance(k, bool) or not isinstance(k, int) or k < 1:
+                _fail(kline, lkey, f"expected a level number (an integer >= 1) as key, got {k!r}")
+            if k not in damping:
+                _fail(kline, lkey, f"level {k} has no tasks (levels used: {used})")
+            _mapping(lnode, f"the settings of level {k}")
+            _check_keys(lnode, ("damping",), what=f"level {k}")
+            if (d := lnode.get("damping")) is not None:
+                damping[k] = _number(d, ge=0.0)
+    return tuple(LevelSpec(k, damping[k]) for k in sorted(damping))
+
+
+def _build(root: _Node | None, default_name: str, source: str | None,
+           warn: list[tuple[int | None, str, str]]) -> Scenario:
+    if root is None:
+        _fail(1, None, "the file is empty; expected a mapping with keys robots, tasks, simulation")
+    _mapping(root, "a scenario")
+    _check_keys(root, _TOP_KEYS, ("robots", "tasks", "simulation"), what="a scenario")
+
+    name = default_name if (n := root.get("name")) is None else _string(n, "a non-empty string (scenario name)")
+    description = ""
+    if (n := root.get("description")) is not None:
+        if n.kind != "scalar" or not isinstance(n.value, str):
+            _fail(n, n.key, f"expected a string (description), got {_describe(n)}")
+        description = n.value.strip()
+    if (n := root.get("geometry_note")) is not None:
+        _string(n, "a string (geometry note)")
+    if (n := root.get("notes")) is not None:
+        if n.kind == "seq":
+            for item in n.value:
+                _string(item, "a string (note)")
+        else:
+            _string(n, "free text (a string or a list of strings)")
+
+    simulation = _parse_simulation(root.value["simulation"])
+
+    robots_node = root.value["robots"]
+    items = _sequence(robots_node, "the list of robots")
+    if not items:
+        _fail(robots_node, robots_node.key, "expected at least one robot, got an empty list")
+    seen: dict[str, int] = {}
+    robots = tuple(_parse_robot(item, seen) for item in items)
+
+    obstacles: tuple[ObstacleSpec, ...] = ()
+    if (n := root.get("obstacles")) is not None:
+        seen = {}
+        obstacles = tuple(_parse_obstacle(item, seen) for item in _sequence(n, "the list of obstacles"))
+
+    tasks_node = root.value["tasks"]
+    items = _sequence(tasks_node, "the list of tasks")
+    if not items:
+        _fail(tasks_node, tasks_node.key, "expected at least one task, got an empty list")
+    ctx = _TaskContext(tuple(r.name for r in robots), {o.name: o for o in obstacles},
+                       simulation.control_period)
+    tasks: list[TaskSpec] = []
+    task_lines: dict[str, int] = {}
+    for item in items:
+        for task, name_node in _parse_task(item, ctx, warn):
+            if task.name in task_lines:
+                _fail(name_node, name_node.key,
+                      f"duplicate task name {task.name!r} (first defined on line {task_lines[task.name]}; "
+                      "multi-robot tasks expand to name_robot)")
+            task_lines[task.name] = name_node.line
+            tasks.append(task)
+
+    levels = _parse_levels(root.get("levels"), tasks)
+    return Scenario(name, description, source, robots, obstacles, tuple(tasks), simulation, levels)
+
+
+# --------------------------------------------------------------------------
+# Public entry points
+# --------------------------------------------------------------------------
+
+
+def _scenario_dir() -> Any:
+    """The bundled scenarios directory (an importlib.resources Traversable)."""
+    return resources.files(__package__ or "teamstack").joinpath("scenarios")
+
+
+def _bundled_names() -> list[str]:
+    try:
+        return sorted(p.name[: -len(".yaml")] for p in _scenario_dir().iterdir()
+                      if p.name.endswith(".yaml") and p.is_file())
+    except (FileNotFoundError, NotADirectoryError):
+        return []
+
+
+def _emit(warn: list[tuple[int | None, str, str]], label: str) -> None:
+    for line, key, message in warn:
+        where = label + (f":{line}" if line is not None else "")
+        warnings.warn(f"{where}: {key}: {message}", ScenarioWarning, stacklevel=4)
+
+
+def parse_scenario(text: str, *, source: str | None = None, name: str | None = None) -> Scenario:
+    """Parse and validate scenario YAML ``text``.
+
+    Parameters
+    ----------
+    text
+        The YAML document.
+    source
+        Where the text comes from (used in error messages and stored in
+        :attr:`Scenario.source`); ``None`` for in-memory text.
+    name
+        Default scenario name when the document has no ``name`` key
+        (default: the stem of ``source``, else ``"scenario"``).
+
+    Raises
+    ------
+    ScenarioError
+        On any problem with the document.
+    """
+    label = source if source is not None else "<string>"
+    default = name or (Path(source).stem if source else "scenario")
+    warn: list[tuple[int | None, str, str]] = []
+    try:
+        scenario = _build(_compose(text), default, source, warn)
+    except _Invalid as exc:
+        raise ScenarioError(exc.message, path=label, line=exc.line, key=exc.key) from None
+    _emit(warn, label)
+    return scenario
+
+
+def _read(path: Path) -> str:
+    try:
+        return path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ScenarioError("no such file", path=path) from None
+    except IsADirectoryError:
+        raise ScenarioError("is a directory, expected a scenario file (.yaml)", path=path) from None
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(f"not a UTF-8 text file ({exc.reason} at byte {exc.start})", path=path) from None
+    except OSError as exc:
+        raise ScenarioError(f"cannot read the file: {exc.strerror or exc}", path=path) from None
+
+
+def load_scenario(path_or_name: str | os.PathLike[str]) -> Scenario:
+    """Load and validate a scenario file or a bundled scenario.
+
+    ``path_or_name`` is a path to a YAML file, or the name of a bundled
+    scenario (``load_scenario("exp1")``, see :func:`list_scenarios`). A plain
+    name without a directory or ``.yaml``/``.yml`` suffix that is not an
+    existing file is looked up among the bundled scenarios.
+
+    Raises
+    ------
+    ScenarioError
+        If the file is missing, unreadable or invalid.
+    ScenarioWarning
+        (a warning, not an exception) for valid but questionable settings.
+    """
+    if not isinstance(path_or_name, (str, os.PathLike)):
+        raise ScenarioError(f"expected a file path or a bundled scenario name, got {path_or_name!r}")
+    text_name = os.fspath(path_or_name)
+    path = Path(text_name)
+    is_plain_name = (isinstance(path_or_name, str) and os.sep not in text_name and "/" not in text_name
+                     and path.suffix not in (".yaml", ".yml") and text_name not in ("", ".", ".."))
+    if is_plain_name and not path.exists():
+        bundled = _bundled_names()
+        if text_name not in bundled:
+            listed = ", ".join(bundled) if bundled else "none"
+            raise ScenarioError(
+                f"no such file, and no bundled scenario of that name{_did_you_mean(text_name, bundled)} "
+                f"(bundled scenarios: {listed})", path=text_name)
+        resource = _scenario_dir().joinpath(f"{text_name}.yaml")
+        return parse_scenario(resource.read_text(encoding="utf-8"), source=str(resource), name=text_name)
+    return parse_scenario(_read(path), source=str(path), name=path.stem)
+
+
+def validate_file(path: str | os.PathLike[str]) -> Scenario:
+    """Validate a scenario file (as :func:`load_scenario`) and return it.
+
+    Used by ``teamstack validate``; raises :class:`ScenarioError` on the first
+    problem found.
+    """
+    return load_scenario(path)
+
+
+def list_scenarios() -> list[tuple[str, str]]:
+    """``(name, description)`` of every bundled scenario, sorted by name.
+
+    The description is read without full validation; a bundled file that
+    cannot be parsed is listed with an empty description.
+    """
+    out: list[tuple[str, str]] = []
+    for name in _bundled_names():
+        description = ""
+        try:
+            data = yaml.load(_scenario_dir().joinpath(f"{name}.yaml").read_text(encoding="utf-8"),
+                             Loader=_Loader)
+        except (yaml.YAMLError, OSError, UnicodeDecodeError):
+            data = None
+        if isinstance(data, dict) and isinstance(data.get("description"), str):
+            description = " ".join(data["description"].split())
+        out.append((name, description))
+    return out

@@ -1,0 +1,108 @@
+"""Task functions (paper Sec. II-B, DESIGN.md §2.2).
+
+Every task has a dimension ``dim`` (m), acts on some robots (``robots``; ``None``
+means every robot of the team), and gives at a configuration ``q`` — shape
+``(N, 2)`` or ``(2N,)``, positions in metres — and a time ``t`` in seconds:
+
+- ``value(q, t)``: the error e, shape ``(m,)``;
+- ``jacobian(q, t)``: de/dq, shape ``(m, 2N)``, analytic, zero outside the
+  columns of the task's robots;
+- ``time_derivative(q, t)``: de/dt of moving references, shape ``(m,)``.
+
+Local tasks: :class:`Circle` (eq. 10), :class:`Obstacle` (eq. 11),
+:class:`PairAvoidance`, :class:`Goal` (eq. 12). Global tasks (over all robots
+or a subset): :class:`Mean` (eqs. 13-14), :class:`Variance` (eqs. 15-16),
+:class:`AdjacentDistance` (eqs. 17-18). Points (circle centre, obstacle,
+targets) are ``(x, y)`` or a moving :class:`teamstack.Path`. User tasks:
+:class:`Custom`.
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Optional, Sequence
+
+import numpy as np
+
+from ._core import (
+    AdjacentDistance,
+    CallbackTask,
+    Circle,
+    Goal,
+    Mean,
+    Obstacle,
+    PairAvoidance,
+    Path,
+    Task,
+    Variance,
+    regular_polygon_adjacent_distance,
+    regular_polygon_variance,
+)
+
+__all__ = [
+    "Task",
+    "Circle",
+    "Obstacle",
+    "PairAvoidance",
+    "Goal",
+    "Mean",
+    "Variance",
+    "AdjacentDistance",
+    "Custom",
+    "Path",
+    "regular_polygon_variance",
+    "regular_polygon_adjacent_distance",
+]
+
+
+class Custom(CallbackTask):
+    """A task defined by your own Python code, usable anywhere a built-in task is.
+
+    Parameters
+    ----------
+    dim : int
+        Task dimension m.
+    value : callable ``value(q, t) -> (m,)``
+        The error e(q, t); ``q`` is passed with shape ``(N, 2)`` [m], ``t`` in s.
+    jacobian : callable ``jacobian(q, t) -> (m, 2N)``
+        The full Jacobian de/dq (columns ordered x_0, y_0, x_1, y_1, ...).
+    time_derivative : callable ``time_derivative(q, t) -> (m,)``, optional
+        de/dt for time-varying references (default: zero).
+    robots : sequence of int, optional
+        The robots the task involves (default: all). Only their Jacobian
+        columns are used; declaring them lets the solver exploit sparsity.
+    name : str
+        Name shown in diagnostics.
+
+    Example
+    -------
+    >>> import numpy as np, teamstack as ts
+    >>> # keep robot 0's x coordinate at 1 m
+    >>> t = ts.tasks.Custom(1, value=lambda q, t: [q[0, 0] - 1.0],
+    ...                     jacobian=lambda q, t: np.eye(1, 2 * len(q)))
+    """
+
+    def __init__(
+        self,
+        dim: int,
+        value: Callable,
+        jacobian: Callable,
+        time_derivative: Optional[Callable] = None,
+        robots: Optional[Sequence[int]] = None,
+        name: str = "",
+    ):
+        def wrap(fn, what):
+            def call(q, t):
+                out = np.asarray(fn(np.asarray(q).reshape(-1, 2), t), dtype=float)
+                return out.reshape(-1) if what == "vector" else np.atleast_2d(out)
+
+            return call
+
+        super().__init__(
+            int(dim),
+            wrap(value, "vector"),
+            wrap(jacobian, "matrix"),
+            None if time_derivative is None else wrap(time_derivative, "vector"),
+            None if robots is None else [int(r) for r in robots],
+            name,
+            "custom",
+        )
