@@ -31,6 +31,8 @@ add_library(teamstack_core STATIC
   cpp/src/tasks.cpp
   cpp/src/gains.cpp
   cpp/src/solver.cpp
+  cpp/src/activation.cpp
+  cpp/src/controller.cpp
 )
 add_library(teamstack::core ALIAS teamstack_core)
 target_include_directories(teamstack_core PUBLIC

@@ -16,7 +16,16 @@ from .errors import (
     TransitionLimitError,
     UnknownTaskError,
 )
-from ._core import HierarchyResult, Level, LevelReport, Path, solve_hierarchy
+from ._core import (
+    Controller,
+    HierarchyResult,
+    Level,
+    LevelReport,
+    Path,
+    StepDiagnostics,
+    TaskStatus,
+    solve_hierarchy,
+)
 from . import gains, tasks
 
 __version__ = "0.1.0"
@@ -25,6 +34,9 @@ __all__ = [
     "errors",
     "gains",
     "tasks",
+    "Controller",
+    "StepDiagnostics",
+    "TaskStatus",
     "Level",
     "LevelReport",
     "HierarchyResult",

@@ -159,7 +159,7 @@ class _Renderer:
         ax.grid(True, alpha=0.3)
         name = result.scenario.get("name") if isinstance(result.scenario, dict) else None
         ax.set_title(name or "teamstack simulation", fontsize=11)
-        self.size = 0.035 * 2 * half
+        self.size = 0.028 * 2 * half
 
         colors = robot_colors(result.n_robots)
         self.colors = colors

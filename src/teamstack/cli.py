@@ -177,7 +177,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from .plots import plot_result
     from .results import atomic_directory
 
-    scenario = teamstack.load_scenario(args.scenario)
+    load_scenario = getattr(teamstack, "load_scenario", None) or teamstack.scenario.load_scenario
+    simulate = getattr(teamstack, "simulate", None)
+    if simulate is None:
+        raise _Unusable("this build of teamstack has no simulator (teamstack.simulate is missing)")
+    scenario = load_scenario(args.scenario)
     name = _scenario_name(scenario, args.scenario)
     out = Path(args.out) if args.out else Path("results") / name
     if out.exists() and not out.is_dir():
@@ -189,7 +193,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         progress, close = _progress_bar(name)
     start = time.perf_counter()
     try:
-        result = teamstack.simulate(scenario, progress=progress)
+        result = simulate(scenario, progress=progress)
     finally:
         close()
     wall = time.perf_counter() - start
@@ -215,7 +219,8 @@ def format_summary(summary: dict, *, name: str = "", wall_time: Optional[float] 
     """A short human-readable report of ``SimulationResult.summary``."""
     lines = []
     head = f"{name}: " if name else ""
-    head += (f"{summary['n_robots']} robots, {summary['n_tasks']} tasks in {summary['n_levels']} levels; "
+    head += (f"{_plural(summary['n_robots'], 'robot')}, {_plural(summary['n_tasks'], 'task')} in "
+             f"{_plural(summary['n_levels'], 'level')}; "
              f"{summary['simulated_time']:.2f} s simulated in {summary['n_control_steps']} control steps")
     if wall_time is not None:
         head += f", wall time {wall_time:.2f} s"
@@ -322,6 +327,10 @@ def _n_levels(info: Any) -> Optional[int]:
     return len(levels) if levels else None
 
 
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}" if n == 1 else f"{n} {word}s"
+
+
 def _cmd_validate(args: argparse.Namespace) -> int:
     path = Path(args.file)
     if not path.is_file():
@@ -334,7 +343,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     if None in (n_r, n_t, n_l):
         print(f"{args.file}: ok")
     else:
-        print(f"{args.file}: ok ({n_r} robots, {n_t} tasks, {n_l} levels)")
+        print(f"{args.file}: ok ({_plural(n_r, 'robot')}, {_plural(n_t, 'task')}, {_plural(n_l, 'level')})")
     return EXIT_OK
 
 

@@ -220,19 +220,19 @@ def draw_birdseye(ax, result, *, legend: bool = True, label_robots: bool = True)
     means = _has_mean_task(result)
     if g.get("mean_target") is not None:
         m = g["mean_target"]
-        ax.plot(m[0], m[1], "^", ms=12, color="red", mec="k", zorder=7)
+        ax.plot(m[0], m[1], "^", ms=13, color="red", mec="k", zorder=8)
         handles.append(Line2D([], [], ls="none", marker="^", ms=10, color="red", mec="k", label="mean target"))
     if means:
         members = [result.robot_names.index(r) for r in result.task_robots[means[0]]]
         cen = result.q[:, members, :].mean(axis=1)
         ks = np.unique(np.linspace(0, result.n_samples - 1, 6).round().astype(int))
-        ax.plot(cen[ks, 0], cen[ks, 1], "^", ms=8, color="k", zorder=7)
+        ax.plot(cen[ks, 0], cen[ks, 1], "^", ms=7, color="k", zorder=7)
         handles.append(Line2D([], [], ls="none", marker="^", ms=8, color="k", label="centroid (6 times)"))
 
     xmin, xmax, ymin, ymax = map_extent(result)
     ax.set_xlim(xmin, xmax)
     ax.set_ylim(ymin, ymax)
-    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_aspect("equal", adjustable="box")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_title("Bird's-eye view")
@@ -301,6 +301,7 @@ def draw_errors(ax, result, indices: Sequence[int], *, log: bool, label_level: b
                 ax.hlines(res, t0, result.t[-1], colors=[c], linestyles=":", lw=1.3)
     if log:
         ax.set_yscale("log")
+        _limit_decades(ax, result, indices)
     ax.set_ylabel("‖e‖")
     ax.grid(True, alpha=0.3, which="both" if not log else "major")
     handles, _ = ax.get_legend_handles_labels()
@@ -311,6 +312,20 @@ def draw_errors(ax, result, indices: Sequence[int], *, log: bool, label_level: b
         ]
     if handles:
         ax.legend(handles=handles, loc="upper right", fontsize=7, ncol=1 if len(handles) < 7 else 2)
+
+
+def _limit_decades(ax, result, indices: Sequence[int], decades: float = 7.0) -> None:
+    """Keep a log axis readable: numerically-zero errors (1e-15) would
+    otherwise squash the interesting range (start error down to residual)."""
+    tops = [np.nanmax(_error_curve(result, i)) for i in indices if np.any(np.isfinite(_error_curve(result, i)))]
+    tops = [v for v in tops if v > 0]
+    if not tops:
+        return
+    top = max(tops)
+    lo, hi = ax.get_ylim()
+    floor = top * 10.0 ** (-decades)
+    if lo < floor:
+        ax.set_ylim(floor, hi)
 
 
 def _transitioning(result) -> List[int]:

@@ -415,6 +415,7 @@ _Loader.add_implicit_resolver(
 
 _MAP_TAG = "tag:yaml.org,2002:map"
 _SEQ_TAG = "tag:yaml.org,2002:seq"
+_MERGE_TAG = "tag:yaml.org,2002:merge"
 
 
 class _Invalid(Exception):
@@ -490,32 +491,52 @@ class _Builder:
             assert isinstance(ynode, yaml.MappingNode)
             if ynode.tag != _MAP_TAG:
                 _fail(own_line, key, f"unsupported YAML tag {ynode.tag!r} (expected a plain mapping)")
-            try:
-                self._cons.flatten_mapping(ynode)  # resolve '<<' merge keys
-            except yaml.MarkedYAMLError as exc:
-                _fail(own_line, key, f"invalid merge key: {exc.problem}")
             out: dict[Any, _Node] = {}
             lines: dict[Any, int] = {}
+            merged: dict[Any, tuple[_Node, int]] = {}
             for knode, vnode in ynode.value:
                 kline = knode.start_mark.line + 1
-                if not isinstance(knode, yaml.ScalarNode):
-                    _fail(kline, key or None, "mapping keys must be plain names, got a "
-                          f"{'list' if isinstance(knode, yaml.SequenceNode) else 'mapping'}")
-                try:
-                    k = self._cons.construct_object(knode)
-                    hash(k)
-                except yaml.MarkedYAMLError as exc:
-                    _fail(kline, key or None, f"invalid key: {exc.problem}")
-                except Exception as exc:  # see above
-                    _fail(kline, key or None, f"invalid key {knode.value!r} ({exc})")
+                if knode.tag == _MERGE_TAG:
+                    self._merge(vnode, key, merged)
+                    continue
+                k = self._key(knode, key)
                 ckey = f"{key}.{k}" if key else str(k)
                 if k in out:
                     _fail(kline, ckey, f"duplicate key {k!r} (first given on line {lines[k]})")
                 lines[k] = kline
                 out[k] = self.build(vnode, ckey, kline)
+            for k, (child, kline) in merged.items():  # explicit keys override merged ones
+                if k not in out:
+                    out[k], lines[k] = child, kline
             return _Node("map", out, where, key, lines)
         finally:
             self._active.discard(id(ynode))
+
+    def _key(self, knode: yaml.Node, key: str) -> Any:
+        """The Python value of a mapping key (a hashable scalar)."""
+        kline = knode.start_mark.line + 1
+        if not isinstance(knode, yaml.ScalarNode):
+            _fail(kline, key or None, "mapping keys must be plain names, got a "
+                  f"{'list' if isinstance(knode, yaml.SequenceNode) else 'mapping'}")
+        try:
+            k = self._cons.construct_object(knode)
+            hash(k)
+        except yaml.MarkedYAMLError as exc:
+            _fail(kline, key or None, f"invalid key: {exc.problem}")
+        except Exception as exc:  # see build()
+            _fail(kline, key or None, f"invalid key {knode.value!r} ({exc})")
+        return k
+
+    def _merge(self, vnode: yaml.Node, key: str, merged: dict[Any, tuple[_Node, int]]) -> None:
+        """Collect the entries of a ``<<`` merge key (earlier sources win)."""
+        sources = vnode.value if isinstance(vnode, yaml.SequenceNode) else [vnode]
+        for src in sources:
+            if not isinstance(src, yaml.MappingNode):
+                _fail(src.start_mark.line + 1, key or None,
+                      "a '<<' merge key takes a mapping or a list of mappings")
+            sub = self.build(src, key)
+            for k, child in sub.value.items():
+                merged.setdefault(k, (child, sub.key_lines[k]))
 
 
 def _compose(text: str) -> _Node | None:
@@ -577,7 +598,12 @@ def _describe(node: _Node) -> str:
         return f"{v!r}"
     if isinstance(v, str):
         return f"string {v!r}"
-    return f"{type(v).__name__} {v!r}"
+    return f"{type(v).__name__} {str(v)[:40]!r}"
+
+
+def _a(word: str) -> str:
+    """Indefinite article for ``word``."""
+    return "an" if word[:1].lower() in "aeiou" else "a"
 
 
 def _fmt(x: float) -> str:
@@ -824,7 +850,7 @@ def _parse_obstacle(node: _Node, seen: dict[str, int]) -> ObstacleSpec:
     if speed_node is not None and times_node is not None:
         _fail(times_node, times_node.key, "speed and times are mutually exclusive: give one")
     if speed_node is None and times_node is None:
-        _fail(wp_node, node.child_key("speed"),
+        _fail(wp_node, wp_node.key,
               "waypoints need either 'speed' [m/s] or 'times' [s] (one per waypoint)")
     times: list[float] = [0.0]
     if speed_node is not None:
@@ -968,41 +994,30 @@ def _robot_names(node: _Node, ctx: _TaskContext) -> tuple[list[str], bool]:
     return names, False
 
 
-def _parse_task(node: _Node, ctx: _TaskContext, warn: list[tuple[int | None, str, str]]) -> list[tuple[TaskSpec, _Node]]:
-    """Validate one task entry and expand it; returns (task, name node) pairs."""
-    _mapping(node, "a task")
-    kind_node = node.get("kind")
-    if kind_node is None:
-        _fail(node, node.child_key("kind"), f"missing required key 'kind' in a task "
-              f"(one of: {', '.join(TASK_KINDS)})")
-    kind = _choice(kind_node, TASK_KINDS, "task kind")
-    params_of = _KIND_PARAMS[kind]
-    elsewhere = {}
-    for other, keys in _KIND_PARAMS.items():
-        for k in keys:
-            if k not in params_of and k not in elsewhere:
-                takes = ", ".join(params_of) or "no parameters"
-                elsewhere[k] = f"{k!r} is not a parameter of a {kind} task ({kind} takes: {takes})"
-    required = ["name", "level"]
-    if kind in ("circle", "obstacle", "pair_avoidance") or (kind == "goal" and "targets" not in node.value):
-        required.append("robots")
-    _check_keys(node, _TASK_KEYS + params_of, required, what=f"a {kind} task", elsewhere=elsewhere)
+@dataclass
+class _KindParams:
+    """Kind-specific values of one task entry (before expansion)."""
 
-    name_node = node.value["name"]
-    name = _string(name_node, "a non-empty string (task name)")
-    level = _integer(node.value["level"], ge=1)
-    damping = 0.0 if (n := node.get("damping")) is None else _number(n, ge=0.0)
+    params: dict[str, Any]
+    robots: list[str]
+    as_all: bool
+    per_robot: dict[str, dict[str, Any]] = field(default_factory=dict)
+    safety_distance: float = 0.0
 
+
+def _kind_params(node: _Node, kind: str, ctx: _TaskContext) -> _KindParams:
+    """Validate the robots and the kind-specific keys of a task entry."""
     robots_node = node.get("robots")
     if robots_node is not None:
         robots, as_all = _robot_names(robots_node, ctx)
     else:
         robots, as_all = list(ctx.robots), kind in GLOBAL_KINDS
+    what = f"{_a(kind)} {kind} task"
 
     def need(key: str) -> _Node:
         n = node.get(key)
         if n is None:
-            _fail(node, node.child_key(key), f"missing required key {key!r} in a {kind} task")
+            _fail(node, node.child_key(key), f"missing required key {key!r} in {what}")
         return n
 
     def one_of(a: str, b: str) -> tuple[_Node | None, _Node | None]:
@@ -1010,16 +1025,13 @@ def _parse_task(node: _Node, ctx: _TaskContext, warn: list[tuple[int | None, str
         if na is not None and nb is not None:
             _fail(nb, nb.key, f"give either {a!r} or {b!r}, not both")
         if na is None and nb is None:
-            _fail(node, node.child_key(a), f"missing required key {a!r} (or {b!r}) in a {kind} task")
+            _fail(node, node.child_key(a), f"missing required key {a!r} (or {b!r}) in {what}")
         return na, nb
 
-    # Per-robot parameters (only goal with `targets` varies by robot).
-    per_robot: dict[str, dict[str, Any]] = {}
-    params: dict[str, Any] = {}
-    safety = 0.0
+    out = _KindParams({}, robots, as_all)
     if kind == "circle":
-        params = {"center": _point(need("center"), "center [x, y]"),
-                  "radius": _number(need("radius"), gt=0.0, unit="m")}
+        out.params = {"center": _point(need("center"), "center [x, y]"),
+                      "radius": _number(need("radius"), gt=0.0, unit="m")}
     elif kind == "obstacle":
         obs_node = need("obstacle")
         obs = _string(obs_node, "an obstacle name")
@@ -1028,112 +1040,150 @@ def _parse_task(node: _Node, ctx: _TaskContext, warn: list[tuple[int | None, str
                 _fail(obs_node, obs_node.key, f"unknown obstacle {obs!r}: no obstacles are defined")
             _fail(obs_node, obs_node.key, f"unknown obstacle {obs!r}{_did_you_mean(obs, ctx.obstacles)} "
                   f"(obstacles: {', '.join(ctx.obstacles)})")
-        params = {"obstacle": obs}
-        safety = ctx.obstacles[obs].safety_distance
+        out.params = {"obstacle": obs}
+        out.safety_distance = ctx.obstacles[obs].safety_distance
     elif kind == "pair_avoidance":
-        safety = _number(need("safety_distance"), gt=0.0, unit="m")
-        params = {"safety_distance": safety}
+        out.safety_distance = _number(need("safety_distance"), gt=0.0, unit="m")
+        out.params = {"safety_distance": out.safety_distance}
         if len(robots) < 2:
-            assert robots_node is not None
+            assert robots_node is not None  # robots is required for this kind
             _fail(robots_node, robots_node.key,
-                  f"a pair_avoidance task needs exactly 2 robots (or more / 'all' for one task per pair), "
-                  f"got {len(robots)}{'' if not as_all else ' robot in the team'}")
+                  "a pair_avoidance task needs exactly 2 robots (or more / 'all' for one task per pair), "
+                  f"got {len(robots)}{' robot in the team' if as_all else ''}")
     elif kind == "goal":
         target_node, targets_node = one_of("target", "targets")
         if target_node is not None:
             if len(robots) != 1:
-                assert robots_node is not None
+                assert robots_node is not None  # robots is required with `target`
                 _fail(robots_node, robots_node.key,
                       f"a goal task with 'target' takes one robot, got {len(robots)}; for several "
                       "robots give 'targets: {robot: [x, y], ...}'")
-            params = {"target": _point(target_node, "target [x, y]")}
+            out.params = {"target": _point(target_node, "target [x, y]")}
         else:
             assert targets_node is not None
-            _mapping(targets_node, "targets {robot: [x, y], ...}")
-            if not targets_node.value:
-                _fail(targets_node, targets_node.key, "expected at least one robot target, got an empty mapping")
-            for rname, tnode in targets_node.value.items():
-                kline, tkey = targets_node.key_lines[rname], targets_node.child_key(rname)
-                if rname not in ctx.robots:
-                    _fail(kline, tkey, f"unknown robot {rname!r}{_did_you_mean(rname, ctx.robots)} "
-                          f"(robots: {', '.join(ctx.robots)})")
-                if robots_node is not None and rname not in robots:
-                    _fail(kline, tkey, f"robot {rname!r} is not in this task's robots "
-                          f"({', '.join(robots)})")
-                per_robot[rname] = {"target": _point(tnode, "target [x, y]")}
+            out.per_robot = _goal_targets(targets_node, robots if robots_node is not None else None, ctx)
             if robots_node is None:
-                robots, as_all = list(per_robot), False
-            else:
-                for r in robots:
-                    if r not in per_robot:
-                        _fail(targets_node, targets_node.key, f"no target for robot {r!r}")
+                out.robots, out.as_all = list(out.per_robot), False
     elif kind == "mean":
-        params = {"target": _point(need("target"), "target [x, y]")}
+        out.params = {"target": _point(need("target"), "target [x, y]")}
     else:  # variance, adjacent_distance
         if len(robots) < 2:
-            where = robots_node if robots_node is not None else node
-            _fail(where, node.child_key("robots"),
-                  f"a {kind} task needs at least 2 robots, got {len(robots)}")
+            _fail(robots_node if robots_node is not None else node, node.child_key("robots"),
+                  f"{what} needs at least 2 robots, got {len(robots)}")
         target_node, radius_node = one_of("target", "formation_radius")
-        n_robots = len(robots)
+        n = len(robots)
+        radius = None if radius_node is None else _number(radius_node, gt=0.0, unit="m")
         if kind == "variance":
             if target_node is not None:
                 vx, vy = _vector(target_node, (2,), "target [vx, vy]", ge=0.0)
-                params = {"target": (vx, vy)}
+                out.params = {"target": (vx, vy)}
             else:
-                assert radius_node is not None
-                r = _number(radius_node, gt=0.0, unit="m")
-                params = {"target": (r * r / 2.0, r * r / 2.0)}
+                assert radius is not None
+                out.params = {"target": (radius**2 / 2.0, radius**2 / 2.0)}
+        elif target_node is not None:
+            out.params = {"target": _number(target_node, ge=0.0, unit="m^2")}
         else:
-            if target_node is not None:
-                params = {"target": _number(target_node, ge=0.0, unit="m^2")}
-            else:
-                assert radius_node is not None
-                r = _number(radius_node, gt=0.0, unit="m")
-                params = {"target": 2.0 * n_robots * r * r * math.sin(math.pi / n_robots) ** 2}
+            assert radius is not None
+            out.params = {"target": 2.0 * n * radius**2 * math.sin(math.pi / n) ** 2}
+    return out
 
-    gain = _parse_gain(node.get("gain"))
-    if gain.type == "tbg":
-        assert gain.tf is not None and gain.t0 is not None
-        span = gain.tf - gain.t0
-        needed = (TBG_PEAK * ctx.control_period / span) ** 3
-        if needed > gain.delta:
-            gnode = node.value["gain"]
-            peak = TBG_PEAK / (span * gain.delta ** (1.0 / 3.0))
-            warn.append((gnode.line, gnode.key,
-                         f"TBG gain with tf - t0 = {_fmt(span)} s and delta = {_fmt(gain.delta)}: the sampled "
-                         f"loop is too coarse for that delta at control_period = {_fmt(ctx.control_period)} s "
-                         f"(alpha peaks at ~{peak:.3g} 1/s, alpha_max * control_period = "
-                         f"{peak * ctx.control_period:.2f}); use delta >= {needed:.3g}, a longer "
-                         "tf - t0 or a shorter control_period"))
 
+def _goal_targets(node: _Node, robots: list[str] | None, ctx: _TaskContext) -> dict[str, dict[str, Any]]:
+    """Per-robot targets of a goal task; ``robots`` is the explicit robot list, if any."""
+    _mapping(node, "targets {robot: [x, y], ...}")
+    if not node.value:
+        _fail(node, node.key, "expected at least one robot target, got an empty mapping")
+    per_robot: dict[str, dict[str, Any]] = {}
+    for rname, tnode in node.value.items():
+        kline, tkey = node.key_lines[rname], node.child_key(rname)
+        if rname not in ctx.robots:
+            _fail(kline, tkey, f"unknown robot {rname!r}{_did_you_mean(rname, ctx.robots)} "
+                  f"(robots: {', '.join(ctx.robots)})")
+        if robots is not None and rname not in robots:
+            _fail(kline, tkey, f"robot {rname!r} is not in this task's robots ({', '.join(robots)})")
+        per_robot[rname] = {"target": _point(tnode, "target [x, y]")}
+    for r in robots or ():
+        if r not in per_robot:
+            _fail(node, node.key, f"no target for robot {r!r} (robots: {', '.join(robots or ())})")
+    return per_robot
+
+
+def _tbg_warning(gain: GainSpec, gain_node: _Node, control_period: float) -> tuple[int, str, str] | None:
+    """The DESIGN §2.4 check: warn when (3.42 Δt / T)^3 > δ."""
+    if gain.type != "tbg" or gain.tf is None or gain.t0 is None:
+        return None
+    span = gain.tf - gain.t0
+    needed = (TBG_PEAK * control_period / span) ** 3
+    if needed <= gain.delta:
+        return None
+    peak = TBG_PEAK / (span * gain.delta ** (1.0 / 3.0))
+    return (gain_node.line, gain_node.key,
+            f"TBG gain with tf - t0 = {_fmt(span)} s and delta = {_fmt(gain.delta)}: the sampled loop is "
+            f"too coarse for that delta at control_period = {_fmt(control_period)} s (alpha peaks at "
+            f"~{peak:.3g} 1/s, alpha_max * control_period = {peak * control_period:.2f}); use "
+            f"delta >= {needed:.3g}, a longer tf - t0 or a shorter control_period")
+
+
+def _parse_activation(node: _Node, kind: str, safety_distance: float) -> ActivationSpec:
+    """``active`` (time window), ``trigger`` (state based) or always."""
     active_node, trigger_node = node.get("active"), node.get("trigger")
     if trigger_node is not None:
         if kind not in ("obstacle", "pair_avoidance"):
             _fail(trigger_node, trigger_node.key,
-                  f"only obstacle and pair_avoidance tasks accept 'trigger'; this is a {kind} task "
+                  f"only obstacle and pair_avoidance tasks accept 'trigger'; this is {_a(kind)} {kind} task "
                   "(use 'active: {start, end}' for a time window)")
         if active_node is not None:
             _fail(trigger_node, trigger_node.key, "give either 'active' (time window) or 'trigger', not both")
-        activation = _parse_trigger(trigger_node, safety)
-    elif active_node is not None:
-        activation = _parse_window(active_node)
-    else:
-        activation = ActivationSpec()
+        return _parse_trigger(trigger_node, safety_distance)
+    if active_node is not None:
+        return _parse_window(active_node)
+    return ActivationSpec()
+
+
+def _parse_task(
+    node: _Node, ctx: _TaskContext, warn: list[tuple[int | None, str, str]]
+) -> list[tuple[TaskSpec, _Node]]:
+    """Validate one task entry and expand it; returns (task, name node) pairs."""
+    _mapping(node, "a task")
+    kind_node = node.get("kind")
+    if kind_node is None:
+        _fail(node, node.child_key("kind"), f"missing required key 'kind' in a task "
+              f"(one of: {', '.join(TASK_KINDS)})")
+    kind = _choice(kind_node, TASK_KINDS, "task kind")
+    own = _KIND_PARAMS[kind]
+    takes = ", ".join(own)
+    elsewhere = {
+        k: f"{k!r} is not a parameter of {_a(kind)} {kind} task ({kind} takes: {takes})"
+        for keys in _KIND_PARAMS.values() for k in keys if k not in own
+    }
+    required = ["name", "level"]
+    if kind in ("circle", "obstacle", "pair_avoidance") or (kind == "goal" and "targets" not in node.value):
+        required.append("robots")
+    _check_keys(node, _TASK_KEYS + own, required, what=f"{_a(kind)} {kind} task", elsewhere=elsewhere)
+
+    name_node = node.value["name"]
+    name = _string(name_node, "a non-empty string (task name)")
+    level = _integer(node.value["level"], ge=1)
+    damping = 0.0 if (n := node.get("damping")) is None else _number(n, ge=0.0)
+    kp = _kind_params(node, kind, ctx)
+    gain = _parse_gain(node.get("gain"))
+    if (w := _tbg_warning(gain, node.value.get("gain", node), ctx.control_period)) is not None:
+        warn.append(w)
+    activation = _parse_activation(node, kind, kp.safety_distance)
     transition = _parse_transition(node.get("transition"))
 
     def make(task_name: str, members: Sequence[str], extra: dict[str, Any]) -> tuple[TaskSpec, _Node]:
-        return (TaskSpec(task_name, kind, tuple(members), level, {**params, **extra},
+        return (TaskSpec(task_name, kind, tuple(members), level, {**kp.params, **extra},
                          gain, activation, transition, damping), name_node)
 
+    robots = kp.robots
     if kind in LOCAL_KINDS:
-        expand = as_all or len(robots) > 1
-        return [make(f"{name}_{r}" if expand else name, (r,), per_robot.get(r, {})) for r in robots]
+        expand = kp.as_all or len(robots) > 1
+        return [make(f"{name}_{r}" if expand else name, (r,), kp.per_robot.get(r, {})) for r in robots]
     if kind == "pair_avoidance":
-        if not as_all and len(robots) == 2:
+        if not kp.as_all and len(robots) == 2:
             return [make(name, robots, {})]
-        return [make(f"{name}_{a}_{b}", (a, b), {})
-                for i, a in enumerate(robots) for b in robots[i + 1:]]
+        return [make(f"{name}_{a}_{b}", (a, b), {}) for i, a in enumerate(robots) for b in robots[i + 1:]]
     return [make(name, robots, {})]
 
 

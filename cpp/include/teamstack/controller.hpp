@@ -1,0 +1,174 @@
+// The online controller: a team of N robots, a stack of tasks on strict priority
+// levels with their gains and activation policies, and smooth insertion, removal
+// and priority swaps (intermediate desired values, DESIGN.md §2.5-2.6).
+//
+// step(t, q) evaluates every task, advances activations and triggers, and solves
+//   S(A ∪ W) for every W ⊆ U   (A: fully active tasks, U: tasks in transition and
+//                               active state-triggered tasks)
+// in order of |W|, each task k ∈ W with the intermediate desired value
+//   ė'_k(W) = a_k ė_k + (1 − a_k) J_k S(W ∖ {k}),
+// sharing the level factorizations of common priority prefixes between subsets.
+#pragma once
+
+#include <limits>
+#include <string>
+#include <vector>
+
+#include "teamstack/activation.hpp"
+#include "teamstack/gains.hpp"
+#include "teamstack/solver.hpp"
+#include "teamstack/task.hpp"
+
+namespace teamstack {
+
+enum class Policy {
+  Always,  ///< active from the start (or from its insertion)
+  Window,  ///< active on [start, end): ramps up at start, down at end
+  Early,   ///< state trigger, unilateral: ė ≥ −α e, on when d < d_a and the rest approaches too fast
+  Paper,   ///< state trigger as in the paper: on when e < 0 (inside d_s), regulates e → 0
+};
+Policy parse_policy(const std::string& name);
+std::string policy_name(Policy p);
+
+struct TaskOptions {
+  Gain gain = Gain::constant(1.0);
+  Policy policy = Policy::Always;
+  double start = -std::numeric_limits<double>::infinity();  ///< Window policy [s]
+  double end = std::numeric_limits<double>::infinity();     ///< Window policy [s]
+  TransitionShape shape = TransitionShape::Cosine;
+  double duration = 0.0;  ///< transition duration [s]; 0 = abrupt
+  /// Early policy: switch-on distance d_a [m] (error e < d_a − d_s). NaN = d_s + 0.2 m.
+  double activation_distance = std::numeric_limits<double>::quiet_NaN();
+  /// Triggers switch off only when the rest of the stack beats the bound by this margin
+  /// [task units/s] (hysteresis against chattering).
+  double hysteresis = 1e-3;
+};
+
+struct ControllerOptions {
+  int transition_cap = 12;  ///< most tasks in transition at once (2^cap solves per step)
+  SolverOptions solver;
+};
+
+/// Per-step diagnostics of one stack entry.
+struct EntryStatus {
+  std::string name;
+  std::string kind;
+  int level = 0;
+  double activation = 0.0;
+  double alpha = 0.0;        ///< α(t) of its gain
+  double error_norm = 0.0;   ///< ‖e(q, t)‖
+  bool in_transition = false;
+  bool leaving = false;      ///< being removed (or the old copy of a swapped task)
+  int activations = 0;       ///< number of switch-on events so far (triggers and windows)
+  int deactivations = 0;
+};
+
+struct StepDiagnostics {
+  double t = 0.0;
+  int n_transition = 0;        ///< |U|
+  int restricted_solves = 0;   ///< strict subsets W ⊊ U solved: 2^|U| − 1
+  int solve_count = 0;         ///< hierarchy solves actually run this step
+  int factorizations = 0;      ///< level factorizations computed (shared across subsets)
+  std::vector<LevelReport> levels;
+};
+
+class Controller {
+ public:
+  explicit Controller(int num_robots, ControllerOptions options = {});
+
+  int num_robots() const { return n_robots_; }
+  int num_levels() const { return static_cast<int>(levels_.size()); }
+  const ControllerOptions& options() const { return options_; }
+
+  /// Appends a priority level at the bottom (or inserts it at `index`); returns its index.
+  int add_level(double damping = 0.0, int index = -1);
+  void set_damping(int level, double damping);
+  double damping(int level) const;
+
+  /// Adds a task before running (its activation follows its policy from the first step).
+  void add_task(TaskPtr task, int level, const TaskOptions& options);
+  /// Inserts a task at time t on a level: its activation ramps 0 → 1 over options.duration.
+  /// With new_level, a new level is created at index `level` (pushing the others down).
+  void insert(TaskPtr task, int level, double t, const TaskOptions& options, bool new_level = false);
+  /// Removes a task at time t: its activation ramps to 0 over `duration`, then it leaves.
+  void remove(const std::string& name, double t, double duration,
+              TransitionShape shape = TransitionShape::Cosine);
+  /// Swaps the priorities of tasks a and b at time t over `duration`: the higher one is
+  /// removed from its level while a copy is inserted on a new level just below the other.
+  void swap(const std::string& a, const std::string& b, double t, double duration,
+            TransitionShape shape = TransitionShape::Cosine);
+  bool has_task(const std::string& name) const;
+  std::vector<std::string> task_names() const;
+
+  /// One control step: measured positions q (2N) [m] at time t [s] -> commanded q̇ (2N) [m/s].
+  void step(double t, const double* q, double* qdot);
+  Eigen::VectorXd step(double t, const Eigen::Ref<const Eigen::VectorXd>& q);
+
+  const StepDiagnostics& diagnostics() const { return diag_; }
+  std::vector<EntryStatus> status() const;
+  /// Error vector of an entry at the last step.
+  Eigen::VectorXd error(const std::string& name) const;
+
+  /// Restarts every activation and trigger as before the first step.
+  void reset();
+
+ private:
+  struct Entry {
+    TaskPtr task;
+    std::string name;
+    TaskOptions opt;
+    Activation act;
+    int level = 0;
+    int order = 0;          // insertion order: ties within a level
+    bool leaving = false;   // ramps to 0 then is erased
+    bool started = false;   // window policy: ramp-up issued
+    bool ended = false;     // window policy: ramp-down issued
+    bool trigger_on = false;
+    int activations = 0, deactivations = 0;
+    // evaluation (offsets into the controller's buffers)
+    int m = 0, k = 0, off_e = 0, off_J = 0;
+    double a = 0.0, alpha = 0.0;
+    bool member = false;    // in U (subset enumeration)
+    int bit = -1;           // its bit in the subset mask
+    Activation initial;
+  };
+  struct LevelInfo {
+    double damping = 0.0;
+  };
+
+  int n_robots_;
+  ControllerOptions options_;
+  std::vector<LevelInfo> levels_;
+  std::vector<Entry> entries_;
+  int next_order_ = 0;
+  bool started_ = false;
+  double last_t_ = -std::numeric_limits<double>::infinity();
+  StepDiagnostics diag_;
+
+  // workspace (grown on shape changes only)
+  std::vector<double> e_, J_, et_, rate_;
+  std::vector<int> sorted_;          // entry indices by (level, order)
+  std::vector<int> members_;         // entries in U, by priority
+  std::vector<int> level_prefix_;    // per level: number of U members on levels <= l
+  std::vector<int> node_offset_;     // per level: offset into factors_
+  std::vector<LevelFactor> factors_;
+  std::vector<char> factored_;
+  std::vector<double> sol_;          // 2^|U| x n subset solutions
+  std::vector<int> masks_;           // subsets by popcount
+  std::vector<double> Jlevel_, rhs_, des_, jq_;
+
+  Entry& find(const std::string& name);
+  const Entry& find(const std::string& name) const;
+  int find_index(const std::string& name) const;
+  void check_task(const TaskPtr& task, const std::string& name) const;
+  void check_level(int level, bool allow_end) const;
+  void layout();
+  void update_activations(double t);
+  void update_triggers(double t);
+  void task_J_times(const Entry& en, const double* v, double* out) const;
+  void solve_subset(int mask, double* out);
+  void desired(const Entry& en, int mask, double* out) const;
+  int count_transitions() const;
+};
+
+}  // namespace teamstack

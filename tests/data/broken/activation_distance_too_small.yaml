@@ -1,0 +1,26 @@
+# Mistake: with the early policy, activation_distance must exceed the
+# obstacle's safety distance (0.3).
+robots:
+  - name: R1
+    model: single_integrator
+    pose: [0.0, 0.0]
+obstacles:
+  - name: O1
+    position: [0.5, 0.5]
+    safety_distance: 0.3
+tasks:
+  - name: avoid
+    kind: obstacle
+    robots: R1
+    obstacle: O1
+    level: 1
+    trigger:
+      policy: early
+      activation_distance: 0.2  # <-- mistake
+  - name: reach
+    kind: goal
+    robots: R1
+    target: [1.0, 1.0]
+    level: 2
+simulation:
+  duration: 5.0

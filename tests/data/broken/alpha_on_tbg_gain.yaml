@@ -1,0 +1,17 @@
+# Mistake: 'alpha' belongs to a constant gain, not a TBG gain.
+robots:
+  - name: R1
+    model: single_integrator
+    pose: [0.0, 0.0]
+tasks:
+  - name: reach
+    kind: goal
+    robots: R1
+    target: [1.0, 1.0]
+    level: 1
+    gain:
+      type: tbg
+      tf: 3.0
+      alpha: 2.0  # <-- mistake
+simulation:
+  duration: 5.0

@@ -1,0 +1,17 @@
+# Mistake: 'yes' is a boolean, not a distance.
+robots:
+  - name: R1
+    model: single_integrator
+    pose: [0.0, 0.0]
+obstacles:
+  - name: O1
+    position: [0.5, 0.5]
+    safety_distance: yes  # <-- mistake
+tasks:
+  - name: avoid
+    kind: obstacle
+    robots: R1
+    obstacle: O1
+    level: 1
+simulation:
+  duration: 5.0

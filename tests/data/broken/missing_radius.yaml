@@ -1,0 +1,18 @@
+# Mistake: a circle task without its radius.
+robots:
+  - name: R1
+    model: single_integrator
+    pose: [0.0, 0.0]
+tasks:
+  - name: reach
+    kind: goal
+    robots: R1
+    target: [1.0, 1.0]
+    level: 2
+  - name: ring  # <-- mistake
+    kind: circle
+    robots: R1
+    center: [0.0, 0.0]
+    level: 1
+simulation:
+  duration: 5.0

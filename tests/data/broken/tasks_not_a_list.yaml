@@ -1,0 +1,13 @@
+# Mistake: 'tasks' must be a list of tasks, not a single mapping.
+robots:
+  - name: R1
+    model: single_integrator
+    pose: [0.0, 0.0]
+tasks:  # <-- mistake
+  name: reach
+  kind: goal
+  robots: R1
+  target: [1.0, 1.0]
+  level: 1
+simulation:
+  duration: 5.0

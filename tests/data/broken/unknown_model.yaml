@@ -1,0 +1,14 @@
+# Mistake: robot model 'unicycel'.
+robots:
+  - name: R1
+    model: unicycel  # <-- mistake
+    preset: create2
+    pose: [0.0, 0.0, 0.0]
+tasks:
+  - name: reach
+    kind: goal
+    robots: R1
+    target: [1.0, 1.0]
+    level: 1
+simulation:
+  duration: 5.0
