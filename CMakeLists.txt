@@ -33,6 +33,8 @@ add_library(teamstack_core STATIC
   cpp/src/solver.cpp
   cpp/src/activation.cpp
   cpp/src/controller.cpp
+  cpp/src/models.cpp
+  cpp/src/simulator.cpp
 )
 add_library(teamstack::core ALIAS teamstack_core)
 target_include_directories(teamstack_core PUBLIC

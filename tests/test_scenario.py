@@ -535,3 +535,13 @@ simulation: {duration: 5}
     with pytest.raises(ScenarioError, match="duplicate key 'name'") as info:
         parse_scenario(text.replace("    name: g2\n", "    name: g2\n    name: g3\n"))
     assert info.value.line == 14
+
+
+def test_docs_example_loads() -> None:
+    doc = (Path(__file__).parents[1] / "docs" / "scenarios.md").read_text(encoding="utf-8")
+    example = re.findall(r"```yaml\n(.*?)```", doc, re.S)[0]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ScenarioWarning)
+        s = parse_scenario(example, source="example.yaml")
+    assert [t.name for t in s.tasks] == ["avoid_R1", "avoid_R2", "apart", "reach_R1", "reach_R2"]
+    assert task(s, "apart").activation.activation_distance == pytest.approx(0.6)

@@ -311,9 +311,12 @@ def test_damping_does_not_increase_norm_single_level():
             assert nd <= np.linalg.norm(plain) * (1 + 1e-12) + 1e-14
             assert nd <= previous * (1 + 1e-12) + 1e-14  # monotone in λ
             previous = nd
-            # damped least squares through the SVD (stable also for small λ)
+            # damped least squares through the SVD (stable also for small λ); the
+            # numerically-zero singular value of a dependent row is dropped, as s/(s²+λ²)
+            # of a rounding-level s would otherwise dominate for small λ
             u, s, vt = np.linalg.svd(J, full_matrices=False)
-            ref = vt.T @ ((s / (s * s + lam * lam)) * (u.T @ rate))
+            w = np.where(s > cut(s), s / (s * s + lam * lam), 0.0)
+            ref = vt.T @ (w * (u.T @ rate))
             np.testing.assert_allclose(damped, ref, rtol=1e-9, atol=1e-9)
 
 

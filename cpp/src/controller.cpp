@@ -283,6 +283,7 @@ void Controller::swap(const std::string& a, const std::string& b, double t, doub
 // ------------------------------------------------------------------ layout
 
 void Controller::layout() {
+  ++version_;
   int off_e = 0, off_J = 0;
   for (auto& en : entries_) {
     en.m = en.task->dim();

@@ -27,11 +27,21 @@ from ._core import (
     solve_hierarchy,
 )
 from . import gains, tasks
+from .results import SimulationResult, load_result
+from .scenario import Scenario, list_scenarios, load_scenario
+from .simulation import build_controller, simulate
 
 __version__ = "0.1.0"
 
 __all__ = [
     "errors",
+    "load_scenario",
+    "list_scenarios",
+    "Scenario",
+    "simulate",
+    "build_controller",
+    "SimulationResult",
+    "load_result",
     "gains",
     "tasks",
     "Controller",

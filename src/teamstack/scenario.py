@@ -184,7 +184,7 @@ class RobotSpec:
 
 @dataclass(frozen=True)
 class ObstacleSpec:
-    """A disc-free point obstacle with a safety distance.
+    """A point obstacle; robots must stay ``safety_distance`` away from it.
 
     ``motion`` is ``'static'``, ``'velocity'`` (``position + velocity * t``)
     or ``'waypoints'``: piecewise-linear through ``waypoints`` at ``times``

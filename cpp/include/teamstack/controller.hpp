@@ -112,6 +112,17 @@ class Controller {
   /// Restarts every activation and trigger as before the first step.
   void reset();
 
+  // Index access to the stack entries in insertion order (for logging); indices change
+  // only when the stack changes, which bumps stack_version().
+  int num_entries() const { return static_cast<int>(entries_.size()); }
+  int stack_version() const { return version_; }
+  int entry_index(const std::string& name) const { return find_index(name); }
+  const std::string& entry_name(int i) const { return entries_[static_cast<size_t>(i)].name; }
+  int entry_dim(int i) const { return entries_[static_cast<size_t>(i)].m; }
+  double entry_activation(int i) const { return entries_[static_cast<size_t>(i)].a; }
+  double entry_alpha(int i) const { return entries_[static_cast<size_t>(i)].alpha; }
+  const double* entry_error(int i) const { return e_.data() + entries_[static_cast<size_t>(i)].off_e; }
+
  private:
   struct Entry {
     TaskPtr task;
@@ -141,6 +152,7 @@ class Controller {
   std::vector<LevelInfo> levels_;
   std::vector<Entry> entries_;
   int next_order_ = 0;
+  int version_ = 0;
   bool started_ = false;
   double last_t_ = -std::numeric_limits<double>::infinity();
   StepDiagnostics diag_;

@@ -1,0 +1,35 @@
+// Robot models (DESIGN.md §2.7). The controller commands the velocity u of each
+// robot's controlled point: the robot itself for a single integrator, the point
+// B = (x + b cosθ, y + b sinθ) ahead of the axle for a differential-drive robot,
+// reached through the input-output linearization
+//   v = cosθ u_x + sinθ u_y,  ω = (−sinθ u_x + cosθ u_y)/b,  v_R,L = v ± ωL/2,
+// with wheel saturation scaling both wheels by one factor (curvature kept).
+#pragma once
+
+#include <limits>
+#include <string>
+
+#include <Eigen/Core>
+
+namespace teamstack {
+
+enum class RobotModel { SingleIntegrator, Unicycle };
+
+struct RobotParams {
+  RobotModel model = RobotModel::SingleIntegrator;
+  double lookahead = 0.1;        ///< b [m]
+  double axle_length = 0.258;    ///< L [m]
+  double wheel_diameter = 0.078; ///< [m] (informational: wheel speeds are linear, m/s)
+  double max_wheel_speed = std::numeric_limits<double>::infinity();  ///< [m/s]
+  double wheel_time_constant = 0.0;  ///< first-order wheel-speed lag τ [s]; 0 = none
+  /// Presets: "create1" (L 0.258, ⌀ 0.078, 0.5 m/s), "create2" (L 0.235, ⌀ 0.072, 0.5 m/s).
+  static RobotParams preset(const std::string& name);
+  void validate() const;
+};
+
+/// Wheel speeds (v_R, v_L) [m/s] for a commanded velocity u of B, saturated.
+Eigen::Vector2d wheel_speeds(const RobotParams& p, double theta, const Eigen::Vector2d& u);
+/// Position of the controlled point for a pose (x, y, θ).
+Eigen::Vector2d controlled_point(const RobotParams& p, const Eigen::Vector3d& pose);
+
+}  // namespace teamstack

@@ -1,0 +1,60 @@
+// Closed-loop simulation: the same Controller as online use, called at the control
+// rate on the measured controlled points; its commands are held (zero-order hold:
+// velocities for single integrators, wheel speeds for differential-drive robots)
+// while the robot models are integrated with a fixed step (RK4 or Euler).
+#pragma once
+
+#include <functional>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "teamstack/controller.hpp"
+#include "teamstack/models.hpp"
+
+namespace teamstack {
+
+enum class Integrator { RK4, Euler };
+
+struct SimulationOptions {
+  double duration = 10.0;        ///< [s]
+  double dt = 1e-3;              ///< integration step [s]
+  double control_period = 1e-3;  ///< [s], an integer multiple of dt
+  Integrator integrator = Integrator::RK4;
+};
+
+/// Everything sampled at each control tick k = 0..K−1 (t_k = k·control_period).
+struct SimulationLog {
+  int K = 0, N = 0, T = 0, E = 0;        // ticks, robots, tasks, total task rows
+  std::vector<double> t;                 // K
+  std::vector<double> q;                 // K x N x 2   controlled points
+  std::vector<double> qdot;              // K x N x 2   commanded velocities
+  std::vector<double> pose;              // K x N x 3   (θ NaN for single integrators)
+  std::vector<double> activation;        // K x T
+  std::vector<double> alpha;             // K x T
+  std::vector<double> error;             // K x E       task errors, tasks in insertion order
+  std::vector<double> step_wall_time;    // K [s]
+  std::vector<int> solve_count;          // K
+  std::vector<std::string> task_names;   // T
+  std::vector<int> task_dims;            // T
+};
+
+class Simulator {
+ public:
+  /// poses: N x 3 initial (x, y, θ) of each robot (axle centre for unicycles).
+  Simulator(Controller& controller, std::vector<RobotParams> robots, const Eigen::MatrixXd& poses,
+            SimulationOptions options);
+  /// Runs the whole simulation. `progress(fraction)` is called about every 1 % when given;
+  /// returning false from it stops the run early (the log is truncated).
+  SimulationLog run(const std::function<bool(double)>& progress = nullptr);
+
+ private:
+  Controller& ctrl_;
+  std::vector<RobotParams> robots_;
+  Eigen::MatrixXd poses0_;
+  SimulationOptions opt_;
+  int substeps_ = 1;
+  void derivative(const Eigen::VectorXd& x, const Eigen::VectorXd& cmd, Eigen::VectorXd& dx) const;
+};
+
+}  // namespace teamstack

@@ -1,0 +1,55 @@
+#include "teamstack/models.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+#include "teamstack/errors.hpp"
+
+namespace teamstack {
+
+RobotParams RobotParams::preset(const std::string& name) {
+  RobotParams p;
+  p.model = RobotModel::Unicycle;
+  p.max_wheel_speed = 0.5;
+  if (name == "create1") {
+    p.axle_length = 0.258;
+    p.wheel_diameter = 0.078;
+  } else if (name == "create2") {
+    p.axle_length = 0.235;
+    p.wheel_diameter = 0.072;
+  } else {
+    throw_invalid("preset: expected 'create1' or 'create2', got '" + name + "'");
+  }
+  return p;
+}
+
+void RobotParams::validate() const {
+  if (model == RobotModel::Unicycle) {
+    require_positive(lookahead, "lookahead");
+    require_positive(axle_length, "axle_length");
+    require_positive(wheel_diameter, "wheel_diameter");
+    if (!(max_wheel_speed > 0.0)) throw_invalid("max_wheel_speed: expected a value > 0 (or infinity)");
+  }
+  require_nonnegative(wheel_time_constant, "wheel_time_constant");
+}
+
+Eigen::Vector2d wheel_speeds(const RobotParams& p, double theta, const Eigen::Vector2d& u) {
+  const double c = std::cos(theta), s = std::sin(theta);
+  const double v = c * u[0] + s * u[1];
+  const double w = (-s * u[0] + c * u[1]) / p.lookahead;
+  double vr = v + 0.5 * w * p.axle_length, vl = v - 0.5 * w * p.axle_length;
+  const double peak = std::max(std::abs(vr), std::abs(vl));
+  if (peak > p.max_wheel_speed) {
+    const double k = p.max_wheel_speed / peak;  // one factor for both wheels: curvature kept
+    vr *= k;
+    vl *= k;
+  }
+  return {vr, vl};
+}
+
+Eigen::Vector2d controlled_point(const RobotParams& p, const Eigen::Vector3d& pose) {
+  if (p.model == RobotModel::SingleIntegrator) return pose.head<2>();
+  return {pose[0] + p.lookahead * std::cos(pose[2]), pose[1] + p.lookahead * std::sin(pose[2])};
+}
+
+}  // namespace teamstack

@@ -1,0 +1,188 @@
+"""Closed-loop simulation of a scenario: the scenario's stack is built into a
+:class:`teamstack.Controller` (the same object used online) and run in the C++
+simulator against the robot models, at the scenario's control rate.
+
+>>> import teamstack as ts
+>>> result = ts.simulate(ts.load_scenario("exp1"))   # doctest: +SKIP
+>>> result.summary["tasks"]["goal_R1"]["error_at_tf"]  # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable, List, Optional, Sequence, Tuple
+
+import numpy as np
+
+from . import _core
+from .errors import InvalidArgumentError
+from .results import SimulationResult
+from .scenario import ObstacleSpec, RobotSpec, Scenario, TaskSpec, load_scenario
+
+__all__ = ["simulate", "build_controller", "robot_params"]
+
+
+def _path(spec: ObstacleSpec) -> _core.Path:
+    if spec.motion == "velocity" and spec.velocity is not None:
+        return _core.Path.constant_velocity(spec.position, spec.velocity, 0.0)
+    if spec.motion == "waypoints" and spec.waypoints:
+        return _core.Path.waypoints(np.asarray(spec.waypoints, float), np.asarray(spec.times, float))
+    return _core.Path.fixed(spec.position)
+
+
+def _obstacle_track(spec: ObstacleSpec, t: np.ndarray) -> np.ndarray:
+    """Obstacle centre at each time of t, (K, 2)."""
+    if spec.motion == "velocity" and spec.velocity is not None:
+        return np.asarray(spec.position) + np.outer(t, spec.velocity)
+    if spec.motion == "waypoints" and spec.waypoints:
+        pts = np.asarray(spec.waypoints, float)
+        ts = np.asarray(spec.times, float)
+        return np.column_stack([np.interp(t, ts, pts[:, 0]), np.interp(t, ts, pts[:, 1])])
+    return np.tile(np.asarray(spec.position, float), (len(t), 1))
+
+
+def robot_params(spec: RobotSpec) -> _core.RobotParams:
+    """The C++ robot model of a scenario robot."""
+    if spec.model == "single_integrator":
+        return _core.RobotParams("single_integrator", wheel_time_constant=spec.wheel_time_constant)
+    return _core.RobotParams(
+        "unicycle",
+        lookahead=spec.lookahead,
+        axle_length=spec.axle_length if spec.axle_length is not None else 0.258,
+        wheel_diameter=spec.wheel_diameter if spec.wheel_diameter is not None else 0.078,
+        max_wheel_speed=spec.max_wheel_speed,
+        wheel_time_constant=spec.wheel_time_constant,
+    )
+
+
+def _gain(task: TaskSpec):
+    g = task.gain
+    if g.type == "tbg":
+        return _core.TBG(g.t0 if g.t0 is not None else 0.0, g.tf, g.alpha0, g.delta)
+    return _core.Constant(g.alpha)
+
+
+def _task(scenario: Scenario, task: TaskSpec, obstacles: dict):
+    idx = [scenario.robot_index(r) for r in task.robots]
+    p = task.params
+    k = task.kind
+    if k == "circle":
+        return _core.Circle(idx[0], p["center"], p["radius"], name=task.name)
+    if k == "obstacle":
+        ob = obstacles[p["obstacle"]]
+        return _core.Obstacle(idx[0], _path(ob), ob.safety_distance, name=task.name)
+    if k == "pair_avoidance":
+        return _core.PairAvoidance(idx[0], idx[1], p["safety_distance"], name=task.name)
+    if k == "goal":
+        return _core.Goal(idx[0], p["target"], name=task.name)
+    if k == "mean":
+        return _core.Mean(p["target"], robots=idx, name=task.name)
+    if k == "variance":
+        return _core.Variance(p["target"], robots=idx, name=task.name)
+    if k == "adjacent_distance":
+        return _core.AdjacentDistance(float(p["target"]), robots=idx, name=task.name)
+    raise InvalidArgumentError(f"task '{task.name}': unknown kind '{k}'")
+
+
+def build_controller(scenario: Scenario) -> Tuple[_core.Controller, List[_core.RobotParams], np.ndarray]:
+    """The scenario's controller, robot models and initial poses (N, 3).
+
+    Scenario levels (1 = highest) map to controller levels 0, 1, ... in order.
+    """
+    ctrl = _core.Controller(len(scenario.robots), transition_cap=scenario.simulation.transition_cap)
+    level_index = {}
+    for i, lv in enumerate(sorted(scenario.levels, key=lambda l: l.level)):
+        level_index[lv.level] = ctrl.add_level(damping=lv.damping)
+    obstacles = {o.name: o for o in scenario.obstacles}
+    for task in scenario.tasks:
+        act, tr = task.activation, task.transition
+        shape = tr.shape if tr.shape != "abrupt" else "cosine"
+        kwargs = dict(gain=_gain(task), shape=shape, duration=tr.duration)
+        if act.mode == "window":
+            kwargs.update(policy="window", start=act.start, end=act.end)
+        elif act.mode == "trigger":
+            kwargs.update(policy=act.policy, activation_distance=act.activation_distance)
+        ctrl.add_task(_task(scenario, task, obstacles), level_index[task.level], **kwargs)
+    robots = [robot_params(r) for r in scenario.robots]
+    poses = np.array([r.pose for r in scenario.robots], dtype=float)
+    return ctrl, robots, poses
+
+
+def _geometry(scenario: Scenario) -> dict:
+    circles, targets, formation = [], [], []
+    mean_target = None
+    for task in scenario.tasks:
+        p = task.params
+        if task.kind == "circle":
+            c = {"center": list(p["center"]), "radius": p["radius"]}
+            if c not in circles:
+                circles.append(c)
+        elif task.kind == "goal":
+            targets.append({"robot": task.robots[0], "position": list(p["target"])})
+        elif task.kind == "mean":
+            mean_target = list(p["target"])
+    for task in scenario.tasks:
+        vx = task.params.get("target") if task.kind == "variance" else None
+        if vx is not None and mean_target is not None and abs(vx[0] - vx[1]) < 1e-12 and vx[0] > 0:
+            formation.append({"center": mean_target, "radius": math.sqrt(2 * vx[0]), "n": len(task.robots)})
+    return {"circles": circles, "targets": targets, "mean_target": mean_target, "formation": formation}
+
+
+def simulate(scenario, *, progress: Optional[Callable[[float], object]] = None) -> SimulationResult:
+    """Run a scenario (a :class:`~teamstack.scenario.Scenario`, a path or a bundled name).
+
+    Parameters
+    ----------
+    progress : callable ``progress(fraction)``, optional
+        Called about every 1 % of the run with the fraction done; returning
+        ``False`` stops the run early.
+
+    Returns
+    -------
+    SimulationResult
+        Sampled at the control rate: ``.t`` (K,), ``.q`` (K, N, 2), ``.qdot``
+        (K, N, 2), ``.pose`` (K, N, 3), per-task errors and activations, and
+        ``.summary`` / ``.save(dir)``.
+    """
+    if not isinstance(scenario, Scenario):
+        scenario = load_scenario(scenario)
+    ctrl, robots, poses = build_controller(scenario)
+    sim = scenario.simulation
+    log = _core._simulate(ctrl, robots, poses, sim.duration, sim.dt, sim.control_period, sim.integrator, progress)
+    t = log["t"]
+    names: Sequence[str] = log["task_names"]
+    dims: Sequence[int] = log["task_dims"]
+    offsets = np.concatenate([[0], np.cumsum(dims)]).astype(int)
+    task_error = {n: log["error"][:, offsets[i]:offsets[i + 1]] for i, n in enumerate(names)}
+    specs = {tk.name: tk for tk in scenario.tasks}
+    obstacles = scenario.obstacles
+    if obstacles:
+        obstacle_position = np.stack([_obstacle_track(o, t) for o in obstacles], axis=1)
+    else:
+        obstacle_position = np.zeros((len(t), 0, 2))
+    tbg = [specs[n].gain.type == "tbg" for n in names]
+    return SimulationResult(
+        t=t,
+        q=log["q"],
+        qdot=log["qdot"],
+        pose=log["pose"],
+        robot_names=[r.name for r in scenario.robots],
+        task_names=list(names),
+        task_levels=[specs[n].level for n in names],
+        task_kinds=[specs[n].kind for n in names],
+        task_robots=[list(specs[n].robots) for n in names],
+        task_error=task_error,
+        activation=log["activation"],
+        gain=log["alpha"],
+        tbg_t0=[specs[n].gain.t0 if b else None for n, b in zip(names, tbg)],
+        tbg_tf=[specs[n].gain.tf if b else None for n, b in zip(names, tbg)],
+        delta=[specs[n].gain.delta if b else None for n, b in zip(names, tbg)],
+        tbg_alpha0=[specs[n].gain.alpha0 if b else None for n, b in zip(names, tbg)],
+        obstacle_names=[o.name for o in obstacles],
+        obstacle_position=obstacle_position,
+        obstacle_safety=np.array([o.safety_distance for o in obstacles], dtype=float),
+        step_wall_time=log["step_wall_time"],
+        solve_count=log["solve_count"].astype(int),
+        scenario=scenario.to_dict(),
+        geometry=_geometry(scenario),
+    )
