@@ -169,12 +169,22 @@ struct PyCallbackTask : CallbackTask {
   }
   VectorFn vector_hook(nb::object PyCallbackTask::*member) {
     return [this, member](const Eigen::VectorXd& q, double t) {
-      return nb::cast<Eigen::VectorXd>(call(this->*member, q, t));
+      nb::object r = call(this->*member, q, t);
+      try {
+        return nb::cast<Eigen::VectorXd>(r);
+      } catch (const std::exception&) {
+        throw_shape("custom task '" + name() + "': a callable returned a value that is not a 1-D array of numbers");
+      }
     };
   }
   MatrixFn matrix_hook() {
     return [this](const Eigen::VectorXd& q, double t) {
-      return nb::cast<Eigen::MatrixXd>(call(jacobian_obj, q, t));
+      nb::object r = call(jacobian_obj, q, t);
+      try {
+        return nb::cast<Eigen::MatrixXd>(r);
+      } catch (const std::exception&) {
+        throw_shape("custom task '" + name() + "': jacobian(q, t) returned a value that is not a 2-D array of numbers");
+      }
     };
   }
 };
@@ -203,8 +213,12 @@ PyType_Slot callback_slots[] = {{Py_tp_traverse, reinterpret_cast<void*>(callbac
 
 TaskOptions make_options(const Gain* gain, const std::string& policy, std::optional<double> start,
                          std::optional<double> end, const std::string& shape, double duration,
-                         std::optional<double> activation_distance, double hysteresis) {
+                         std::optional<double> activation_distance, double hysteresis,
+                         std::vector<std::string> yield_to = {},
+                         std::optional<double> rejoin_time = std::nullopt) {
   TaskOptions o;
+  o.yield_to = std::move(yield_to);
+  if (rejoin_time) o.rejoin_time = *rejoin_time;
   if (gain) o.gain = *gain;
   o.policy = parse_policy(policy);
   if (start) o.start = *start;
@@ -424,6 +438,7 @@ NB_MODULE(_core, m) {
   nb::class_<StepDiagnostics>(m, "StepDiagnostics", "What the last control step did.")
       .def_ro("t", &StepDiagnostics::t)
       .def_ro("n_transition", &StepDiagnostics::n_transition, "Tasks in transition (and active triggers), |U|.")
+      .def_ro("groups", &StepDiagnostics::groups, "Independent robot groups solved.")
       .def_ro("restricted_solves", &StepDiagnostics::restricted_solves, "Strict subsets of U solved: 2^|U| − 1.")
       .def_ro("solve_count", &StepDiagnostics::solve_count, "Hierarchy solves run in the step.")
       .def_ro("factorizations", &StepDiagnostics::factorizations, "Level factorizations computed (shared by subsets).")
@@ -450,15 +465,18 @@ NB_MODULE(_core, m) {
                          "Online hierarchical controller of a team: a stack of tasks on priority levels "
                          "(level 0 highest) with gains, activation policies and smooth transitions.")
       .def("__init__", [](Controller* self, int num_robots, int transition_cap, double rank_tolerance,
-                          double absolute_tolerance) {
+                          double absolute_tolerance, bool split_groups) {
         ControllerOptions o;
         o.transition_cap = transition_cap;
+        o.split_groups = split_groups;
         require_nonnegative(rank_tolerance, "rank_tolerance");
         require_nonnegative(absolute_tolerance, "absolute_tolerance");
         o.solver.rank_tolerance = rank_tolerance;
         o.solver.absolute_tolerance = absolute_tolerance;
         new (self) Controller(num_robots, o);
-      }, "num_robots"_a, "transition_cap"_a = 12, "rank_tolerance"_a = 1e-10, "absolute_tolerance"_a = 1e-12)
+      }, "num_robots"_a, "transition_cap"_a = 12, "rank_tolerance"_a = 1e-10, "absolute_tolerance"_a = 1e-12,
+         "split_groups"_a = true)
+      .def_prop_ro("split_groups", [](const Controller& c) { return c.options().split_groups; })
       .def_prop_ro("num_robots", &Controller::num_robots)
       .def_prop_ro("num_levels", &Controller::num_levels)
       .def_prop_ro("transition_cap", [](const Controller& c) { return c.options().transition_cap; })
@@ -471,15 +489,19 @@ NB_MODULE(_core, m) {
       .def("add_task",
            [](Controller& c, std::shared_ptr<Task> task, int level, const Gain* gain, const std::string& policy,
               std::optional<double> start, std::optional<double> end, const std::string& shape, double duration,
-              std::optional<double> activation_distance, double hysteresis) {
+              std::optional<double> activation_distance, double hysteresis, std::vector<std::string> yield_to,
+              std::optional<double> rejoin_time) {
              c.add_task(std::move(task), level,
-                        make_options(gain, policy, start, end, shape, duration, activation_distance, hysteresis));
+                        make_options(gain, policy, start, end, shape, duration, activation_distance, hysteresis,
+                                     std::move(yield_to), rejoin_time));
            },
            "task"_a, "level"_a, "gain"_a = nb::none(), "policy"_a = "always", "start"_a = nb::none(),
            "end"_a = nb::none(), "shape"_a = "cosine", "duration"_a = 0.0, "activation_distance"_a = nb::none(),
-           "hysteresis"_a = 1e-3,
+           "hysteresis"_a = 1e-3, "yield_to"_a = std::vector<std::string>{}, "rejoin_time"_a = nb::none(),
            "Add a task before running. policy: 'always', 'window' (start/end [s]), 'early' or 'paper' "
-           "(state triggers for obstacle / pair tasks). shape: 'cosine', 'quintic' or 'abrupt'; duration [s].")
+           "(state triggers for obstacle / pair tasks). shape: 'cosine', 'quintic' or 'abrupt'; duration [s]. "
+           "yield_to: names of trigger tasks this task gives way to while they are switched on; "
+           "rejoin_time [s]: when it comes back its gain becomes a TBG converging that long after.")
       .def("insert",
            [](Controller& c, std::shared_ptr<Task> task, int level, double t, const Gain* gain, double duration,
               const std::string& shape, bool new_level, const std::string& policy,

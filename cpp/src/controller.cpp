@@ -153,6 +153,7 @@ static void check_options(const Task& task, const TaskOptions& o) {
     throw_invalid(s.str());
   }
   if (!std::isnan(o.activation_distance)) require_nonnegative(o.activation_distance, "activation_distance");
+  if (!std::isnan(o.rejoin_time)) require_positive(o.rejoin_time, "rejoin_time");
 }
 
 static std::string default_name(const Task& task, size_t index) {
@@ -171,6 +172,7 @@ void Controller::add_task(TaskPtr task, int level, const TaskOptions& options) {
   const std::string name = default_name(*task, entries_.size());
   check_task(task, name);
   check_options(*task, options);
+  check_yields(name, options);
   Entry en;
   en.task = std::move(task);
   en.name = name;
@@ -187,10 +189,29 @@ void Controller::add_task(TaskPtr task, int level, const TaskOptions& options) {
   layout();
 }
 
-int Controller::count_transitions() const {
+void Controller::check_yields(const std::string& name, const TaskOptions& o) const {
+  for (const auto& y : o.yield_to) {
+    const int i = find_index(y);
+    if (i < 0) {
+      std::ostringstream s;
+      s << "yield_to: task '" << name << "' gives way to '" << y << "', which is not in the stack "
+        << "(add the trigger task first)";
+      throw Error(ErrorKind::UnknownTask, s.str());
+    }
+    if (!is_trigger(entries_[static_cast<size_t>(i)].opt.policy))
+      throw_invalid("yield_to: '" + y + "' is not a state-triggered task (policy 'early' or 'paper')");
+  }
+  if (!o.yield_to.empty() && is_trigger(o.policy))
+    throw_invalid("yield_to: a state-triggered task cannot itself give way to triggers");
+}
+
+int Controller::count_transitions(double t) const {
+  // Entries that will be in U at time t: ramping, or active state triggers.
   int c = 0;
-  for (const auto& en : entries_)
-    if (en.member) ++c;
+  for (const auto& en : entries_) {
+    const double a = en.act.at(t);
+    if ((a > 0.0 && a < 1.0) || a != en.act.target() || (is_trigger(en.opt.policy) && a > 0.0)) ++c;
+  }
   return c;
 }
 
@@ -202,12 +223,13 @@ void Controller::insert(TaskPtr task, int level, double t, const TaskOptions& op
   check_task(task, name);
   check_options(*task, options);
   if (!is_trigger(options.policy) && options.duration > 0 &&
-      count_transitions() + 1 > options_.transition_cap) {
+      count_transitions(t) + 1 > options_.transition_cap) {
     std::ostringstream s;
-    s << "insert '" << name << "': " << count_transitions() << " tasks are already in transition; the cap is "
+    s << "insert '" << name << "': " << count_transitions(t) << " tasks are already in transition; the cap is "
       << options_.transition_cap << " (ControllerOptions.transition_cap)";
     throw Error(ErrorKind::TransitionLimit, s.str());
   }
+  check_yields(name, options);
   if (new_level) add_level(0.0, level);
   Entry en;
   en.task = std::move(task);
@@ -231,9 +253,9 @@ void Controller::remove(const std::string& name, double t, double duration, Tran
   require_finite(t, "t");
   require_nonnegative(duration, "duration");
   Entry& en = find(name);
-  if (duration > 0 && !en.member && count_transitions() + 1 > options_.transition_cap) {
+  if (duration > 0 && !en.member && count_transitions(t) + 1 > options_.transition_cap) {
     std::ostringstream s;
-    s << "remove '" << name << "': " << count_transitions() << " tasks are already in transition; the cap is "
+    s << "remove '" << name << "': " << count_transitions(t) << " tasks are already in transition; the cap is "
       << options_.transition_cap;
     throw Error(ErrorKind::TransitionLimit, s.str());
   }
@@ -254,9 +276,9 @@ void Controller::swap(const std::string& a, const std::string& b, double t, doub
   if (entries_[ia].level == entries_[ib].level)
     throw_invalid("swap: tasks '" + a + "' and '" + b + "' are on the same level (" +
                   std::to_string(entries_[ia].level) + "); nothing to swap");
-  if (duration > 0 && count_transitions() + 2 > options_.transition_cap) {
+  if (duration > 0 && count_transitions(t) + 2 > options_.transition_cap) {
     std::ostringstream s;
-    s << "swap: " << count_transitions() << " tasks are already in transition and a swap adds 2; the cap is "
+    s << "swap: " << count_transitions(t) << " tasks are already in transition and a swap adds 2; the cap is "
       << options_.transition_cap;
     throw Error(ErrorKind::TransitionLimit, s.str());
   }
@@ -301,6 +323,13 @@ void Controller::layout() {
   for (const auto& en : entries_) mmax = std::max(mmax, en.m);
   grow(jq_, mmax);
   grow(J_, off_J);
+  for (auto& en : entries_) {
+    en.yield_idx.clear();
+    for (const auto& name : en.opt.yield_to) {
+      const int i = find_index(name);
+      if (i >= 0) en.yield_idx.push_back(i);
+    }
+  }
   sorted_.resize(entries_.size());
   for (size_t i = 0; i < entries_.size(); ++i) sorted_[i] = static_cast<int>(i);
   std::sort(sorted_.begin(), sorted_.end(), [&](int x, int y) {
@@ -342,16 +371,33 @@ void Controller::task_J_times(const Entry& en, const double* v, double* out) con
 
 void Controller::update_activations(double t) {
   for (auto& en : entries_) {
-    if (en.opt.policy == Policy::Window && !en.leaving) {
-      if (!en.started && t >= en.opt.start) {
-        en.act.ramp(en.opt.start, 1.0, en.opt.duration, en.opt.shape);
-        en.started = true;
-        ++en.activations;
+    if (!en.leaving && !is_trigger(en.opt.policy)) {
+      // A time window, and giving way to state triggers, decide the target activation.
+      double target = 1.0, anchor = t;
+      if (en.opt.policy == Policy::Window) {
+        if (t < en.opt.start) {
+          target = 0.0;
+        } else if (t >= en.opt.end) {
+          target = 0.0;
+          if (!en.ended) anchor = std::max(en.opt.end, last_t_), en.ended = true;
+        } else if (!en.started) {
+          anchor = std::max(en.opt.start, last_t_);
+          en.started = true;
+        }
       }
-      if (en.started && !en.ended && t >= en.opt.end) {
-        en.act.ramp(en.opt.end, 0.0, en.opt.duration, en.opt.shape);
-        en.ended = true;
-        ++en.deactivations;
+      bool yielded = false;
+      for (int y : en.yield_idx) yielded = yielded || entries_[static_cast<size_t>(y)].trigger_on;
+      en.yielded = yielded;
+      if (yielded) target = 0.0;
+      if (target != en.act.target()) {
+        en.act.ramp(anchor, target, en.opt.duration, en.opt.shape);
+        ++(target > 0.0 ? en.activations : en.deactivations);
+        if (target > 0.0 && en.rejoining && !std::isnan(en.opt.rejoin_time)) {
+          const Gain& g = en.opt.gain;
+          en.opt.gain = Gain::tbg(anchor, anchor + en.opt.rejoin_time, g.is_tbg() ? g.alpha0() : 0.0,
+                                  g.is_tbg() ? g.delta() : 0.01);
+        }
+        en.rejoining = target == 0.0 && yielded;
       }
     }
     en.a = en.act.at(t);
@@ -364,75 +410,89 @@ void Controller::update_activations(double t) {
   if (entries_.size() != before) layout();
 }
 
-// ė'_k(W) of an entry present in subset `mask` (its plain ė*_k when fully active).
-void Controller::desired(const Entry& en, int mask, double* out) const {
+// J_k v for a vector v in the local column layout of the entry's group.
+void Controller::task_J_local(const Entry& en, const double* v, double* out) const {
+  const double* J = J_.data() + en.off_J;
+  for (int i = 0; i < en.m; ++i) out[i] = 0.0;
+  for (int j = 0; j < en.k; ++j) {
+    const int r = local_of_[static_cast<size_t>(en.task->robot(j))];
+    const double vx = v[2 * r], vy = v[2 * r + 1];
+    const double* cx = J + static_cast<size_t>(2 * j) * en.m;
+    const double* cy = cx + en.m;
+    for (int i = 0; i < en.m; ++i) out[i] += cx[i] * vx + cy[i] * vy;
+  }
+}
+
+// ė'_k(W) of an entry present in subset `mask` of its group (its plain ė*_k when fully active).
+void Controller::desired(const Group& g, const Entry& en, int mask, double* out) const {
   const double* rate = rate_.data() + en.off_e;
   if (!en.member) {
     std::copy(rate, rate + en.m, out);
     return;
   }
   // ė'_k = a ė_k + (1 − a) J_k S(W ∖ {k}); an early trigger asks for max(ė*_k, J_k S(W ∖ {k})).
-  const double* other = sol_.data() + static_cast<size_t>(mask ^ (1 << en.bit)) * (2 * n_robots_);
-  task_J_times(en, other, out);
+  const double* other = g.sol.data() + static_cast<size_t>(mask ^ (1 << en.bit)) * g.n;
+  task_J_local(en, other, out);
   for (int i = 0; i < en.m; ++i) {
     const double d = en.opt.policy == Policy::Early ? std::max(rate[i], out[i]) : rate[i];
     out[i] = en.a * d + (1.0 - en.a) * out[i];
   }
 }
 
-void Controller::solve_subset(int mask, double* out) {
-  const int n = 2 * n_robots_;
+void Controller::solve_subset(Group& g, int mask, double* out) {
+  const int n = g.n;
   std::fill(out, out + n, 0.0);
-  const bool full = mask == (1 << members_.size()) - 1;
-  auto present = [mask](const Entry& en) {
-    return en.a > 0.0 && (!en.member || ((mask >> en.bit) & 1));
-  };
+  const bool full = mask == (1 << g.members.size()) - 1;
+  auto present = [mask](const Entry& en) { return !en.member || ((mask >> en.bit) & 1); };
   const double* Z = nullptr;
   int r = n;
   size_t s = 0;
-  for (int l = 0; l < num_levels(); ++l) {
+  const size_t ne = g.entries.size();
+  for (int l = 0; l < num_levels() && s < ne; ++l) {
     const size_t s0 = s;
     int m = 0;
-    for (; s < sorted_.size() && entries_[sorted_[s]].level == l; ++s)
-      if (present(entries_[sorted_[s]])) m += entries_[sorted_[s]].m;
-    if (full) diag_.levels[l] = LevelReport{m, 0, 0.0};
+    for (; s < ne && entries_[g.entries[s]].level == l; ++s)
+      if (present(entries_[g.entries[s]])) m += entries_[g.entries[s]].m;
     if (m == 0) continue;
-    const int key = mask & ((1 << level_prefix_[l]) - 1);
-    const size_t node = static_cast<size_t>(node_offset_[l] + key);
-    LevelFactor& F = factors_[node];
-    if (!factored_[node]) {
-      // Assemble the level's rows (m x n, column-major) from the entries' local Jacobians.
+    const int key = mask & ((1 << g.level_prefix[l]) - 1);
+    const size_t node = static_cast<size_t>(g.node_offset[l] + key);
+    LevelFactor& F = g.factors[node];
+    if (!g.factored[node]) {
+      // Assemble the level's rows (m x n, column-major, group columns) from the local Jacobians.
       grow(Jlevel_, static_cast<size_t>(m) * n);
       double* J = Jlevel_.data();
       std::fill(J, J + static_cast<size_t>(m) * n, 0.0);
       int row = 0;
       for (size_t i = s0; i < s; ++i) {
-        const Entry& en = entries_[sorted_[i]];
+        const Entry& en = entries_[g.entries[i]];
         if (!present(en)) continue;
         const double* Je = J_.data() + en.off_J;
         for (int j = 0; j < 2 * en.k; ++j) {
-          const int col = 2 * en.task->robot(j / 2) + j % 2;
+          const int col = 2 * local_of_[static_cast<size_t>(en.task->robot(j / 2))] + j % 2;
           for (int ii = 0; ii < en.m; ++ii)
             J[row + ii + static_cast<size_t>(col) * m] = Je[ii + static_cast<size_t>(j) * en.m];
         }
         row += en.m;
       }
       F.factor(Z, r, J, m, m, n, levels_[l].damping, options_.solver);
-      factored_[node] = 1;
+      g.factored[node] = 1;
       ++diag_.factorizations;
     }
-    if (full) diag_.levels[l].rank = F.rank();
+    if (full) {
+      diag_.levels[l].rows += m;
+      diag_.levels[l].rank += F.rank();
+    }
     if (F.rank() > 0 || full) {
       // rhs = ė'_l − J_l q̇ (q̇: the solution of the levels above)
       grow(rhs_, m);
       int row = 0;
       for (size_t i = s0; i < s; ++i) {
-        const Entry& en = entries_[sorted_[i]];
+        const Entry& en = entries_[g.entries[i]];
         if (!present(en)) continue;
         double* b = rhs_.data() + row;
-        desired(en, mask, b);
+        desired(g, en, mask, b);
         if (full) std::copy(b, b + en.m, des_.data() + en.off_e);
-        task_J_times(en, out, jq_.data());
+        task_J_local(en, out, jq_.data());
         for (int ii = 0; ii < en.m; ++ii) b[ii] -= jq_[ii];
         row += en.m;
       }
@@ -443,15 +503,19 @@ void Controller::solve_subset(int mask, double* out) {
   }
 }
 
-void Controller::update_triggers(double t) {
-  const int n = 2 * n_robots_;
-  const int full = (1 << members_.size()) - 1;
+void Controller::update_triggers(double t, const double* qdot) {
   for (auto& en : entries_) {
     if (!is_trigger(en.opt.policy) || en.leaving || en.m != 1) continue;
-    // J_k S(T ∖ {k}): what the rest of the stack does along the task.
-    const double* rest_sol = sol_.data() + static_cast<size_t>(en.member ? full ^ (1 << en.bit) : full) * n;
+    // J_k S(T ∖ {k}): what the rest of the stack does along the task. A task that is not
+    // in U is absent from T: the full solution is S(T ∖ {k}).
     double rest;
-    task_J_times(en, rest_sol, &rest);
+    if (en.member) {
+      const Group& g = groups_[static_cast<size_t>(en.group)];
+      const int full = (1 << g.members.size()) - 1;
+      task_J_local(en, g.sol.data() + static_cast<size_t>(full ^ (1 << en.bit)) * g.n, &rest);
+    } else {
+      task_J_times(en, qdot, &rest);
+    }
     const double e = e_[en.off_e], bound = rate_[en.off_e];
     bool on = en.trigger_on;
     if (en.opt.policy == Policy::Early) {
@@ -472,6 +536,78 @@ void Controller::update_triggers(double t) {
   }
 }
 
+int Controller::find_root(int r) {
+  while (parent_[static_cast<size_t>(r)] != r) {
+    parent_[static_cast<size_t>(r)] = parent_[static_cast<size_t>(parent_[static_cast<size_t>(r)])];
+    r = parent_[static_cast<size_t>(r)];
+  }
+  return r;
+}
+
+// Splits the robots into groups coupled by the active tasks (one group for all robots
+// when split_groups is off) and lays out each group's entries, U members and caches.
+void Controller::build_groups() {
+  const int N = n_robots_;
+  parent_.resize(N);
+  robot_group_.resize(N);
+  local_of_.resize(N);
+  for (int r = 0; r < N; ++r) parent_[static_cast<size_t>(r)] = r;
+  for (const auto& en : entries_) {
+    if (!(en.a > 0.0)) continue;
+    const int r0 = find_root(en.task->robot(0));
+    for (int j = 1; j < en.k; ++j) {
+      const int rj = find_root(en.task->robot(j));
+      if (rj != r0) parent_[static_cast<size_t>(rj)] = r0;
+    }
+  }
+  if (!options_.split_groups)
+    for (int r = 1; r < N; ++r) parent_[static_cast<size_t>(find_root(r))] = find_root(0);
+  // compact group ids for robots that carry an active task
+  group_of_.assign(N, -1);
+  int G = 0;
+  for (const auto& en : entries_) {
+    if (!(en.a > 0.0)) continue;
+    const int root = find_root(en.task->robot(0));
+    if (group_of_[static_cast<size_t>(root)] < 0) group_of_[static_cast<size_t>(root)] = G++;
+  }
+  if (groups_.size() < static_cast<size_t>(G)) groups_.resize(G);
+  for (int g = 0; g < G; ++g) {
+    groups_[g].n = 0;
+    groups_[g].entries.clear();
+    groups_[g].members.clear();
+    groups_[g].has_active = false;
+  }
+  for (int r = 0; r < N; ++r) {
+    const int root = find_root(r);
+    const int g = group_of_[static_cast<size_t>(root)];
+    robot_group_[static_cast<size_t>(r)] = g;
+    if (g >= 0) {
+      local_of_[static_cast<size_t>(r)] = groups_[g].n / 2;
+      groups_[g].n += 2;
+    }
+  }
+  for (int idx : sorted_) {
+    Entry& en = entries_[idx];
+    en.bit = -1;
+    en.group = -1;
+    if (!(en.a > 0.0)) {
+      en.member = false;
+      continue;
+    }
+    Group& g = groups_[static_cast<size_t>(robot_group_[static_cast<size_t>(en.task->robot(0))])];
+    en.group = static_cast<int>(&g - groups_.data());
+    g.entries.push_back(idx);
+    en.member = en.a < 1.0 || is_trigger(en.opt.policy);
+    if (en.member) {
+      en.bit = static_cast<int>(g.members.size());
+      g.members.push_back(idx);
+    } else {
+      g.has_active = true;
+    }
+  }
+  n_groups_ = G;
+}
+
 void Controller::step(double t, const double* q, double* qdot) {
   require_finite(t, "t");
   const int n = 2 * n_robots_;
@@ -482,7 +618,6 @@ void Controller::step(double t, const double* q, double* qdot) {
       throw_invalid(s.str());
     }
   started_ = true;
-  last_t_ = t;
   update_activations(t);
 
   // Evaluate every task (triggers need the inactive ones too).
@@ -493,94 +628,91 @@ void Controller::step(double t, const double* q, double* qdot) {
       rate_[en.off_e + i] = -en.alpha * e_[en.off_e + i] - et_[en.off_e + i];
   }
 
-  // U: tasks in transition and active state triggers, by priority.
-  members_.clear();
-  bool has_active = false;
-  for (int idx : sorted_) {
-    Entry& en = entries_[idx];
-    en.member = (en.a > 0.0 && en.a < 1.0) || (is_trigger(en.opt.policy) && en.a > 0.0);
-    en.bit = -1;
-    if (en.member) {
-      en.bit = static_cast<int>(members_.size());
-      members_.push_back(idx);
-    } else if (en.a > 0.0) {
-      has_active = true;
-    }
-  }
-  const int u = static_cast<int>(members_.size());
-  if (u > options_.transition_cap) {
-    std::ostringstream s;
-    s << "step at t = " << t << ": " << u << " tasks are in transition (or active triggers) at once; the cap is "
-      << options_.transition_cap << " (ControllerOptions.transition_cap)";
-    throw Error(ErrorKind::TransitionLimit, s.str());
-  }
+  build_groups();
   const int p = num_levels();
-  level_prefix_.resize(p);
-  node_offset_.resize(p);
-  {
+  diag_.levels.assign(levels_.size(), LevelReport{});
+  diag_.factorizations = 0;
+  diag_.solve_count = 0;
+  diag_.restricted_solves = 0;
+  int u_total = 0;
+  std::fill(qdot, qdot + n, 0.0);
+  for (int gi = 0; gi < n_groups_; ++gi) {
+    Group& g = groups_[static_cast<size_t>(gi)];
+    const int u = static_cast<int>(g.members.size());
+    u_total += u;
+    if (u > options_.transition_cap) {
+      std::ostringstream s;
+      s << "step at t = " << t << ": " << u << " coupled tasks are in transition (or active triggers) at once; "
+        << "the cap is " << options_.transition_cap << " (ControllerOptions.transition_cap)";
+      throw Error(ErrorKind::TransitionLimit, s.str());
+    }
+    // factor cache layout: per level, one node per inclusion pattern of the U members above
+    g.level_prefix.resize(p);
+    g.node_offset.resize(p);
     size_t s = 0;
     int count = 0, offset = 0;
     for (int l = 0; l < p; ++l) {
-      for (; s < sorted_.size() && entries_[sorted_[s]].level == l; ++s)
-        if (entries_[sorted_[s]].member) ++count;
-      level_prefix_[l] = count;
-      node_offset_[l] = offset;
+      for (; s < g.entries.size() && entries_[g.entries[s]].level == l; ++s)
+        if (entries_[g.entries[s]].member) ++count;
+      g.level_prefix[l] = count;
+      g.node_offset[l] = offset;
       offset += 1 << count;
     }
-    if (factors_.size() < static_cast<size_t>(offset)) factors_.resize(offset);
-    factored_.assign(offset, 0);
-  }
-  const int subsets = 1 << u;
-  grow(sol_, static_cast<size_t>(subsets) * n);
-  if (static_cast<int>(masks_.size()) != subsets) {
-    masks_.clear();
-    for (int c = 0; c <= u; ++c)
-      for (int mask = 0; mask < subsets; ++mask)
-        if (__builtin_popcount(static_cast<unsigned>(mask)) == c) masks_.push_back(mask);
-  }
-  diag_.factorizations = 0;
-  diag_.solve_count = 0;
-  for (int mask : masks_) {
-    double* out = sol_.data() + static_cast<size_t>(mask) * n;
-    if (mask == 0 && !has_active) {
-      std::fill(out, out + n, 0.0);
-      if (u == 0) diag_.levels.assign(levels_.size(), LevelReport{});
-      continue;
+    if (g.factors.size() < static_cast<size_t>(offset)) g.factors.resize(offset);
+    g.factored.assign(offset, 0);
+    const int subsets = 1 << u;
+    grow(g.sol, static_cast<size_t>(subsets) * g.n);
+    if (g.masks_u != u) {
+      g.masks.clear();
+      for (int c = 0; c <= u; ++c)
+        for (int mask = 0; mask < subsets; ++mask)
+          if (__builtin_popcount(static_cast<unsigned>(mask)) == c) g.masks.push_back(mask);
+      g.masks_u = u;
     }
-    solve_subset(mask, out);
-    ++diag_.solve_count;
+    for (int mask : g.masks) {
+      double* out = g.sol.data() + static_cast<size_t>(mask) * g.n;
+      if (mask == 0 && !g.has_active) {
+        std::fill(out, out + g.n, 0.0);
+        continue;
+      }
+      solve_subset(g, mask, out);
+      ++diag_.solve_count;
+    }
+    diag_.restricted_solves += subsets - 1;
+    const double* full = g.sol.data() + static_cast<size_t>(subsets - 1) * g.n;
+    for (int r = 0; r < n_robots_; ++r) {
+      if (robot_group_[static_cast<size_t>(r)] != gi) continue;
+      const int lr = local_of_[static_cast<size_t>(r)];
+      qdot[2 * r] = full[2 * lr];
+      qdot[2 * r + 1] = full[2 * lr + 1];
+    }
   }
-  const double* full = sol_.data() + static_cast<size_t>(subsets - 1) * n;
-  for (int i = 0; i < n; ++i) {
-    if (!std::isfinite(full[i])) {
+  for (int i = 0; i < n; ++i)
+    if (!std::isfinite(qdot[i])) {
       std::ostringstream s;
       s << "step at t = " << t << ": the solution is not finite (robot " << i / 2
         << "); add damping to the levels with singular tasks";
       throw Error(ErrorKind::Numerical, s.str());
     }
-    qdot[i] = full[i];
-  }
   // Residuals of the full solve against the desired values it used.
   {
-    size_t s = 0;
-    for (int l = 0; l < p; ++l) {
-      double r2 = 0.0;
-      for (; s < sorted_.size() && entries_[sorted_[s]].level == l; ++s) {
-        const Entry& en = entries_[sorted_[s]];
-        if (!(en.a > 0.0)) continue;
-        task_J_times(en, full, jq_.data());
-        for (int i = 0; i < en.m; ++i) {
-          const double d = jq_[i] - des_[en.off_e + i];
-          r2 += d * d;
-        }
+    std::vector<double>& r2 = level_r2_;
+    r2.assign(p, 0.0);
+    for (const auto& en : entries_) {
+      if (!(en.a > 0.0)) continue;
+      task_J_times(en, qdot, jq_.data());
+      for (int i = 0; i < en.m; ++i) {
+        const double d = jq_[i] - des_[en.off_e + i];
+        r2[en.level] += d * d;
       }
-      diag_.levels[l].residual = std::sqrt(r2);
     }
+    for (int l = 0; l < p; ++l) diag_.levels[l].residual = std::sqrt(r2[l]);
   }
-  update_triggers(t);
+  update_triggers(t, qdot);
   diag_.t = t;
-  diag_.n_transition = u;
-  diag_.restricted_solves = subsets - 1;
+  last_t_ = t;
+  diag_.n_transition = u_total;
+  diag_.groups = n_groups_;
 }
 
 Eigen::VectorXd Controller::step(double t, const Eigen::Ref<const Eigen::VectorXd>& q) {

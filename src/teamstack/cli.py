@@ -1,6 +1,6 @@
 """The ``teamstack`` command-line tool.
 
-    teamstack run SCENARIO [--out DIR] [--csv] [--no-plot] [--quiet]
+    teamstack run SCENARIO [--out DIR] [--variant NAME ...] [--csv] [--no-plot] [--format FMT ...] [--quiet]
     teamstack plot DIR [--format png pdf]
     teamstack animate DIR [--out FILE] [--fps N] [--max-frames N]
     teamstack validate FILE
@@ -9,6 +9,11 @@
 Exit codes: 0 success, 1 the package is not usable (e.g. its compiled core is
 missing), 2 bad input (invalid scenario, missing directory or file, bad
 option), 130 interrupted (Ctrl-C; nothing is left half-written).
+
+A scenario with ``variants`` runs the base scenario and every variant (or the
+ones named with ``--variant``): the base result goes to DIR, each variant's
+to DIR/<variant>/, and the comparison figures (``compare_*``) to DIR, all
+written at once when every run has finished.
 The heavy modules (the compiled core, matplotlib) are imported inside the
 commands that need them.
 """
@@ -52,12 +57,16 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("run", help="simulate a scenario and save the result (and its figures)")
     p.add_argument("scenario", metavar="SCENARIO", help="bundled scenario name or path to a YAML file")
     p.add_argument("--out", metavar="DIR", help="result directory (default: results/<scenario name>)")
+    p.add_argument("--variant", nargs="+", action="extend", metavar="NAME",
+                   help="run only these variants of the scenario (the base always runs; default: all)")
     p.add_argument("--csv", action="store_true", help="also write trajectory.csv")
     p.add_argument("--no-plot", action="store_true", help="do not write the figures")
+    p.add_argument("--format", nargs="+", default=["png", "pdf"], metavar="FMT",
+                   help="figure formats (default: png pdf)")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
     p.set_defaults(func=_cmd_run)
 
-    p = sub.add_parser("plot", help="write the figures of a saved result")
+    p = sub.add_parser("plot", help="write the figures of a saved result (and the comparison of its variants)")
     p.add_argument("directory", metavar="DIR", help="result directory written by 'teamstack run'")
     p.add_argument("--format", nargs="+", default=["png", "pdf"], metavar="FMT",
                    help="figure formats (default: png pdf)")
@@ -186,6 +195,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path("results") / name
     if out.exists() and not out.is_dir():
         raise TeamstackError(f"{out}: exists and is not a directory")
+    if getattr(scenario, "variants", ()) or args.variant:
+        return _run_variants(args, scenario, name, out, simulate)
 
     progress: Optional[Callable[[float], None]] = None
     close: Callable[[], None] = lambda: None  # noqa: E731
@@ -202,10 +213,52 @@ def _cmd_run(args: argparse.Namespace) -> int:
     with atomic_directory(out) as tmp:
         result.write_files(tmp, csv=args.csv)
         if not args.no_plot:
-            plot_result(result, tmp)
+            plot_result(result, tmp, formats=args.format)
     if not args.quiet:
         print(format_summary(result.summary, name=name, wall_time=wall))
         print(f"wrote {out}")
+    return EXIT_OK
+
+
+def _run_variants(args: argparse.Namespace, scenario: Any, name: str, out: Path, simulate) -> int:
+    """``run`` of a scenario with variants: base in ``out``, variants in subdirectories."""
+    from .compare import BASE_RUN, run_line, select_runs
+    from .plots import plot_comparison, plot_result
+    from .results import atomic_directory
+
+    if args.variant and not getattr(scenario, "variants", ()):
+        raise TeamstackError(f"scenario {name!r} has no variants (--variant {' '.join(args.variant)})")
+    runs = select_runs(scenario, args.variant)
+    results: dict = {}
+    walls: dict = {}
+    for key, sc in runs:
+        progress: Optional[Callable[[float], None]] = None
+        close: Callable[[], None] = lambda: None  # noqa: E731
+        if not args.quiet:
+            progress, close = _progress_bar(f"{name} [{key}]")
+        start = time.perf_counter()
+        try:
+            results[key] = simulate(sc, progress=progress)
+        finally:
+            close()
+        walls[key] = time.perf_counter() - start
+
+    # Every run, its figures and the comparison appear together or not at all.
+    with atomic_directory(out) as tmp:
+        for key, result in results.items():
+            where = tmp if key == BASE_RUN else tmp / key
+            where.mkdir(exist_ok=True)
+            result.write_files(where, csv=args.csv)
+            if not args.no_plot:
+                plot_result(result, where, formats=args.format)
+        if not args.no_plot and len(results) > 1:
+            plot_comparison(results, tmp, formats=args.format)
+    if not args.quiet:
+        width = max(len(k) for k in results)
+        print(f"{name}: {len(results)} runs ({', '.join(results)}), simulated in {sum(walls.values()):.3g} s")
+        for key, result in results.items():
+            print("  " + run_line(key, result.summary, width=width))
+        print(f"wrote {out}" + (f" (variants in {out}{os.sep}<variant>)" if len(results) > 1 else ""))
     return EXIT_OK
 
 
@@ -272,11 +325,25 @@ def _existing_dir(path: str) -> Path:
 
 def _cmd_plot(args: argparse.Namespace) -> int:
     directory = _existing_dir(args.directory)
-    from .plots import plot_result
+    from .compare import BASE_RUN, find_runs
+    from .plots import plot_comparison, plot_result
 
-    paths = plot_result(directory, out_dir=args.out, formats=args.format, log_errors=not args.linear)
+    runs = find_runs(directory)
     where = Path(args.out) if args.out else directory
-    print(f"wrote {len(paths)} figures to {where}")
+    if len(runs) <= 1 and BASE_RUN in runs or not runs:
+        # a single result (or none: plot_result explains what is missing)
+        paths = plot_result(directory, out_dir=args.out, formats=args.format, log_errors=not args.linear)
+        print(f"wrote {len(paths)} figures to {where}")
+        return EXIT_OK
+    from .results import load_result
+
+    results = {key: load_result(run_dir) for key, run_dir in runs.items()}
+    count = 0
+    for key, run_dir in runs.items():
+        target = run_dir if args.out is None else (where if run_dir == directory else where / run_dir.name)
+        count += len(plot_result(results[key], out_dir=target, formats=args.format, log_errors=not args.linear))
+    count += len(plot_comparison(results, where, formats=args.format, log_errors=not args.linear))
+    print(f"wrote {count} figures for {len(runs)} runs ({', '.join(runs)}) and their comparison to {where}")
     return EXIT_OK
 
 

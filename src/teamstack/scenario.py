@@ -60,6 +60,7 @@ __all__ = [
     "POLICIES",
     "SHAPES",
     "INTEGRATORS",
+    "BASE_RUN",
 ]
 
 # --------------------------------------------------------------------------
@@ -123,7 +124,13 @@ _TOP_KEYS = (
     "levels",
     "notes",
     "geometry_note",
+    "variants",
 )
+_VARIANT_KEYS = ("name", "description", "remove_tasks", "tasks", "simulation", "obstacles")
+_VARIANT_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}\Z")
+BASE_RUN = "base"
+"""Name of the unchanged scenario among its variants (reserved)."""
+_FILE_SUFFIXES = (".png", ".pdf", ".svg", ".eps", ".npz", ".json", ".csv", ".gif", ".mp4", ".yaml", ".yml")
 _ROBOT_KEYS = ("name", "model", "pose")
 _UNICYCLE_KEYS = (
     "preset",
@@ -333,7 +340,13 @@ class SimulationSpec:
 
 @dataclass(frozen=True)
 class Scenario:
-    """A fully validated scenario."""
+    """A fully validated scenario.
+
+    ``variants`` holds the file's variants (see ``docs/scenarios.md``) as
+    ``(name, description, scenario)`` triples, each ``scenario`` fully parsed
+    with the variant's changes applied and named ``"<base name>/<variant>"``;
+    it is empty for a file without variants and for a variant itself.
+    """
 
     name: str
     description: str
@@ -343,6 +356,33 @@ class Scenario:
     tasks: tuple[TaskSpec, ...]
     simulation: SimulationSpec
     levels: tuple[LevelSpec, ...]
+    variants: tuple[tuple[str, str, "Scenario"], ...] = field(default=(), repr=False)
+
+    @property
+    def variant_names(self) -> tuple[str, ...]:
+        """Names of the variants, in file order."""
+        return tuple(v[0] for v in self.variants)
+
+    def variant(self, name: str) -> "Scenario":
+        """The scenario of variant ``name``.
+
+        Raises
+        ------
+        ScenarioError
+            If there is no variant of that name (the message lists the valid
+            names, with a suggestion for a close match).
+        """
+        for vname, _, scenario in self.variants:
+            if vname == name:
+                return scenario
+        if not self.variants:
+            raise ScenarioError(f"scenario {self.name!r} has no variants (asked for {name!r})",
+                                path=self.source)
+        names = self.variant_names
+        hint = ("; 'base' is the scenario itself, not a variant" if name == BASE_RUN
+                else _did_you_mean(name, names))
+        raise ScenarioError(f"scenario {self.name!r} has no variant {name!r}{hint} "
+                            f"(variants: {', '.join(names)})", path=self.source)
 
     @property
     def robot_names(self) -> tuple[str, ...]:
@@ -366,9 +406,14 @@ class Scenario:
         )
 
     def to_dict(self) -> dict[str, Any]:
-        """A plain, JSON-serialisable copy (lists for tuples, ``None`` kept)."""
-        out = _plain(self)
+        """A plain, JSON-serialisable copy (lists for tuples, ``None`` kept).
+
+        Variants appear by name and description only (``variants: [{name,
+        description}, ...]``); use :meth:`variant` for their content.
+        """
+        out = _plain(dataclasses.replace(self, variants=()))
         assert isinstance(out, dict)
+        out["variants"] = [{"name": n, "description": d} for n, d, _ in self.variants]
         return out
 
 
@@ -449,7 +494,14 @@ class _Node:
         return self.value.get(name) if self.kind == "map" else None
 
     def child_key(self, name: Any) -> str:
-        """Dotted key of a (possibly missing) child."""
+        """Dotted key of a (possibly missing) child.
+
+        A present child reports its own key: after a variant is merged into
+        the base (see :func:`_merge_nodes`) a mapping can hold children from
+        both places, each keeping the key of where it was written.
+        """
+        if self.kind == "map" and name in self.value:
+            return self.value[name].key
         return f"{self.key}.{name}" if self.key else str(name)
 
 
@@ -1187,7 +1239,13 @@ def _parse_task(
     return [make(name, robots, {})]
 
 
-def _parse_levels(node: _Node | None, tasks: Sequence[TaskSpec]) -> tuple[LevelSpec, ...]:
+def _parse_levels(node: _Node | None, tasks: Sequence[TaskSpec], *,
+                  skip_unused: bool = False) -> tuple[LevelSpec, ...]:
+    """Levels used by ``tasks`` with their damping.
+
+    ``skip_unused``: ignore overrides of levels without tasks (a variant that
+    removes every task of a level; the base file was checked strictly).
+    """
     damping: dict[int, float] = {}
     for task in tasks:
         damping[task.level] = max(damping.get(task.level, 0.0), task.damping)
@@ -1199,6 +1257,8 @@ def _parse_levels(node: _Node | None, tasks: Sequence[TaskSpec]) -> tuple[LevelS
             if isinstance(k, bool) or not isinstance(k, int) or k < 1:
                 _fail(kline, lkey, f"expected a level number (an integer >= 1) as key, got {k!r}")
             if k not in damping:
+                if skip_unused:
+                    continue
                 _fail(kline, lkey, f"level {k} has no tasks (levels used: {used})")
             _mapping(lnode, f"the settings of level {k}")
             _check_keys(lnode, ("damping",), what=f"level {k}")
@@ -1207,8 +1267,27 @@ def _parse_levels(node: _Node | None, tasks: Sequence[TaskSpec]) -> tuple[LevelS
     return tuple(LevelSpec(k, damping[k]) for k in sorted(damping))
 
 
-def _build(root: _Node | None, default_name: str, source: str | None,
-           warn: list[tuple[int | None, str, str]]) -> Scenario:
+_Warnings = list[tuple[int | None, str, str]]
+
+
+def _build(root: _Node | None, default_name: str, source: str | None, warn: _Warnings) -> Scenario:
+    """The scenario of a whole document, its variants included."""
+    base = _build_one(root, default_name, source, warn)
+    assert root is not None
+    if (node := root.get("variants")) is None:
+        return base
+    return dataclasses.replace(base, variants=_parse_variants(node, root, base, source, warn))
+
+
+def _build_one(root: _Node | None, default_name: str, source: str | None, warn: _Warnings, *,
+               name_override: str | None = None, description_override: str | None = None,
+               drop: Sequence[tuple[str, _Node]] = ()) -> Scenario:
+    """One scenario (variants ignored).
+
+    For a variant, ``root`` is the merged document, the name and description
+    are given and ``drop`` lists expanded task names to leave out, each with
+    the ``remove_tasks`` item that asked for it.
+    """
     if root is None:
         _fail(1, None, "the file is empty; expected a mapping with keys robots, tasks, simulation")
     _mapping(root, "a scenario")
@@ -1217,9 +1296,11 @@ def _build(root: _Node | None, default_name: str, source: str | None,
     name = default_name if (n := root.get("name")) is None else _string(n, "a non-empty string (scenario name)")
     description = ""
     if (n := root.get("description")) is not None:
-        if n.kind != "scalar" or not isinstance(n.value, str):
-            _fail(n, n.key, f"expected a string (description), got {_describe(n)}")
-        description = n.value.strip()
+        description = _description(n)
+    if name_override is not None:
+        name = name_override
+    if description_override is not None:
+        description = description_override
     if (n := root.get("geometry_note")) is not None:
         _string(n, "a string (geometry note)")
     if (n := root.get("notes")) is not None:
@@ -1260,8 +1341,209 @@ def _build(root: _Node | None, default_name: str, source: str | None,
             task_lines[task.name] = name_node.line
             tasks.append(task)
 
-    levels = _parse_levels(root.get("levels"), tasks)
+    if drop:
+        names = [t.name for t in tasks]
+        for dropped, dnode in drop:
+            if dropped not in names:
+                _fail(dnode, dnode.key, f"task {dropped!r} does not exist once the variant's other changes are "
+                      f"applied (tasks: {', '.join(names)})")
+        gone = {d for d, _ in drop}
+        tasks = [t for t in tasks if t.name not in gone]
+        if not tasks:
+            dnode = drop[-1][1]
+            _fail(dnode, dnode.key, "a variant must keep at least one task; this one removes them all")
+
+    levels = _parse_levels(root.get("levels"), tasks, skip_unused=name_override is not None)
     return Scenario(name, description, source, robots, obstacles, tuple(tasks), simulation, levels)
+
+
+def _description(node: _Node) -> str:
+    if node.kind != "scalar" or not isinstance(node.value, str):
+        _fail(node, node.key, f"expected a string (description), got {_describe(node)}")
+    return node.value.strip()
+
+
+# --------------------------------------------------------------------------
+# Variants
+# --------------------------------------------------------------------------
+
+
+def _is_null(node: _Node) -> bool:
+    return node.kind == "scalar" and node.value is None
+
+
+def _merge_nodes(base: _Node, patch: _Node) -> _Node | None:
+    """Deep merge of a variant's ``patch`` into ``base`` (None: key removed).
+
+    Mappings merge key by key; any other value replaces the base value (lists
+    are replaced whole); ``null`` removes the key. Every value keeps the key
+    and line of where it was written; a merged mapping takes the variant's.
+    """
+    if _is_null(patch):
+        return None
+    if base.kind != "map" or patch.kind != "map":
+        return patch
+    value, lines = dict(base.value), dict(base.key_lines)
+    for k, child in patch.value.items():
+        merged = _merge_nodes(value[k], child) if k in value else (None if _is_null(child) else child)
+        if merged is None:
+            value.pop(k, None)
+            lines.pop(k, None)
+        else:
+            value[k] = merged
+            lines[k] = patch.key_lines[k]
+    return _Node("map", value, patch.line, patch.key, lines)
+
+
+def _variant_name(node: _Node, seen: dict[str, int]) -> str:
+    name = _string(node, "a non-empty string (variant name)")
+    if not _VARIANT_NAME.match(name):
+        _fail(node, node.key, "expected a variant name usable as a directory name (letters, digits, '_', '-' "
+              f"and '.', starting with a letter or digit, at most 64 characters), got {name!r}")
+    if name == BASE_RUN:
+        _fail(node, node.key, f"{BASE_RUN!r} is reserved: it names the scenario without changes; choose "
+              "another variant name")
+    if name.lower().endswith(_FILE_SUFFIXES):
+        _fail(node, node.key, f"variant name {name!r} looks like a file name (its results are written to a "
+              "directory of that name next to the figures); choose another name")
+    if name in seen:
+        _fail(node, node.key, f"duplicate variant name {name!r} (first defined on line {seen[name]})")
+    seen[name] = node.line
+    return name
+
+
+def _parse_variants(node: _Node, root: _Node, base: Scenario, source: str | None,
+                    warn: _Warnings) -> tuple[tuple[str, str, Scenario], ...]:
+    """Validate ``variants`` and build each variant's scenario."""
+    items = _sequence(node, "the list of variants")
+    base_warnings = set(warn)
+    seen: dict[str, int] = {}
+    out = []
+    for i, item in enumerate(items):
+        out.append(_parse_variant(i, item, root, base, source, seen, base_warnings, warn))
+    return tuple(out)
+
+
+def _parse_variant(i: int, item: _Node, root: _Node, base: Scenario, source: str | None,
+                   seen: dict[str, int], base_warnings: set, warn: _Warnings) -> tuple[str, str, Scenario]:
+    _mapping(item, "a variant {name, description, remove_tasks, tasks, simulation, obstacles}")
+    _check_keys(item, _VARIANT_KEYS, ("name",), what="a variant")
+    vname = _variant_name(item.value["name"], seen)
+    own = f"variants[{i}]"
+    try:
+        return _variant_scenario(item, vname, root, base, source, base_warnings, warn)
+    except _Invalid as exc:
+        key = exc.key or ""
+        where = "" if key == own or key.startswith((own + ".", own + "[")) else f" ({own})"
+        raise _Invalid(f"in variant {vname!r}{where}: {exc.message}", exc.line, exc.key) from None
+
+
+def _variant_scenario(item: _Node, vname: str, root: _Node, base: Scenario, source: str | None,
+                      base_warnings: set, warn: _Warnings) -> tuple[str, str, Scenario]:
+    """Apply variant ``item`` to the base document and build its scenario."""
+    description = "" if (n := item.get("description")) is None else _description(n)
+
+    # The base document was validated: every task entry and obstacle has a string name.
+    tasks_node = root.value["tasks"]
+    entries: list[_Node] = tasks_node.value
+    written = [e.value["name"].value for e in entries]
+    expanded = [t.name for t in base.tasks]
+    entry_of = {}  # expanded name -> written name of its entry, for messages
+    for w in written:
+        for t in expanded:
+            if t == w or t.startswith(f"{w}_"):
+                entry_of.setdefault(t, w)
+    known = list(dict.fromkeys(written + expanded))
+
+    def unknown_task(tname: Any, where: _Node | int, key: str, pool: Sequence[str]) -> NoReturn:
+        _fail(where, key, f"unknown task {tname!r}{_did_you_mean(tname, pool)} "
+              f"(tasks: {', '.join(dict.fromkeys(pool))})")
+
+    removed_entries: set[str] = set()
+    drop: list[tuple[str, _Node]] = []
+    if (n := item.get("remove_tasks")) is not None:
+        listed: set[str] = set()
+        for r in _sequence(n, "task names to remove"):
+            tname = _string(r, "a task name")
+            if tname in listed:
+                _fail(r, r.key, f"task {tname!r} is listed twice")
+            listed.add(tname)
+            if tname in written:
+                removed_entries.add(tname)
+            elif tname in expanded:
+                drop.append((tname, r))
+            else:
+                unknown_task(tname, r, r.key, known)
+
+    patches: dict[str, _Node] = {}
+    if (n := item.get("tasks")) is not None:
+        _mapping(n, "task changes {task name: {key: value, ...}}")
+        for tname, pnode in n.value.items():
+            kline, tkey = n.key_lines[tname], n.child_key(tname)
+            if tname not in written:
+                if tname in expanded:
+                    entry = entry_of.get(tname)
+                    whole = f"change the entry {entry!r}" if entry else "change the entry as written in 'tasks'"
+                    _fail(kline, tkey, f"task {tname!r} comes from expanding a multi-robot entry; a variant "
+                          f"changes whole entries: {whole} (or use remove_tasks: [{tname}] to drop only it)")
+                unknown_task(tname, kline, tkey, written)
+            if tname in removed_entries:
+                _fail(kline, tkey, f"task {tname!r} is removed by this variant's remove_tasks; it cannot also "
+                      "be changed")
+            _mapping(pnode, f"changes to task {tname!r}")
+            patches[tname] = pnode
+
+    obstacles_node = root.get("obstacles")
+    obstacle_patches: dict[str, _Node] = {}
+    if (n := item.get("obstacles")) is not None:
+        _mapping(n, "obstacle changes {obstacle name: {key: value, ...}}")
+        onames = [o.value["name"].value for o in obstacles_node.value] if obstacles_node is not None else []
+        for oname, pnode in n.value.items():
+            kline, okey = n.key_lines[oname], n.child_key(oname)
+            if oname not in onames:
+                if not onames:
+                    _fail(kline, okey, f"unknown obstacle {oname!r}: the scenario defines no obstacles")
+                _fail(kline, okey, f"unknown obstacle {oname!r}{_did_you_mean(oname, onames)} "
+                      f"(obstacles: {', '.join(onames)})")
+            _mapping(pnode, f"changes to obstacle {oname!r}")
+            obstacle_patches[oname] = pnode
+
+    value, lines = dict(root.value), dict(root.key_lines)
+    value.pop("variants", None)
+    new_entries = []
+    for entry, w in zip(entries, written):
+        if w in removed_entries:
+            continue
+        merged = _merge_nodes(entry, patches[w]) if w in patches else entry
+        assert merged is not None
+        new_entries.append(merged)
+    if not new_entries:
+        rnode = item.value["remove_tasks"]
+        _fail(rnode, rnode.key, "a variant must keep at least one task; this one removes them all")
+    value["tasks"] = _Node("seq", new_entries, tasks_node.line, tasks_node.key)
+    if obstacle_patches:
+        assert obstacles_node is not None
+        obstacles = []
+        for o in obstacles_node.value:
+            p = obstacle_patches.get(o.value["name"].value)
+            merged = o if p is None else _merge_nodes(o, p)
+            assert merged is not None
+            obstacles.append(merged)
+        value["obstacles"] = _Node("seq", obstacles, obstacles_node.line, obstacles_node.key)
+    if (n := item.get("simulation")) is not None:
+        _mapping(n, "changes to the simulation settings")
+        merged = _merge_nodes(root.value["simulation"], n)
+        assert merged is not None
+        value["simulation"], lines["simulation"] = merged, item.key_lines["simulation"]
+    vroot = _Node("map", value, root.line, root.key, lines)
+
+    vwarn: _Warnings = []
+    scenario = _build_one(vroot, base.name, source, vwarn, name_override=f"{base.name}/{vname}",
+                          description_override=description or base.description, drop=drop)
+    for w in vwarn:
+        if w not in base_warnings:
+            warn.append((w[0], w[1], f"in variant {vname!r}: {w[2]}"))
+    return (vname, description, scenario)
 
 
 # --------------------------------------------------------------------------

@@ -94,10 +94,13 @@ def build_controller(scenario: Scenario) -> Tuple[_core.Controller, List[_core.R
     for i, lv in enumerate(sorted(scenario.levels, key=lambda l: l.level)):
         level_index[lv.level] = ctrl.add_level(damping=lv.damping)
     obstacles = {o.name: o for o in scenario.obstacles}
-    for task in scenario.tasks:
+    # tasks that give way to triggers are added after them
+    for task in sorted(scenario.tasks, key=lambda tk: bool(getattr(tk, "yield_to", ()))):
         act, tr = task.activation, task.transition
         shape = tr.shape if tr.shape != "abrupt" else "cosine"
-        kwargs = dict(gain=_gain(task), shape=shape, duration=tr.duration)
+        kwargs = dict(gain=_gain(task), shape=shape, duration=tr.duration,
+                      yield_to=list(getattr(task, "yield_to", ())),
+                      rejoin_time=getattr(task, "rejoin_time", None))
         if act.mode == "window":
             kwargs.update(policy="window", start=act.start, end=act.end)
         elif act.mode == "trigger":

@@ -23,6 +23,8 @@ from typing import Callable, Optional, Sequence
 
 import numpy as np
 
+from .errors import InvalidArgumentError, ShapeError
+
 from ._core import (
     AdjacentDistance,
     CallbackTask,
@@ -90,18 +92,40 @@ class Custom(CallbackTask):
         robots: Optional[Sequence[int]] = None,
         name: str = "",
     ):
-        def wrap(fn, what):
+        label = name or "custom"
+
+        def wrap(fn, what, ndim):
+            if fn is None and what == "time_derivative":
+                return None
+            if not callable(fn):
+                raise InvalidArgumentError(
+                    f"{what}: expected a callable {what}(q, t), got {type(fn).__name__}"
+                )
+
             def call(q, t):
-                out = np.asarray(fn(np.asarray(q).reshape(-1, 2), t), dtype=float)
-                return out.reshape(-1) if what == "vector" else np.atleast_2d(out)
+                raw = fn(np.asarray(q).reshape(-1, 2), t)
+                try:
+                    out = np.asarray(raw, dtype=float)
+                except (TypeError, ValueError) as exc:
+                    raise ShapeError(
+                        f"task '{label}': {what}(q, t) returned {type(raw).__name__}, "
+                        f"expected an array of numbers"
+                    ) from exc
+                if ndim == 1 and out.ndim > 1:
+                    raise ShapeError(f"task '{label}': {what}(q, t) returned shape {out.shape}, expected ({dim},)")
+                if ndim == 2 and out.ndim != 2:
+                    raise ShapeError(
+                        f"task '{label}': {what}(q, t) returned shape {out.shape}, expected ({dim}, 2N)"
+                    )
+                return out.reshape(-1) if ndim == 1 else out
 
             return call
 
         super().__init__(
             int(dim),
-            wrap(value, "vector"),
-            wrap(jacobian, "matrix"),
-            None if time_derivative is None else wrap(time_derivative, "vector"),
+            wrap(value, "value", 1),
+            wrap(jacobian, "jacobian", 2),
+            wrap(time_derivative, "time_derivative", 1),
             None if robots is None else [int(r) for r in robots],
             name,
             "custom",

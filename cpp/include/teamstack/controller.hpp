@@ -42,10 +42,20 @@ struct TaskOptions {
   /// Triggers switch off only when the rest of the stack beats the bound by this margin
   /// [task units/s] (hysteresis against chattering).
   double hysteresis = 1e-3;
+  /// Names of state-triggered tasks this task gives way to: while any of them is
+  /// switched on, this task ramps out (over `duration`), and back in once all are off.
+  std::vector<std::string> yield_to;
+  /// When a task that gave way comes back at time t, its gain becomes a TBG over
+  /// [t, t + rejoin_time] (keeping α0 and δ of its gain): it converges again at a
+  /// prescribed time. NaN: keep the original gain.
+  double rejoin_time = std::numeric_limits<double>::quiet_NaN();
 };
 
 struct ControllerOptions {
-  int transition_cap = 12;  ///< most tasks in transition at once (2^cap solves per step)
+  int transition_cap = 12;  ///< most coupled tasks in transition at once (2^cap solves per step)
+  /// Solve independent groups of robots (coupled only through active tasks) separately;
+  /// exact, and transitions then cost 2^n_tr only within a group. Off: one dense hierarchy.
+  bool split_groups = true;
   SolverOptions solver;
 };
 
@@ -65,8 +75,9 @@ struct EntryStatus {
 
 struct StepDiagnostics {
   double t = 0.0;
-  int n_transition = 0;        ///< |U|
-  int restricted_solves = 0;   ///< strict subsets W ⊊ U solved: 2^|U| − 1
+  int n_transition = 0;        ///< |U| summed over groups
+  int groups = 0;              ///< independent robot groups solved
+  int restricted_solves = 0;   ///< strict subsets W ⊊ U solved: Σ_groups 2^|U_g| − 1
   int solve_count = 0;         ///< hierarchy solves actually run this step
   int factorizations = 0;      ///< level factorizations computed (shared across subsets)
   std::vector<LevelReport> levels;
@@ -135,12 +146,16 @@ class Controller {
     bool started = false;   // window policy: ramp-up issued
     bool ended = false;     // window policy: ramp-down issued
     bool trigger_on = false;
+    bool yielded = false;   // currently given way to a yield_to trigger
+    bool rejoining = false; // ramped out because of a yield: restart its TBG when back
+    std::vector<int> yield_idx;  // entries of opt.yield_to (resolved by layout())
     int activations = 0, deactivations = 0;
     // evaluation (offsets into the controller's buffers)
     int m = 0, k = 0, off_e = 0, off_J = 0;
     double a = 0.0, alpha = 0.0;
     bool member = false;    // in U (subset enumeration)
-    int bit = -1;           // its bit in the subset mask
+    int bit = -1;           // its bit in its group's subset mask
+    int group = -1;         // robot group of an active entry
     Activation initial;
   };
   struct LevelInfo {
@@ -157,30 +172,45 @@ class Controller {
   double last_t_ = -std::numeric_limits<double>::infinity();
   StepDiagnostics diag_;
 
+  // A group of robots coupled by active tasks, solved as its own hierarchy.
+  struct Group {
+    int n = 0;                       // columns: 2 x robots of the group
+    bool has_active = false;         // has fully active (non-U) entries
+    std::vector<int> entries;        // active entries, by priority
+    std::vector<int> members;        // entries in U, by priority
+    std::vector<int> level_prefix;   // per level: U members on levels <= l
+    std::vector<int> node_offset;    // per level: offset into factors
+    std::vector<LevelFactor> factors;
+    std::vector<char> factored;
+    std::vector<double> sol;         // 2^|U| x n subset solutions (group columns)
+    std::vector<int> masks;          // subsets by popcount
+    int masks_u = -1;
+  };
+
   // workspace (grown on shape changes only)
   std::vector<double> e_, J_, et_, rate_;
   std::vector<int> sorted_;          // entry indices by (level, order)
-  std::vector<int> members_;         // entries in U, by priority
-  std::vector<int> level_prefix_;    // per level: number of U members on levels <= l
-  std::vector<int> node_offset_;     // per level: offset into factors_
-  std::vector<LevelFactor> factors_;
-  std::vector<char> factored_;
-  std::vector<double> sol_;          // 2^|U| x n subset solutions
-  std::vector<int> masks_;           // subsets by popcount
-  std::vector<double> Jlevel_, rhs_, des_, jq_;
+  std::vector<Group> groups_;
+  int n_groups_ = 0;
+  std::vector<int> parent_, group_of_, robot_group_, local_of_;
+  std::vector<double> Jlevel_, rhs_, des_, jq_, level_r2_;
 
   Entry& find(const std::string& name);
   const Entry& find(const std::string& name) const;
   int find_index(const std::string& name) const;
   void check_task(const TaskPtr& task, const std::string& name) const;
   void check_level(int level, bool allow_end) const;
+  void check_yields(const std::string& name, const TaskOptions& o) const;
   void layout();
   void update_activations(double t);
-  void update_triggers(double t);
+  void update_triggers(double t, const double* qdot);
+  void build_groups();
+  int find_root(int r);
+  void task_J_local(const Entry& en, const double* v, double* out) const;
   void task_J_times(const Entry& en, const double* v, double* out) const;
-  void solve_subset(int mask, double* out);
-  void desired(const Entry& en, int mask, double* out) const;
-  int count_transitions() const;
+  void solve_subset(Group& g, int mask, double* out);
+  void desired(const Group& g, const Entry& en, int mask, double* out) const;
+  int count_transitions(double t) const;
 };
 
 }  // namespace teamstack

@@ -49,6 +49,13 @@ unknown_top_level_key.yaml: simulaton
 unknown_transition_shape.yaml: tasks[0].transition.shape
 unused_level_override.yaml: levels.3
 variance_one_robot.yaml: tasks[0].robots
+variant_bad_merged_value.yaml: variants[0].tasks.avoid.transition.duration
+variant_bad_name.yaml: variants[0].name
+variant_duplicate_name.yaml: variants[1].name
+variant_unknown_key.yaml: variants[0].remove_task
+variant_unknown_obstacle.yaml: variants[0].obstacles.O2
+variant_unknown_remove_task.yaml: variants[0].remove_tasks[0]
+variant_unknown_task.yaml: variants[0].tasks.reech
 velocity_and_waypoints.yaml: obstacles[0].waypoints
 waypoints_without_timing.yaml: obstacles[0]
 window_end_before_start.yaml: tasks[0].active.end

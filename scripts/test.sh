@@ -1,0 +1,12 @@
+#!/usr/bin/env bash
+# Sets up teamstack with its test dependencies and runs the whole test suite:
+# the C++ unit tests (ctest, core built without Python) and the Python tests.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+python3 -m pip install --quiet ".[test]"
+prefix=$(python3 -c "import sys, os; print(next(os.path.join(p, 'cmeel.prefix') for p in sys.path if os.path.isdir(os.path.join(p, 'cmeel.prefix', 'include', 'eigen3'))))")
+cmake -S . -B build/cpp-tests -DTEAMSTACK_BUILD_TESTS=ON -DTEAMSTACK_BUILD_PYTHON=OFF \
+      -DCMAKE_BUILD_TYPE=Release -DCMAKE_PREFIX_PATH="$prefix" > /dev/null
+cmake --build build/cpp-tests -j 2
+ctest --test-dir build/cpp-tests --output-on-failure
+python3 -m pytest -q -p no:cacheprovider
