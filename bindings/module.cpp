@@ -465,18 +465,29 @@ NB_MODULE(_core, m) {
                          "Online hierarchical controller of a team: a stack of tasks on priority levels "
                          "(level 0 highest) with gains, activation policies and smooth transitions.")
       .def("__init__", [](Controller* self, int num_robots, int transition_cap, double rank_tolerance,
-                          double absolute_tolerance, bool split_groups) {
+                          double absolute_tolerance, bool split_groups, const std::string& path) {
         ControllerOptions o;
         o.transition_cap = transition_cap;
         o.split_groups = split_groups;
+        if (path == "auto") o.path = ControllerOptions::Path::Auto;
+        else if (path == "dense") o.path = ControllerOptions::Path::Dense;
+        else if (path == "structured") o.path = ControllerOptions::Path::Structured;
+        else throw_invalid("path: expected 'auto', 'dense' or 'structured', got '" + path + "'");
         require_nonnegative(rank_tolerance, "rank_tolerance");
         require_nonnegative(absolute_tolerance, "absolute_tolerance");
         o.solver.rank_tolerance = rank_tolerance;
         o.solver.absolute_tolerance = absolute_tolerance;
         new (self) Controller(num_robots, o);
       }, "num_robots"_a, "transition_cap"_a = 12, "rank_tolerance"_a = 1e-10, "absolute_tolerance"_a = 1e-12,
-         "split_groups"_a = true)
+         "split_groups"_a = true, "path"_a = "auto")
       .def_prop_ro("split_groups", [](const Controller& c) { return c.options().split_groups; })
+      .def_prop_ro("path", [](const Controller& c) {
+        switch (c.options().path) {
+          case ControllerOptions::Path::Dense: return "dense";
+          case ControllerOptions::Path::Structured: return "structured";
+          default: return "auto";
+        }
+      })
       .def_prop_ro("num_robots", &Controller::num_robots)
       .def_prop_ro("num_levels", &Controller::num_levels)
       .def_prop_ro("transition_cap", [](const Controller& c) { return c.options().transition_cap; })

@@ -545,3 +545,246 @@ def test_docs_example_loads() -> None:
         s = parse_scenario(example, source="example.yaml")
     assert [t.name for t in s.tasks] == ["avoid_R1", "avoid_R2", "apart", "reach_R1", "reach_R2"]
     assert task(s, "apart").activation.activation_distance == pytest.approx(0.6)
+
+
+# --------------------------------------------------------------------------
+# Variants
+# --------------------------------------------------------------------------
+
+VARIANT_BASE = """\
+name: team
+robots:
+  - {name: R1, model: single_integrator, pose: [0, 0]}
+  - {name: R2, model: single_integrator, pose: [0, 1]}
+obstacles:
+  - {name: O1, position: [1.0, 0.1], safety_distance: 0.25}
+tasks:
+  - name: avoid
+    kind: obstacle
+    obstacle: O1
+    robots: all
+    level: 1
+    trigger: {policy: early, activation_distance: 0.5}
+    transition: {shape: quintic, duration: 0.2}
+  - name: reach
+    kind: goal
+    targets: {R1: [2, 0], R2: [2, 1]}
+    level: 2
+    gain: {type: tbg, t0: 0, tf: 2, delta: 0.05}
+  - name: spread
+    kind: variance
+    level: 3
+    target: [0.1, 0.1]
+levels:
+  3: {damping: 0.05}
+simulation:
+  duration: 3
+  dt: 0.01
+"""
+
+
+def with_variants(block: str) -> Scenario:
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ScenarioWarning)
+        return parse_scenario(VARIANT_BASE + "variants:\n" + block, source="v.yaml")
+
+
+def variant_error(block: str) -> ScenarioError:
+    with pytest.raises(ScenarioError) as info:
+        with_variants(block)
+    assert str(info.value).startswith("v.yaml:")
+    return info.value
+
+
+def test_variants_file() -> None:
+    s = load_quiet(VALID / "variants.yaml")
+    assert s.name == "variants_small"
+    assert s.variant_names == ("no_avoid", "fast", "slow")
+    assert [(n, d) for n, d, _ in s.variants] == [
+        ("no_avoid", "without the obstacle task"), ("fast", "transition in 0.05 s"),
+        ("slow", "transition in 0.5 s")]
+    assert [t.name for t in s.tasks] == ["avoid", "reach"]  # the base is unchanged
+    assert task(s, "avoid").transition == dataclasses.replace(task(s, "avoid").transition, duration=0.2)
+    no_avoid, fast, slow = (v for _, _, v in s.variants)
+    assert no_avoid.name == "variants_small/no_avoid" and no_avoid.description == "without the obstacle task"
+    assert [t.name for t in no_avoid.tasks] == ["reach"]
+    assert [lv.level for lv in no_avoid.levels] == [2]
+    assert no_avoid.obstacles == s.obstacles  # the obstacle stays; only its task goes
+    assert (task(fast, "avoid").transition.shape, task(fast, "avoid").transition.duration) == ("cosine", 0.05)
+    assert task(slow, "avoid").transition.duration == 0.5
+    # everything else is the base's
+    for v in (fast, slow):
+        assert task(v, "reach") == task(s, "reach")
+        assert (v.robots, v.obstacles, v.simulation, v.levels) == (s.robots, s.obstacles, s.simulation, s.levels)
+        assert dataclasses.replace(task(v, "avoid"), transition=task(s, "avoid").transition) == task(s, "avoid")
+        assert v.variants == () and v.source == s.source
+    assert s.variant("fast") is fast
+    d = s.to_dict()
+    assert d["variants"] == [{"name": "no_avoid", "description": "without the obstacle task"},
+                             {"name": "fast", "description": "transition in 0.05 s"},
+                             {"name": "slow", "description": "transition in 0.5 s"}]
+    json.dumps(d)
+    assert "variants=" not in repr(s)  # the variants' full trees stay out of the repr
+
+
+def test_unknown_variant_name() -> None:
+    s = load_quiet(VALID / "variants.yaml")
+    with pytest.raises(ScenarioError, match=r"no variant 'fats'; did you mean 'fast'\? "
+                                            r"\(variants: no_avoid, fast, slow\)"):
+        s.variant("fats")
+    with pytest.raises(ScenarioError, match="'base' is the scenario itself"):
+        s.variant("base")
+    with pytest.raises(ScenarioError, match="has no variants"):
+        load_quiet(VALID / "minimal.yaml").variant("fast")
+    assert load_quiet(VALID / "minimal.yaml").variants == ()
+
+
+def test_variant_merge_semantics() -> None:
+    s = with_variants("""\
+  - name: changed
+    description: many changes at once
+    tasks:
+      avoid:
+        transition: {duration: 0.4}      # shape kept (quintic)
+        trigger: {policy: paper}         # activation_distance kept
+      reach:
+        gain: {tf: 1.5}
+        targets: {R1: [3, 0], R2: [3, 1]}
+    simulation: {duration: 4, integrator: euler}
+    obstacles:
+      O1: {position: [1.5, 0.0], velocity: [0.1, 0]}
+  - name: always_on
+    tasks:
+      avoid: {trigger: null, transition: null}   # null removes a key: defaults apply
+""")
+    base = s
+    changed, always_on = s.variant("changed"), s.variant("always_on")
+    assert changed.description == "many changes at once"
+    assert always_on.description == base.description == ""
+    a = task(changed, "avoid_R1")
+    assert (a.transition.shape, a.transition.duration) == ("quintic", 0.4)
+    assert (a.activation.policy, a.activation.activation_distance) == ("paper", 0.5)
+    g = task(changed, "reach_R2")
+    assert (g.gain.type, g.gain.t0, g.gain.tf, g.gain.delta) == ("tbg", 0.0, 1.5, 0.05)
+    assert g.params == {"target": (3.0, 1.0)}
+    assert (changed.simulation.duration, changed.simulation.integrator, changed.simulation.dt) == (4.0, "euler", 0.01)
+    (o,) = changed.obstacles
+    assert (o.position, o.motion, o.velocity, o.safety_distance) == ((1.5, 0.0), "velocity", (0.1, 0.0), 0.25)
+    b = task(always_on, "avoid_R2")
+    assert b.activation.mode == "always" and b.transition.shape == "abrupt"
+    assert task(base, "avoid_R2").activation.mode == "trigger"  # the base is untouched
+
+
+def test_variant_remove_tasks() -> None:
+    s = with_variants("""\
+  - name: one_avoid
+    remove_tasks: [avoid_R2]     # an expanded name: only that task
+  - name: no_spread
+    remove_tasks: [spread, avoid]  # names as written: whole entries
+""")
+    assert [t.name for t in s.tasks] == ["avoid_R1", "avoid_R2", "reach_R1", "reach_R2", "spread"]
+    assert [t.name for t in s.variant("one_avoid").tasks] == ["avoid_R1", "reach_R1", "reach_R2", "spread"]
+    v = s.variant("no_spread")
+    assert [t.name for t in v.tasks] == ["reach_R1", "reach_R2"]
+    # the damping override of level 3 is ignored once level 3 has no task
+    assert [(lv.level, lv.damping) for lv in v.levels] == [(2, 0.0)]
+    assert [(lv.level, lv.damping) for lv in s.levels] == [(1, 0.0), (2, 0.0), (3, 0.05)]
+
+
+@pytest.mark.parametrize("block, line, key, pieces", [
+    ("  - name: a\n    remove_tasks: [avoidd]\n", 31, "variants[0].remove_tasks[0]",
+     ["in variant 'a'", "unknown task 'avoidd'; did you mean 'avoid'?", "avoid_R1"]),
+    ("  - name: a\n    tasks: {reech: {level: 4}}\n", 31, "variants[0].tasks.reech",
+     ["unknown task 'reech'; did you mean 'reach'?", "(tasks: avoid, reach, spread)"]),
+    ("  - name: a\n    tasks: {avoid_R1: {level: 4}}\n", 31, "variants[0].tasks.avoid_R1",
+     ["comes from expanding a multi-robot entry", "change the entry 'avoid'"]),
+    ("  - name: a\n  - name: b\n  - name: a\n", 32, "variants[2].name",
+     ["duplicate variant name 'a' (first defined on line 30)"]),
+    ("  - name: base\n", 30, "variants[0].name", ["'base' is reserved"]),
+    ("  - name: ../up\n", 30, "variants[0].name", ["usable as a directory name", "got '../up'"]),
+    ("  - name: overview.png\n", 30, "variants[0].name", ["looks like a file name"]),
+    ("  - name: a\n    remove_tasks: [avoid, avoid]\n", 31, "variants[0].remove_tasks[1]", ["listed twice"]),
+    ("  - name: a\n    remove_tasks: [avoid, reach, spread]\n", 31, "variants[0].remove_tasks",
+     ["must keep at least one task"]),
+    ("  - name: a\n    remove_tasks: [reach]\n    tasks: {reach: {level: 4}}\n", 32, "variants[0].tasks.reach",
+     ["removed by this variant's remove_tasks"]),
+    ("  - name: a\n    remove_tasks: [avoid_R2]\n    tasks: {avoid: {robots: R1}}\n", 31,
+     "variants[0].remove_tasks[0]", ["'avoid_R2' does not exist once the variant's other changes are applied"]),
+    ("  - name: a\n    obstacles: {Ob1: {position: [0, 0]}}\n", 31, "variants[0].obstacles.Ob1",
+     ["unknown obstacle 'Ob1'; did you mean 'O1'? (obstacles: O1)"]),
+    ("  - name: a\n    simulaton: {dt: 0.1}\n", 31, "variants[0].simulaton", ["did you mean 'simulation'?"]),
+    ("  - name: a\n    simulation: {dtt: 0.1}\n", 31, "variants[0].simulation.dtt",
+     ["in variant 'a': unknown key 'dtt' in simulation; did you mean 'dt'?"]),
+    ("  - name: a\n    tasks:\n      reach:\n        gain: {tf: -1}\n", 33, "variants[0].tasks.reach.gain.tf",
+     ["in variant 'a': expected tf > t0 = 0 s, got -1"]),
+    ("  - name: a\n    tasks:\n      reach:\n        gain: {tf: null}\n", 33, "variants[0].tasks.reach.gain.tf",
+     ["in variant 'a': missing required key 'tf' in a tbg gain"]),
+    ("  - name: a\n    tasks: {avoid: 3}\n", 31, "variants[0].tasks.avoid", ["expected changes to task 'avoid'"]),
+    ("  - name: a\n    remove_tasks: avoid\n", 31, "variants[0].remove_tasks", ["expected task names to remove"]),
+    ("  - just_a_name\n", 30, "variants[0]", ["expected a variant"]),
+    ("  - {description: nameless}\n", 30, "variants[0].name", ["missing required key 'name' in a variant"]),
+])
+def test_variant_errors(block: str, line: int, key: str, pieces: list[str]) -> None:
+    err = variant_error(block)
+    assert (err.line, err.key) == (line, key), str(err)
+    for piece in pieces:
+        assert piece in str(err)
+
+
+def test_variant_error_at_a_base_key_names_the_variant() -> None:
+    # The variant's dt makes the base's (valid) control period invalid: the
+    # error points at the base value and says which variant it is.
+    text = VARIANT_BASE.replace("  dt: 0.01\n", "  dt: 0.005\n  control_period: 0.01\n")
+    text += "variants:\n  - name: ok\n  - name: coarse\n    simulation: {dt: 0.003}\n"
+    with pytest.raises(ScenarioError) as info:
+        parse_scenario(text, source="v.yaml")
+    err = info.value
+    assert (err.line, err.key) == (29, "simulation.control_period")
+    assert "in variant 'coarse' (variants[1]): expected an integer multiple of dt = 0.003 s" in str(err)
+    # a kind changed by a variant: the base's own keys become wrong
+    err = variant_error("  - name: k\n    tasks: {reach: {gain: {type: constant}}}\n")
+    assert (err.line, err.key) == (19, "tasks[1].gain.t0")
+    assert "in variant 'k' (variants[0]): 't0' is not a parameter of a constant gain" in str(err)
+
+
+def test_variant_warnings_are_not_repeated() -> None:
+    text = VARIANT_BASE.replace("delta: 0.05", "delta: 0.001").replace("  dt: 0.01\n",
+                                                                       "  dt: 0.01\n  control_period: 0.1\n")
+    text += "variants:\n  - name: same\n    simulation: {duration: 4}\n  - name: sharper\n" \
+            "    tasks: {reach: {gain: {tf: 1}}}\n"
+    with pytest.warns(ScenarioWarning) as record:
+        parse_scenario(text, source="w.yaml")
+    messages = [str(w.message) for w in record]
+    assert len(messages) == 2, messages
+    assert messages[0].startswith("w.yaml:19: tasks[1].gain:")
+    assert messages[1].startswith("w.yaml:34: variants[1].tasks.reach.gain: in variant 'sharper': TBG gain")
+
+
+def test_docs_variants_example_loads() -> None:
+    doc = (Path(__file__).parents[1] / "docs" / "scenarios.md").read_text(encoding="utf-8")
+    example = [b for b in re.findall(r"```yaml\n(.*?)```", doc, re.S) if "variants:" in b][0]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", ScenarioWarning)
+        s = parse_scenario(example, source="run.yaml")
+    assert s.variant_names == ("no_avoid", "fast", "abrupt", "closer")
+    assert [t.name for t in s.variant("no_avoid").tasks] == ["reach"]
+    assert task(s.variant("abrupt"), "avoid").transition.shape == "abrupt"
+    assert s.variant("closer").obstacles[0].position == (1.0, 0.02)
+    # the error messages quoted in the docs
+    for old, new, quoted in [
+        ("remove_tasks: [avoid]", "remove_tasks: [avoidd]",
+         "run.yaml:26: variants[0].remove_tasks[0]: in variant 'no_avoid': unknown task 'avoidd'; "
+         "did you mean 'avoid'? (tasks: avoid, reach)"),
+        ("duration: 0.05}", "duration: -0.05}",
+         "run.yaml:30: variants[1].tasks.avoid.transition.duration: in variant 'fast': expected a number "
+         ">= 0 [s], got -0.05"),
+    ]:
+        assert quoted in doc
+        with pytest.raises(ScenarioError) as info:
+            parse_scenario(example.replace(old, new), source="run.yaml")
+        assert str(info.value) == quoted
+    with pytest.raises(ScenarioError) as info:
+        parse_scenario(example.replace("name: closer", "name: coarse").replace(
+            "    simulation: {duration: 3.0}", "    simulation: {dt: 0.003}"), source="run.yaml")
+    assert str(info.value).startswith("run.yaml:21: simulation.control_period: in variant 'coarse' (variants[3]): "
+                                      "expected an integer multiple of dt = 0.003 s")

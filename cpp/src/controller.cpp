@@ -444,8 +444,9 @@ void Controller::solve_subset(Group& g, int mask, double* out) {
   std::fill(out, out + n, 0.0);
   const bool full = mask == (1 << g.members.size()) - 1;
   auto present = [mask](const Entry& en) { return !en.member || ((mask >> en.bit) & 1); };
-  const double* Z = nullptr;
+  const double* Z = nullptr;            // dense path: null basis of the levels above
   int r = n;
+  const StructuredNode* parent = nullptr;  // structured path: the levels above
   size_t s = 0;
   const size_t ne = g.entries.size();
   for (int l = 0; l < num_levels() && s < ne; ++l) {
@@ -454,35 +455,42 @@ void Controller::solve_subset(Group& g, int mask, double* out) {
     for (; s < ne && entries_[g.entries[s]].level == l; ++s)
       if (present(entries_[g.entries[s]])) m += entries_[g.entries[s]].m;
     if (m == 0) continue;
+    if (!g.structured && r == 0 && !full) continue;  // no freedom left: the level cannot act
     const int key = mask & ((1 << g.level_prefix[l]) - 1);
     const size_t node = static_cast<size_t>(g.node_offset[l] + key);
     LevelFactor& F = g.factors[node];
+    StructuredNode& SN = g.snodes[node];
     if (!g.factored[node]) {
-      // Assemble the level's rows (m x n, column-major, group columns) from the local Jacobians.
-      grow(Jlevel_, static_cast<size_t>(m) * n);
-      double* J = Jlevel_.data();
-      std::fill(J, J + static_cast<size_t>(m) * n, 0.0);
-      int row = 0;
-      for (size_t i = s0; i < s; ++i) {
-        const Entry& en = entries_[g.entries[i]];
-        if (!present(en)) continue;
-        const double* Je = J_.data() + en.off_J;
-        for (int j = 0; j < 2 * en.k; ++j) {
-          const int col = 2 * local_of_[static_cast<size_t>(en.task->robot(j / 2))] + j % 2;
-          for (int ii = 0; ii < en.m; ++ii)
-            J[row + ii + static_cast<size_t>(col) * m] = Je[ii + static_cast<size_t>(j) * en.m];
+      if (g.structured) {
+        factor_structured(g, SN, parent, s0, s, mask, levels_[l].damping);
+      } else {
+        // Assemble the level's rows (m x n, column-major, group columns) from the local Jacobians.
+        grow(Jlevel_, static_cast<size_t>(m) * n);
+        double* J = Jlevel_.data();
+        std::fill(J, J + static_cast<size_t>(m) * n, 0.0);
+        int row = 0;
+        for (size_t i = s0; i < s; ++i) {
+          const Entry& en = entries_[g.entries[i]];
+          if (!present(en)) continue;
+          const double* Je = J_.data() + en.off_J;
+          for (int j = 0; j < 2 * en.k; ++j) {
+            const int col = 2 * local_of_[static_cast<size_t>(en.task->robot(j / 2))] + j % 2;
+            for (int ii = 0; ii < en.m; ++ii)
+              J[row + ii + static_cast<size_t>(col) * m] = Je[ii + static_cast<size_t>(j) * en.m];
+          }
+          row += en.m;
         }
-        row += en.m;
+        F.factor(Z, r, J, m, m, n, levels_[l].damping, options_.solver);
       }
-      F.factor(Z, r, J, m, m, n, levels_[l].damping, options_.solver);
       g.factored[node] = 1;
       ++diag_.factorizations;
     }
+    const int rank = g.structured ? SN.rank : F.rank();
     if (full) {
       diag_.levels[l].rows += m;
-      diag_.levels[l].rank += F.rank();
+      diag_.levels[l].rank += rank;
     }
-    if (F.rank() > 0 || full) {
+    if (rank > 0 || full) {
       // rhs = ė'_l − J_l q̇ (q̇: the solution of the levels above)
       grow(rhs_, m);
       int row = 0;
@@ -496,10 +504,181 @@ void Controller::solve_subset(Group& g, int mask, double* out) {
         for (int ii = 0; ii < en.m; ++ii) b[ii] -= jq_[ii];
         row += en.m;
       }
-      if (F.rank() > 0) F.solve(rhs_.data(), out);
+      if (rank > 0) {
+        if (g.structured) solve_structured(SN, rhs_.data(), out);
+        else F.solve(rhs_.data(), out);
+      }
     }
-    Z = F.null_basis();
-    r = F.nullity();
+    if (g.structured) {
+      parent = &SN;
+    } else {
+      Z = F.null_basis();
+      r = F.nullity();
+    }
+  }
+}
+
+// Structured factorization of a level: each row r is projected on the complement of the
+// row space of the levels above, r − Σ_b ⟨r, b⟩ b over the orthonormal blocks b whose
+// support overlaps r's (the others are orthogonal to r already); the projected rows are
+// split into components of connected support and each is factored on its own columns.
+void Controller::factor_structured(Group& g, StructuredNode& node, const StructuredNode* parent, size_t s0,
+                                   size_t s1, int mask, double damping) {
+  const int n = g.n, nrob = n / 2;
+  grow(sw_, n);
+  grow(smark_, n);
+  grow(spos_, n);
+  grow(sroot_, nrob);
+  node.parent = parent;
+  node.rank = 0;
+  auto present = [mask](const Entry& en) { return !en.member || ((mask >> en.bit) & 1); };
+  // 1. project the rows
+  int m = 0;
+  for (size_t i = s0; i < s1; ++i) {
+    const Entry& en = entries_[g.entries[i]];
+    if (!present(en)) continue;
+    for (int ii = 0; ii < en.m; ++ii, ++m) {
+      if (prow_cols_.size() <= static_cast<size_t>(m)) {
+        prow_cols_.resize(m + 1);
+        prow_vals_.resize(m + 1);
+      }
+      std::vector<int>& sup = prow_cols_[m];
+      sup.clear();
+      ++sstamp_;
+      const double* Je = J_.data() + en.off_J;
+      for (int j = 0; j < 2 * en.k; ++j) {
+        const int c = 2 * local_of_[static_cast<size_t>(en.task->robot(j / 2))] + j % 2;
+        sw_[c] = Je[ii + static_cast<size_t>(j) * en.m];
+        smark_[c] = sstamp_;
+        sup.push_back(c);
+      }
+      auto project = [&](StructuredNode::Comp& comp) {
+        if (comp.stamp == sstamp_ || comp.F.rank() == 0) return;
+        comp.stamp = sstamp_;
+        const double* Q = comp.F.range_basis();
+        const int nc = static_cast<int>(comp.cols.size());
+        for (int q = 0; q < comp.F.rank(); ++q) {
+          const double* qc = Q + static_cast<size_t>(q) * nc;
+          double dot = 0.0;
+          for (int t = 0; t < nc; ++t) dot += qc[t] * sw_[comp.cols[t]];
+          if (dot == 0.0) continue;
+          for (int t = 0; t < nc; ++t) {
+            const int c = comp.cols[t];
+            if (smark_[c] != sstamp_) {
+              smark_[c] = sstamp_;
+              sw_[c] = 0.0;
+              sup.push_back(c);
+            }
+            sw_[c] -= dot * qc[t];
+          }
+        }
+      };
+      for (const StructuredNode* p = parent; p; p = p->parent) {
+        auto* pn = const_cast<StructuredNode*>(p);
+        for (int j = 0; j < en.k; ++j) {
+          const int rl = local_of_[static_cast<size_t>(en.task->robot(j))];
+          for (int x = pn->robot_start[rl]; x < pn->robot_start[rl + 1]; ++x) project(pn->comps[pn->robot_list[x]]);
+        }
+        for (int d : pn->dense) project(pn->comps[d]);
+      }
+      std::vector<double>& vals = prow_vals_[m];
+      vals.resize(sup.size());
+      for (size_t t = 0; t < sup.size(); ++t) {
+        vals[t] = sw_[sup[t]];
+        sw_[sup[t]] = 0.0;
+      }
+    }
+  }
+  node.m = m;
+  // 2. components of connected support (union-find over the group's robots)
+  for (int r = 0; r < nrob; ++r) sroot_[r] = r;
+  auto root = [&](int r) {
+    while (sroot_[r] != r) r = sroot_[r] = sroot_[sroot_[r]];
+    return r;
+  };
+  for (int i = 0; i < m; ++i) {
+    const auto& sup = prow_cols_[i];
+    const int r0 = root(sup[0] / 2);
+    for (size_t t = 1; t < sup.size(); ++t) {
+      const int rt = root(sup[t] / 2);
+      if (rt != r0) sroot_[rt] = r0;
+    }
+  }
+  grow(sroot_comp_, nrob);
+  for (int i = 0; i < m; ++i) sroot_comp_[root(prow_cols_[i][0] / 2)] = -1;
+  int nc = 0;
+  grow(srow_comp_, m);
+  for (int i = 0; i < m; ++i) {
+    const int rt = root(prow_cols_[i][0] / 2);
+    if (sroot_comp_[rt] < 0) {
+      sroot_comp_[rt] = nc++;
+      if (node.comps.size() < static_cast<size_t>(nc)) node.comps.resize(nc);
+      node.comps[nc - 1].rows.clear();
+      node.comps[nc - 1].cols.clear();
+      node.comps[nc - 1].stamp = -1;
+    }
+    srow_comp_[i] = sroot_comp_[rt];
+    node.comps[srow_comp_[i]].rows.push_back(i);
+  }
+  node.ncomp = nc;
+  // 3. factor each component on its columns
+  node.dense.clear();
+  node.robot_start.assign(nrob + 1, 0);
+  for (int ci = 0; ci < nc; ++ci) {
+    auto& comp = node.comps[ci];
+    ++sstamp_;
+    for (int i : comp.rows)
+      for (int c : prow_cols_[i])
+        if (smark_[c] != sstamp_) {
+          smark_[c] = sstamp_;
+          comp.cols.push_back(c);
+        }
+    std::sort(comp.cols.begin(), comp.cols.end());
+    const int ncols = static_cast<int>(comp.cols.size()), mc = static_cast<int>(comp.rows.size());
+    for (int t = 0; t < ncols; ++t) spos_[comp.cols[t]] = t;
+    grow(Jlevel_, static_cast<size_t>(mc) * ncols);
+    double* J = Jlevel_.data();
+    std::fill(J, J + static_cast<size_t>(mc) * ncols, 0.0);
+    for (int rr = 0; rr < mc; ++rr) {
+      const auto& sup = prow_cols_[comp.rows[rr]];
+      const auto& vals = prow_vals_[comp.rows[rr]];
+      for (size_t t = 0; t < sup.size(); ++t) J[rr + static_cast<size_t>(spos_[sup[t]]) * mc] = vals[t];
+    }
+    comp.F.factor(nullptr, ncols, J, mc, mc, ncols, damping, options_.solver, /*thin=*/true);
+    node.rank += comp.F.rank();
+    if (comp.F.rank() == 0) continue;
+    if (ncols == n) {
+      node.dense.push_back(ci);
+    } else {
+      int last = -1;
+      for (int c : comp.cols)
+        if (c / 2 != last) ++node.robot_start[(last = c / 2) + 1];
+    }
+  }
+  for (int r = 0; r < nrob; ++r) node.robot_start[r + 1] += node.robot_start[r];
+  node.robot_list.resize(node.robot_start[nrob]);
+  std::vector<int>& fill = sroot_comp_;  // reuse as per-robot fill counters
+  for (int r = 0; r < nrob; ++r) fill[r] = node.robot_start[r];
+  for (int ci = 0; ci < nc; ++ci) {
+    const auto& comp = node.comps[ci];
+    if (comp.F.rank() == 0 || static_cast<int>(comp.cols.size()) == n) continue;
+    int last = -1;
+    for (int c : comp.cols)
+      if (c / 2 != last) node.robot_list[fill[last = c / 2]++] = ci;
+  }
+}
+
+void Controller::solve_structured(StructuredNode& node, const double* b, double* out) {
+  for (int ci = 0; ci < node.ncomp; ++ci) {
+    auto& comp = node.comps[ci];
+    if (comp.F.rank() == 0) continue;
+    const int mc = static_cast<int>(comp.rows.size()), ncols = static_cast<int>(comp.cols.size());
+    grow(sb_, mc);
+    grow(sx_, ncols);
+    for (int rr = 0; rr < mc; ++rr) sb_[rr] = b[comp.rows[rr]];
+    std::fill(sx_.begin(), sx_.begin() + ncols, 0.0);
+    comp.F.solve(sb_.data(), sx_.data());
+    for (int t = 0; t < ncols; ++t) out[comp.cols[t]] += sx_[t];
   }
 }
 
@@ -658,7 +837,10 @@ void Controller::step(double t, const double* q, double* qdot) {
       g.node_offset[l] = offset;
       offset += 1 << count;
     }
+    g.structured = options_.path == ControllerOptions::Path::Structured ||
+                   (options_.path == ControllerOptions::Path::Auto && g.n > 16);
     if (g.factors.size() < static_cast<size_t>(offset)) g.factors.resize(offset);
+    if (g.structured && g.snodes.size() < static_cast<size_t>(offset)) g.snodes.resize(offset);
     g.factored.assign(offset, 0);
     const int subsets = 1 << u;
     grow(g.sol, static_cast<size_t>(subsets) * g.n);

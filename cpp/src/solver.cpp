@@ -91,14 +91,15 @@ int validate_levels(const std::vector<Level>& levels) {
 // ------------------------------------------------------------------ LevelFactor
 
 void LevelFactor::factor(const double* Z, int r, const double* J, int ldj, int m, int n,
-                         double damping, const SolverOptions& opt) {
+                         double damping, const SolverOptions& opt, bool thin) {
+  thin = thin && Z == nullptr;
   n_ = n;
   m_ = m;
   r_ = r;
   damping_ = damping;
   rank_ = 0;
   cod_ = false;
-  grow(zq_, static_cast<size_t>(n) * std::max(r, 1));
+  grow(zq_, static_cast<size_t>(n) * (thin ? std::max(std::min(r, m), 1) : std::max(r, 1)));
   grow(a_, static_cast<size_t>(std::max(r, 1)) * std::max(m, 1));
   grow(tau_, std::max(std::min(r, m), 1));
   grow(perm_, std::max(m, 1));
@@ -109,7 +110,7 @@ void LevelFactor::factor(const double* Z, int r, const double* J, int ldj, int m
   double* zq = zq_.data();
   if (Z) {
     std::copy(Z, Z + static_cast<size_t>(n) * r, zq);
-  } else {
+  } else if (!thin) {
     std::fill(zq, zq + static_cast<size_t>(n) * n, 0.0);
     for (int i = 0; i < n; ++i) zq[i * n + i] = 1.0;
   }
@@ -163,7 +164,7 @@ void LevelFactor::factor(const double* Z, int r, const double* J, int ldj, int m
     for (int j = i + 1; j < m; ++j) apply_reflector(ai, tau, A + static_cast<size_t>(j) * r + i, r - i);
     ai[0] = beta;
     // Z Q: columns i..r-1 of zq ← zq[:, i:] H_i.
-    if (tau != 0.0) {
+    if (tau != 0.0 && !thin) {
       double* w = work_.data();
       const double* zc = zq + static_cast<size_t>(i) * n;
       for (int l = 0; l < n; ++l) w[l] = zc[l];
@@ -185,6 +186,16 @@ void LevelFactor::factor(const double* Z, int r, const double* J, int ldj, int m
   }
   const int k = rank_;
   if (k == 0) return;
+  if (thin) {
+    // Q1 = H_0 ... H_{k-1} [I_k; 0], column by column.
+    for (int j = 0; j < k; ++j) {
+      double* col = zq + static_cast<size_t>(j) * n;
+      std::fill(col, col + n, 0.0);
+      col[j] = 1.0;
+      for (int i = std::min(j, k - 1); i >= 0; --i)
+        apply_reflector(A + static_cast<size_t>(i) * r + i, tau_[i], col + i, r - i);
+    }
+  }
   grow(s_, static_cast<size_t>(k) * k);
   grow(g_, k);
   double* S = s_.data();

@@ -24,7 +24,6 @@ import os
 from pathlib import Path
 from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple, Union
 
-from .errors import ScenarioError
 from .scenario import BASE_RUN, Scenario, load_scenario
 
 __all__ = ["BASE_RUN", "select_runs", "run_variants", "find_runs", "run_line", "is_result_dir"]
@@ -110,6 +109,8 @@ def run_variants(scenario: Union[Scenario, str, os.PathLike], names: Optional[Se
                 return answer
         results[name] = teamstack.simulate(sc, progress=callback)
         done += w
+    if progress is not None and not stopped:
+        progress(1.0)
     return results
 
 

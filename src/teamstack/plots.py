@@ -794,13 +794,26 @@ def _absent_note(ax, runs: Dict[str, Any], task: str) -> None:
                 color="0.35", va="top")
 
 
+def _name_list_text(names: Sequence[str], at_most: int = 6) -> str:
+    shown = ", ".join(names[:at_most])
+    return shown + (f" and {len(names) - at_most} more" if len(names) > at_most else "")
+
+
 def fig_comparison_errors(runs: Dict[str, Any], log: bool = True) -> Figure:
     styles = run_styles(len(runs))
-    tasks = _task_union(runs)
+    acting = lambda r, i: bool(np.any(r.activation[:, i] > 0))  # noqa: E731
+    tasks = _task_union(runs, only=acting)
+    idle = [n for n, _, _ in _task_union(runs) if n not in {t for t, _, _ in tasks}]
+    title = f"{_scenario_title(runs)}task errors per run (shown while the task is active)"
+    if idle:
+        title += f"\nnever active in any run: {_name_list_text(idle)}"
     if not tasks:
         fig = _new_figure((9.5, 3.6))
         ax = fig.add_subplot(1, 1, 1)
-        ax.text(0.5, 0.5, "no tasks", transform=ax.transAxes, ha="center", va="center")
+        ax.text(0.5, 0.5, "no task is ever active" if idle else "no tasks", transform=ax.transAxes,
+                ha="center", va="center", color="0.4")
+        ax.set_axis_off()
+        fig.suptitle(title, fontsize=12)
         return fig
     fig, axes, corner = _task_grid(len(tasks), 2.3)
     for ax, (task, level, kind) in zip(axes, tasks):
@@ -834,8 +847,8 @@ def fig_comparison_errors(runs: Dict[str, Any], log: bool = True) -> Figure:
         if signed:
             ax.axhline(0.0, color=_OBSTACLE_COLOR, ls="--", lw=1.0)
             ax.set_ylabel("e = d − $d_s$ [m]")
-            ax.text(0.99, 0.03, "below 0: inside the safety distance", transform=ax.transAxes, fontsize=7,
-                    ha="right", va="bottom", color="0.35")
+            ax.text(0.99, 0.97, "below 0: inside the safety distance", transform=ax.transAxes, fontsize=7,
+                    ha="right", va="top", color="0.35")
         else:
             if log:
                 ax.set_yscale("log")
@@ -851,21 +864,27 @@ def fig_comparison_errors(runs: Dict[str, Any], log: bool = True) -> Figure:
         extra = [Line2D([], [], color="0.3", ls="--", lw=0.8, label="$t_f$ (prescribed time)"),
                  Line2D([], [], color="0.3", ls="none", marker="*", ms=9, label="δ-residual at $t_f$")]
     _run_legend(corner, runs, extra)
-    fig.suptitle(f"{_scenario_title(runs)}task errors per run (shown while the task is active)", fontsize=12)
+    fig.suptitle(title, fontsize=12)
     return fig
 
 
 def fig_comparison_activations(runs: Dict[str, Any]) -> Figure:
     styles = run_styles(len(runs))
-    varying = lambda r, i: bool(np.any(np.abs(r.activation[:, i] - 1.0) > 1e-12))  # noqa: E731
+    varying = lambda r, i: bool(np.ptp(r.activation[:, i]) > 1e-12)  # noqa: E731
     tasks = _task_union(runs, only=varying)
+    shown = {t for t, _, _ in tasks}
+    idle = [n for n, _, _ in _task_union(runs, only=lambda r, i: not np.any(r.activation[:, i] > 0))
+            if n not in shown]
+    title = f"{_scenario_title(runs)}task activations per run (tasks that switch)"
+    if idle:
+        title += f"\nnever active in any run: {_name_list_text(idle)}"
     if not tasks:
         fig = _new_figure((9.5, 3.6))
         ax = fig.add_subplot(1, 1, 1)
-        ax.text(0.5, 0.5, "every task fully active throughout, in every run", transform=ax.transAxes,
+        ax.text(0.5, 0.5, "no task switches on or off, in any run", transform=ax.transAxes,
                 ha="center", va="center", color="0.4")
         ax.set_axis_off()
-        fig.suptitle(f"{_scenario_title(runs)}task activations", fontsize=12)
+        fig.suptitle(title, fontsize=12)
         return fig
     fig, axes, corner = _task_grid(len(tasks), 2.0)
     for ax, (task, level, kind) in zip(axes, tasks):
@@ -879,7 +898,7 @@ def fig_comparison_activations(runs: Dict[str, Any]) -> Figure:
         ax.grid(True, alpha=0.3)
         _absent_note(ax, runs, task)
     _run_legend(corner, runs)
-    fig.suptitle(f"{_scenario_title(runs)}task activations per run (tasks not constantly active)", fontsize=12)
+    fig.suptitle(title, fontsize=12)
     return fig
 
 

@@ -6,7 +6,10 @@ loader validates every key (type, unit, range, cross references) and turns the
 file into a tree of frozen dataclasses with every default filled in, so the
 simulation can build the controller without further checks.
 
-The file format is documented in ``docs/scenarios.md``.
+The file format is documented in ``docs/scenarios.md``. A file may list
+``variants`` (other runs with a few changes deep-merged into the base);
+:func:`load_scenario` returns the base scenario with
+:attr:`Scenario.variants` holding each variant, fully parsed and validated.
 
 Every problem with a file is reported as a single
 :class:`~teamstack.errors.ScenarioError` whose message names the file, the

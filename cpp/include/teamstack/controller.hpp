@@ -56,6 +56,11 @@ struct ControllerOptions {
   /// Solve independent groups of robots (coupled only through active tasks) separately;
   /// exact, and transitions then cost 2^n_tr only within a group. Off: one dense hierarchy.
   bool split_groups = true;
+  /// How each group's hierarchy is factored. Dense: a null-space basis over all the group's
+  /// columns (O(n²) per level). Structured: the row space of the levels above, kept as
+  /// blocks on the supports of the rows, so local tasks stay local and global tasks are a
+  /// few dense rows (about linear in N). Auto: structured for groups of more than 8 robots.
+  enum class Path { Auto, Dense, Structured } path = Path::Auto;
   SolverOptions solver;
 };
 
@@ -172,6 +177,23 @@ class Controller {
   double last_t_ = -std::numeric_limits<double>::infinity();
   StepDiagnostics diag_;
 
+  // Structured factorization of one level given the levels above (its parent chain):
+  // the level's rows projected on the complement of the row space above, split into
+  // components of connected support, each factored on its own columns.
+  struct StructuredNode {
+    struct Comp {
+      std::vector<int> rows;   // indices into the level's rows
+      std::vector<int> cols;   // group columns (sorted)
+      int stamp = -1;          // dedupe marker for candidate lookups
+      LevelFactor F;
+    };
+    const StructuredNode* parent = nullptr;
+    int m = 0, rank = 0, ncomp = 0;
+    std::vector<Comp> comps;               // first ncomp used
+    std::vector<int> robot_start, robot_list;  // robot -> local comps (with rank > 0)
+    std::vector<int> dense;                // comps spanning every robot of the group
+  };
+
   // A group of robots coupled by active tasks, solved as its own hierarchy.
   struct Group {
     int n = 0;                       // columns: 2 x robots of the group
@@ -183,6 +205,8 @@ class Controller {
     std::vector<LevelFactor> factors;
     std::vector<char> factored;
     std::vector<double> sol;         // 2^|U| x n subset solutions (group columns)
+    bool structured = false;
+    std::vector<StructuredNode> snodes;  // structured path: one per factor-cache node
     std::vector<int> masks;          // subsets by popcount
     int masks_u = -1;
   };
@@ -194,6 +218,14 @@ class Controller {
   int n_groups_ = 0;
   std::vector<int> parent_, group_of_, robot_group_, local_of_;
   std::vector<double> Jlevel_, rhs_, des_, jq_, level_r2_;
+  // structured path workspace
+  std::vector<double> sw_;                    // scatter values (group columns), kept zero
+  std::vector<int> smark_, spos_, sroot_;     // column marks / positions, robot union-find
+  std::vector<std::vector<int>> prow_cols_;   // projected rows of the level being factored
+  std::vector<std::vector<double>> prow_vals_;
+  std::vector<int> srow_comp_, sroot_comp_;
+  std::vector<double> sx_, sb_;
+  int sstamp_ = 0;
 
   Entry& find(const std::string& name);
   const Entry& find(const std::string& name) const;
@@ -209,6 +241,9 @@ class Controller {
   void task_J_local(const Entry& en, const double* v, double* out) const;
   void task_J_times(const Entry& en, const double* v, double* out) const;
   void solve_subset(Group& g, int mask, double* out);
+  void factor_structured(Group& g, StructuredNode& node, const StructuredNode* parent, size_t s0, size_t s1,
+                         int mask, double damping);
+  void solve_structured(StructuredNode& node, const double* b, double* out);
   void desired(const Group& g, const Entry& en, int mask, double* out) const;
   int count_transitions(double t) const;
 };

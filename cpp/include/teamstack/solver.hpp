@@ -47,8 +47,10 @@ class LevelFactor {
  public:
   /// Z: n x r column-major null basis of the levels above, or nullptr for the identity (r = n).
   /// J: m x n column-major with leading dimension ldj.
+  /// thin: with Z == nullptr, form only the n x rank range basis (no null basis), for
+  /// levels whose rows are factored on their own support (structured path).
   void factor(const double* Z, int r, const double* J, int ldj, int m, int n, double damping,
-              const SolverOptions& options);
+              const SolverOptions& options, bool thin = false);
   /// qdot (n) += step of this level for the level's right-hand side b (m) (b = ė* − J q̇_prev).
   void solve(const double* b, double* qdot);
 
@@ -56,8 +58,11 @@ class LevelFactor {
   int cols() const { return n_; }
   int rank() const { return rank_; }
   int nullity() const { return r_ - rank_; }
-  /// n x nullity() column-major orthonormal basis of the null space of all levels so far.
+  /// n x nullity() column-major orthonormal basis of the null space of all levels so far
+  /// (not available after a thin factorization).
   const double* null_basis() const { return zq_.data() + static_cast<size_t>(rank_) * n_; }
+  /// n x rank() column-major orthonormal basis of the range of the level's step.
+  const double* range_basis() const { return zq_.data(); }
 
  private:
   int n_ = 0, m_ = 0, r_ = 0, rank_ = 0;

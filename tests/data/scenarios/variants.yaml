@@ -1,8 +1,8 @@
-# A small variant scenario (Fig. 2 in miniature, geometry chosen for the
-# tests): one robot reaches a target in 2 s (TBG) past an obstacle that lies
-# just off its straight path; obstacle avoidance above the goal, switched on
-# by a trigger. The variants change the transition duration of the avoidance
-# task and remove it.
+# A small variant scenario (Fig. 2 in miniature; geometry chosen for the
+# tests, not published): one robot reaches a target in 4 s (TBG gain) past
+# an obstacle just off its straight path; obstacle avoidance above the goal,
+# switched on by a trigger. The variants remove the avoidance task and change
+# its transition duration.
 name: variants_small
 description: One robot, a TBG goal and a triggered obstacle task; four runs.
 robots:
@@ -27,9 +27,9 @@ tasks:
     robots: R1
     target: [2.0, 0.0]
     level: 2
-    gain: {type: tbg, t0: 0.0, tf: 2.0, delta: 0.01}
+    gain: {type: tbg, t0: 0.0, tf: 4.0, delta: 0.01}
 simulation:
-  duration: 2.5
+  duration: 5.0
   dt: 0.005
   control_period: 0.01
 variants:
