@@ -144,7 +144,8 @@ _UNICYCLE_KEYS = (
     "wheel_time_constant",
 )
 _OBSTACLE_KEYS = ("name", "position", "safety_distance", "velocity", "waypoints", "speed", "times")
-_TASK_KEYS = ("name", "kind", "robots", "level", "gain", "active", "trigger", "transition", "damping")
+_TASK_KEYS = ("name", "kind", "robots", "level", "gain", "active", "trigger", "transition", "damping",
+              "yield_to", "rejoin_time")
 _KIND_PARAMS: dict[str, tuple[str, ...]] = {
     "circle": ("center", "radius"),
     "obstacle": ("obstacle",),
@@ -314,6 +315,8 @@ class TaskSpec:
     activation: ActivationSpec = ActivationSpec()
     transition: TransitionSpec = TransitionSpec()
     damping: float = 0.0
+    yield_to: tuple[str, ...] = ()
+    rejoin_time: float | None = None
 
 
 @dataclass(frozen=True)
@@ -1022,6 +1025,7 @@ class _TaskContext:
     robots: tuple[str, ...]
     obstacles: dict[str, ObstacleSpec]
     control_period: float
+    yield_nodes: dict[str, _Node] = field(default_factory=dict)
 
 
 def _robot_names(node: _Node, ctx: _TaskContext) -> tuple[list[str], bool]:
@@ -1226,10 +1230,25 @@ def _parse_task(
         warn.append(w)
     activation = _parse_activation(node, kind, kp.safety_distance)
     transition = _parse_transition(node.get("transition"))
+    yield_to: tuple[str, ...] = ()
+    if (y := node.get("yield_to")) is not None:
+        if activation.mode == "trigger":
+            _fail(y, y.key, "a state-triggered task cannot itself give way to triggers (yield_to)")
+        items = y.value if y.kind == "seq" else [y]
+        yield_to = tuple(_string(item, "a task name") for item in items)
+        if not yield_to:
+            _fail(y, y.key, "expected at least one task name, got an empty list")
+    rejoin_time = None
+    if (rj := node.get("rejoin_time")) is not None:
+        if not yield_to:
+            _fail(rj, rj.key, "rejoin_time needs yield_to (the triggers the task gives way to)")
+        rejoin_time = _number(rj, gt=0.0, unit="s")
 
     def make(task_name: str, members: Sequence[str], extra: dict[str, Any]) -> tuple[TaskSpec, _Node]:
+        if yield_to:
+            ctx.yield_nodes[task_name] = node.value["yield_to"]
         return (TaskSpec(task_name, kind, tuple(members), level, {**kp.params, **extra},
-                         gain, activation, transition, damping), name_node)
+                         gain, activation, transition, damping, yield_to, rejoin_time), name_node)
 
     robots = kp.robots
     if kind in LOCAL_KINDS:
@@ -1355,6 +1374,15 @@ def _build_one(root: _Node | None, default_name: str, source: str | None, warn: 
         if not tasks:
             dnode = drop[-1][1]
             _fail(dnode, dnode.key, "a variant must keep at least one task; this one removes them all")
+
+    triggers = [t.name for t in tasks if t.activation.mode == "trigger"]
+    for task in tasks:
+        for target in task.yield_to:
+            if target not in triggers:
+                ynode = ctx.yield_nodes[task.name]
+                what = "is not a state-triggered task" if target in task_lines else "is not a task of the scenario"
+                _fail(ynode, ynode.key, f"task {task.name!r} gives way to {target!r}, which {what}; expected one "
+                      f"of the triggered tasks ({', '.join(triggers) or 'none'}){_did_you_mean(target, triggers)}")
 
     levels = _parse_levels(root.get("levels"), tasks, skip_unused=name_override is not None)
     return Scenario(name, description, source, robots, obstacles, tuple(tasks), simulation, levels)

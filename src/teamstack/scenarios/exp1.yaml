@@ -39,12 +39,17 @@ tasks:
     trigger: {policy: early, activation_distance: 0.55}
     transition: {shape: cosine, duration: 1.0}
   # level 2: the formation circle, reached in 20 s (Phase 1) and kept after
+  # R1 and R2 leave their lanes while they avoid each other (H3) and rejoin them
+  # within 4 s once the way is clear (H4): the circle task gives way to the
+  # pair-avoidance trigger and comes back with a fresh TBG window.
   - {name: circle_R1, kind: circle, robots: R1, center: [0, 0], radius: 0.8, level: 2,
-     gain: {type: tbg, t0: 0, tf: 20, alpha0: 0.1, delta: 0.01}}
+     gain: {type: tbg, t0: 0, tf: 20, alpha0: 0.01, delta: 0.01},
+     yield_to: [avoid_R1_R2], rejoin_time: 4.0, transition: {shape: cosine, duration: 1.0}}
   - {name: circle_R2, kind: circle, robots: R2, center: [0, 0], radius: 1.0, level: 2,
-     gain: {type: tbg, t0: 0, tf: 20, alpha0: 0.1, delta: 0.01}}
+     gain: {type: tbg, t0: 0, tf: 20, alpha0: 0.01, delta: 0.01},
+     yield_to: [avoid_R1_R2], rejoin_time: 4.0, transition: {shape: cosine, duration: 1.0}}
   - {name: circle_R3, kind: circle, robots: R3, center: [0, 0], radius: 0.9, level: 2,
-     gain: {type: tbg, t0: 0, tf: 20, alpha0: 0.1, delta: 0.01}}
+     gain: {type: tbg, t0: 0, tf: 20, alpha0: 0.01, delta: 0.01}}
   # level 3: Phase 2 targets on the lanes, from 20 s: 26 s for R1 and R2, 20 s for R3
   - {name: goal_R1, kind: goal, robots: R1, target: [0.6632, -0.4474], level: 3,
      active: {start: 20}, transition: {shape: cosine, duration: 1.0},

@@ -1,7 +1,8 @@
 # Experiment 2 of the paper (Fig. 5): six robots reach a hexagon-like formation
 # with global tasks while the centroid goes to a goal; hierarchy
 # e_o < e_v < e_d < e_m (obstacle avoidance, variance, adjacent distance, mean).
-# R4 meets an obstacle around 10 s.
+# R4 meets an obstacle around 10 s. Obstacle tasks use the paper's switching policy
+# (on inside the safety distance), which the abrupt variant makes jump.
 #
 # Coordinates are CHOSEN to tell the figure's story, not published. The
 # formation targets are those of a regular hexagon of radius 0.5 m
@@ -19,7 +20,7 @@ robots:
   - {name: R5, model: unicycle, preset: create2, pose: [-1.041, -0.413, 0.45]}
   - {name: R6, model: unicycle, preset: create2, pose: [-0.859, -0.469, 0.75]}
 obstacles:
-  - {name: O1, position: [-0.55, -0.17], safety_distance: 0.13}
+  - {name: O1, position: [-0.46, -0.10], safety_distance: 0.13}
 tasks:
   - name: avoid
     kind: obstacle
@@ -27,7 +28,7 @@ tasks:
     robots: all
     level: 1
     gain: {type: constant, alpha: 1.0}
-    trigger: {policy: early, activation_distance: 0.23}
+    trigger: {policy: paper}
     transition: {shape: cosine, duration: 1.0}
   - name: spread
     kind: variance
@@ -53,3 +54,7 @@ simulation:
   dt: 0.001
   control_period: 0.01
   integrator: rk4
+variants:
+  - name: abrupt
+    description: the same without smooth transitions (obstacle tasks switched abruptly)
+    tasks: {avoid: {transition: {shape: abrupt, duration: 0}}}
