@@ -84,8 +84,10 @@ def test_exp1_claims(runs):
         k = int(np.argmin(abs(res.t - tf)))
         assert np.linalg.norm(res.q[k, r[robot]] - targets[robot]) < 0.03, robot
         # and not long before: at 0.8 of the Phase-2 window the robot is still on its way
+        # (the TBG profile leaves (1 − ζ(0.8) + δ)/(1 + δ) ≈ 6.7 % of the distance at 20 s)
         k08 = int(np.argmin(abs(res.t - (20.0 + 0.8 * (tf - 20.0)))))
-        assert np.linalg.norm(res.q[k08, r[robot]] - targets[robot]) > 0.05, robot
+        d20 = np.linalg.norm(res.q[k20, r[robot]] - targets[robot])
+        assert np.linalg.norm(res.q[k08, r[robot]] - targets[robot]) > 0.03 * d20, robot
     # R1 and R2 never closer than d_s - 1 cm, and they do meet (the avoidance acts)
     d12 = np.linalg.norm(res.q[:, r["R1"]] - res.q[:, r["R2"]], axis=1)
     assert d12.min() >= 0.30 - 0.01
