@@ -25,7 +25,6 @@ from teamstack import cli
 from teamstack.errors import InvalidArgumentError, ShapeError, TeamstackError
 from teamstack.results import SimulationResult, load_result
 
-SRC = Path(__file__).resolve().parents[1] / "src"
 
 # ---------------------------------------------------------------------------
 # synthetic results
@@ -468,7 +467,7 @@ def test_cli_usage_errors(capsys):
 
 
 def test_python_dash_m(tmp_path):
-    env = dict(os.environ, PYTHONPATH=str(SRC) + os.pathsep + os.environ.get("PYTHONPATH", ""), MPLBACKEND="Agg")
+    env = dict(os.environ, MPLBACKEND="Agg")  # the installed package (its compiled core lives there)
     proc = subprocess.run([sys.executable, "-m", "teamstack", "plot", str(tmp_path / "missing")],
                           capture_output=True, text=True, env=env, timeout=120)
     assert proc.returncode == 2

@@ -331,16 +331,29 @@ def test_tiny_damping_tends_to_pseudo_inverse():
 
 
 def test_rank_tolerance_parameter():
-    # second singular value 1e-6 relative to the first
-    J = np.array([[1.0, 0.0, 0.0], [0.0, 1e-6, 0.0]])
-    rate = np.array([1.0, 1.0])
+    # The rank rule is per row: a row counts as dependent when what is left of it, off the
+    # rows already taken, is below rank_tolerance x its own norm. Here the second row
+    # differs from the first by 1e-6 of its norm.
+    J = np.array([[1.0, 0.0, 0.0], [1.0, 1e-6, 0.0]])
+    rate = np.array([1.0, 2.0])
     fine = ts.solve_hierarchy([ts.Level(J, rate)])
     coarse = ts.solve_hierarchy([ts.Level(J, rate)], rank_tolerance=1e-4)
     assert fine.levels[0].rank == 2
-    np.testing.assert_allclose(fine.qdot, [1.0, 1e6, 0.0], rtol=1e-10)
+    np.testing.assert_allclose(J @ fine.qdot, rate, rtol=1e-8)
     assert coarse.levels[0].rank == 1
-    np.testing.assert_allclose(coarse.qdot, [1.0, 0.0, 0.0], atol=1e-12)
-    assert coarse.levels[0].residual == pytest.approx(1.0, rel=1e-12)
+    # one direction kept: the least-squares optimum along it (either row gives ~ 1/sqrt(2))
+    best = min(np.linalg.norm(J @ (v * ((J @ v) @ rate) / ((J @ v) @ (J @ v))) - rate)
+               for v in (J[0] / np.linalg.norm(J[0]), J[1] / np.linalg.norm(J[1])))
+    assert coarse.levels[0].residual == pytest.approx(best, rel=1e-6)
+    assert np.linalg.norm(coarse.qdot) < 2.0  # no 1e6 blow-up along the cut direction
+
+
+def test_rank_rule_is_per_row_and_scale_free():
+    # A small but independent row keeps its rank whatever the scale of the others.
+    J = np.array([[1.0, 0.0, 0.0], [0.0, 1e-6, 0.0]])
+    res = ts.solve_hierarchy([ts.Level(J, np.array([1.0, 1e-6]))], rank_tolerance=1e-4)
+    assert res.levels[0].rank == 2
+    np.testing.assert_allclose(res.qdot, [1.0, 1.0, 0.0], rtol=1e-10)
 
 
 def test_workspace_reuse_between_calls_is_clean():

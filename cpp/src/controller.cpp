@@ -546,12 +546,17 @@ void Controller::factor_structured(Group& g, StructuredNode& node, const Structu
       sup.clear();
       ++sstamp_;
       const double* Je = J_.data() + en.off_J;
+      double norm2 = 0.0;
       for (int j = 0; j < 2 * en.k; ++j) {
         const int c = 2 * local_of_[static_cast<size_t>(en.task->robot(j / 2))] + j % 2;
-        sw_[c] = Je[ii + static_cast<size_t>(j) * en.m];
+        const double v = Je[ii + static_cast<size_t>(j) * en.m];
+        sw_[c] = v;
+        norm2 += v * v;
         smark_[c] = sstamp_;
         sup.push_back(c);
       }
+      grow(prow_norm_, m + 1);
+      prow_norm_[m] = std::sqrt(norm2);
       auto project = [&](StructuredNode::Comp& comp) {
         if (comp.stamp == sstamp_ || comp.F.rank() == 0) return;
         comp.stamp = sstamp_;
@@ -637,14 +642,16 @@ void Controller::factor_structured(Group& g, StructuredNode& node, const Structu
     const int ncols = static_cast<int>(comp.cols.size()), mc = static_cast<int>(comp.rows.size());
     for (int t = 0; t < ncols; ++t) spos_[comp.cols[t]] = t;
     grow(Jlevel_, static_cast<size_t>(mc) * ncols);
+    grow(sb_, mc);
     double* J = Jlevel_.data();
     std::fill(J, J + static_cast<size_t>(mc) * ncols, 0.0);
     for (int rr = 0; rr < mc; ++rr) {
       const auto& sup = prow_cols_[comp.rows[rr]];
       const auto& vals = prow_vals_[comp.rows[rr]];
       for (size_t t = 0; t < sup.size(); ++t) J[rr + static_cast<size_t>(spos_[sup[t]]) * mc] = vals[t];
+      sb_[rr] = prow_norm_[comp.rows[rr]];  // norms before projection: the rank rule is per row
     }
-    comp.F.factor(nullptr, ncols, J, mc, mc, ncols, damping, options_.solver, /*thin=*/true);
+    comp.F.factor(nullptr, ncols, J, mc, mc, ncols, damping, options_.solver, /*thin=*/true, sb_.data());
     node.rank += comp.F.rank();
     if (comp.F.rank() == 0) continue;
     if (ncols == n) {

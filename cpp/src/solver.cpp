@@ -91,7 +91,7 @@ int validate_levels(const std::vector<Level>& levels) {
 // ------------------------------------------------------------------ LevelFactor
 
 void LevelFactor::factor(const double* Z, int r, const double* J, int ldj, int m, int n,
-                         double damping, const SolverOptions& opt, bool thin) {
+                         double damping, const SolverOptions& opt, bool thin, const double* row_norms) {
   thin = thin && Z == nullptr;
   n_ = n;
   m_ = m;
@@ -105,6 +105,7 @@ void LevelFactor::factor(const double* Z, int r, const double* J, int ldj, int m
   grow(perm_, std::max(m, 1));
   grow(work_, std::max({m, r, n, 1}));
   grow(norms_, std::max(m, 1));
+  grow(thresh_, std::max(m, 1));
 
   // Z Q starts as Z (or the identity).
   double* zq = zq_.data();
@@ -133,25 +134,35 @@ void LevelFactor::factor(const double* Z, int r, const double* J, int ldj, int m
     perm_[j] = j;
   }
 
-  // Householder QR with column pivoting, stopped at the numerical rank.
+  // Per-row thresholds (relative to each row's own norm before projection).
+  for (int j = 0; j < m; ++j) {
+    double nj;
+    if (row_norms) {
+      nj = row_norms[j];
+    } else {
+      double s2 = 0.0;
+      for (int l = 0; l < n; ++l) s2 += J[j + static_cast<size_t>(l) * ldj] * J[j + static_cast<size_t>(l) * ldj];
+      nj = std::sqrt(s2);
+    }
+    thresh_[j] = std::max(opt.absolute_tolerance, opt.rank_tolerance * nj);
+  }
+  // Householder QR with column pivoting (largest remaining norm relative to the row's
+  // threshold), stopped when no remaining row exceeds its threshold: the numerical rank.
   const int kmax = std::min(r, m);
-  double thresh = opt.absolute_tolerance;
   for (int i = 0; i < kmax; ++i) {
     int p = -1;
-    double best = -1.0;
+    double best = 1.0;
     for (int j = i; j < m; ++j) {
       const double* aj = A + static_cast<size_t>(j) * r;
-      double s = 0.0;
-      for (int l = i; l < r; ++l) s += aj[l] * aj[l];
-      norms_[j] = s;
-      if (s > best) {
-        best = s;
+      double s2 = 0.0;
+      for (int l = i; l < r; ++l) s2 += aj[l] * aj[l];
+      const double ratio = std::sqrt(s2) / thresh_[perm_[j]];
+      if (ratio > best) {
+        best = ratio;
         p = j;
       }
     }
-    const double pivot = std::sqrt(best);
-    if (i == 0) thresh = std::max(opt.absolute_tolerance, opt.rank_tolerance * pivot);
-    if (!(pivot > thresh)) break;
+    if (p < 0) break;
     if (p != i) {
       std::swap_ranges(A + static_cast<size_t>(i) * r, A + static_cast<size_t>(i + 1) * r,
                        A + static_cast<size_t>(p) * r);

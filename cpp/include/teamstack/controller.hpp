@@ -224,7 +224,7 @@ class Controller {
   std::vector<std::vector<int>> prow_cols_;   // projected rows of the level being factored
   std::vector<std::vector<double>> prow_vals_;
   std::vector<int> srow_comp_, sroot_comp_;
-  std::vector<double> sx_, sb_;
+  std::vector<double> sx_, sb_, prow_norm_;
   int sstamp_ = 0;
 
   Entry& find(const std::string& name);

@@ -15,9 +15,11 @@
 namespace teamstack {
 
 struct SolverOptions {
-  /// A pivot below rank_tolerance × (largest pivot of the level) counts as zero.
+  /// A row of a level counts as dependent (adds no rank) when what is left of it, once
+  /// projected off the levels above and off the rows of its level already taken, is below
+  /// max(absolute_tolerance, rank_tolerance × its own norm). The rule is per row, so it does
+  /// not depend on how the rows are split into groups or components, nor on their scale.
   double rank_tolerance = 1e-10;
-  /// A pivot below this absolute value counts as zero (task units per unit of q̇).
   double absolute_tolerance = 1e-12;
 };
 
@@ -49,8 +51,10 @@ class LevelFactor {
   /// J: m x n column-major with leading dimension ldj.
   /// thin: with Z == nullptr, form only the n x rank range basis (no null basis), for
   /// levels whose rows are factored on their own support (structured path).
+  /// row_norms: the norms of the level's rows before any projection (m), or nullptr to take
+  /// them from J (which then must be unprojected).
   void factor(const double* Z, int r, const double* J, int ldj, int m, int n, double damping,
-              const SolverOptions& options, bool thin = false);
+              const SolverOptions& options, bool thin = false, const double* row_norms = nullptr);
   /// qdot (n) += step of this level for the level's right-hand side b (m) (b = ė* − J q̇_prev).
   void solve(const double* b, double* qdot);
 
@@ -76,7 +80,7 @@ class LevelFactor {
   std::vector<double> q2_;    // m x rank reflectors of the COD (undamped, rank < m)
   std::vector<double> tau2_;
   std::vector<double> work_;  // scratch: max(m, r)
-  std::vector<double> norms_;
+  std::vector<double> norms_, thresh_;
   std::vector<double> g_;     // scratch: rank
 };
 
