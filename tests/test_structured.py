@@ -40,14 +40,18 @@ from teamstack.gains import Constant
 TOL = 1e-9
 N_INSTANCES = 120
 T_EDIT = 1.0  # stack edits (insert / remove) at this time [s]
-SV_ABS, SV_REL = 1e-12, 1e-10  # the controller's default absolute / relative rank tolerances
+# Rank rule of the reference: singular values below max(1e-12, 1e-10 × the largest) are
+# zero. (The controller's rule is per row, relative to each row's norm; they agree on these
+# instances, whose rows are either exactly dependent or well away from dependent.)
+SV_ABS, SV_REL = 1e-12, 1e-10
 
 
 def hierarchy_ref(levels, n):
     """levels: [(J (m, n), rate (m,), damping)], highest first -> q̇ (n,).
 
     Null-space basis from an SVD (Z_k = Z_{k-1} V_k[:, rank:]); the level's step is
-    Z V_r Σ_r^{-1} U_rᵀ b (undamped) or Z J̃ᵀ(J̃J̃ᵀ + λ²I)^{-1} b (damped, J̃ = J Z)."""
+    Z V_r Σ_r^{-1} U_rᵀ b (undamped) or Z V_r Σ_r (Σ_r² + λ²)^{-1} U_rᵀ b (damped), the
+    damped pseudo-inverse of the rank-revealed part of J̃ = J Z."""
     qdot = np.zeros(n)
     Z = np.eye(n)
     for J, d, lam in levels:
@@ -58,7 +62,10 @@ def hierarchy_ref(levels, n):
         rank = int(np.sum(s > max(SV_ABS, SV_REL * (s.max() if s.size else 0.0))))
         b = d - J @ qdot
         if lam > 0:
-            x = Jt.T @ np.linalg.solve(Jt @ Jt.T + lam * lam * np.eye(J.shape[0]), b)
+            # damped on the rank-revealed part of J̄ (SolverOptions): the dropped singular
+            # directions carry round-off only, which σ/(σ² + λ²) would amplify by 1/λ²
+            sr = s[:rank]
+            x = vt[:rank].T @ ((u[:, :rank].T @ b) * sr / (sr * sr + lam * lam))
         else:
             x = vt[:rank].T @ ((u[:, :rank].T @ b) / s[:rank])
         qdot = qdot + Z @ x
@@ -409,16 +416,16 @@ def test_groups_hand_made():
 
 
 # ---------------------------------------------------------------------------
-# tolerances relative to a level: per component (structured) vs per level (dense)
+# rank decisions must not depend on the grouping or the path
 # ---------------------------------------------------------------------------
 
 
 def _tiny_pivot_stack(path, split_groups=True, couple=True, eps=5e-11):
-    """Level 0: a goal on robot 0 (pivots 1) and a circle on robot 1, which sits eps from
-    the circle's centre (a Jacobian row of norm eps: above the absolute tolerance, 1e-12,
-    below rank_tolerance (1e-10) × the level's largest pivot). Level 1: a pair avoidance
-    that couples robots 0 and 1 into one group (couple=True), so that the level-0 rows are
-    in one hierarchy, but in two components of support."""
+    """Level 0: a goal on robot 0 (rows of norm 1) and a circle on robot 1, which sits eps
+    from the circle's centre (a Jacobian row of norm eps: above the absolute tolerance,
+    1e-12, but below rank_tolerance (1e-10) × the largest pivot of the level). Level 1: a
+    pair avoidance that couples robots 0 and 1 into one group (couple=True), so that the
+    level-0 rows are in one hierarchy but in two components of support."""
     c = ts.Controller(2, path=path, split_groups=split_groups)
     c.add_level()
     c.add_level()
@@ -435,8 +442,12 @@ def _tiny_pivot_stack(path, split_groups=True, couple=True, eps=5e-11):
 def test_rank_decision_does_not_depend_on_the_path(couple):
     """A level with rows of very different scale: the rank (and so q̇) must not depend on
     whether the level is factored as one matrix (dense, one hierarchy), per group (dense,
-    split) or per component of support (structured). The documented rule (SolverOptions):
-    a pivot below rank_tolerance × the largest pivot *of the level* counts as zero."""
+    split) or per component of support (structured).
+
+    Regression: with the former rule (a pivot below rank_tolerance × the largest pivot of
+    the level counts as zero) one dense hierarchy gave rank 2 and q̇ ≈ 1 m/s for robot 1,
+    while the split and structured paths gave rank 3 and q̇ ≈ 1e10 m/s. The rule is now per
+    row (relative to the row's own norm, SolverOptions), the same in every path."""
     qd_1, rank_1 = _tiny_pivot_stack("dense", split_groups=False, couple=couple)
     out = {"dense": _tiny_pivot_stack("dense", couple=couple),
            "structured": _tiny_pivot_stack("structured", couple=couple)}

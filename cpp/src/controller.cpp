@@ -73,6 +73,7 @@ int Controller::add_level(double damping, int index) {
   levels_.insert(levels_.begin() + index, LevelInfo{damping});
   for (auto& en : entries_)
     if (en.level >= index) ++en.level;
+  dirty_ = true;
   return index;
 }
 
@@ -186,7 +187,7 @@ void Controller::add_task(TaskPtr task, int level, const TaskOptions& options) {
   en.started = on;
   if (on) en.activations = 1;
   entries_.push_back(std::move(en));
-  layout();
+  dirty_ = true;
 }
 
 void Controller::check_yields(const std::string& name, const TaskOptions& o) const {
@@ -246,7 +247,7 @@ void Controller::insert(TaskPtr task, int level, double t, const TaskOptions& op
   }
   en.initial = Activation(0.0);
   entries_.push_back(std::move(en));
-  layout();
+  dirty_ = true;
 }
 
 void Controller::remove(const std::string& name, double t, double duration, TransitionShape shape) {
@@ -262,7 +263,7 @@ void Controller::remove(const std::string& name, double t, double duration, Tran
   en.leaving = true;
   en.act.ramp(t, 0.0, duration, shape);
   ++en.deactivations;
-  layout();
+  dirty_ = true;
 }
 
 void Controller::swap(const std::string& a, const std::string& b, double t, double duration,
@@ -299,12 +300,17 @@ void Controller::swap(const std::string& a, const std::string& b, double t, doub
   copy.act.ramp(t, target, duration, shape);
   copy.initial = Activation(0.0);
   entries_.push_back(std::move(copy));
-  layout();
+  dirty_ = true;
 }
 
 // ------------------------------------------------------------------ layout
 
+void Controller::ensure_layout() const {
+  if (dirty_) const_cast<Controller*>(this)->layout();
+}
+
 void Controller::layout() {
+  dirty_ = false;
   ++version_;
   int off_e = 0, off_J = 0;
   for (auto& en : entries_) {
@@ -352,7 +358,7 @@ void Controller::reset() {
   }
   started_ = false;
   last_t_ = -std::numeric_limits<double>::infinity();
-  layout();
+  dirty_ = true;
 }
 
 // ------------------------------------------------------------------ step
@@ -407,7 +413,7 @@ void Controller::update_activations(double t) {
   entries_.erase(std::remove_if(entries_.begin(), entries_.end(),
                                 [&](const Entry& e) { return e.leaving && e.a == 0.0 && e.act.settled(t); }),
                  entries_.end());
-  if (entries_.size() != before) layout();
+  if (entries_.size() != before) layout();  // offsets are used right after
 }
 
 // J_k v for a vector v in the local column layout of the entry's group.
@@ -761,6 +767,7 @@ void Controller::build_groups() {
     groups_[g].n = 0;
     groups_[g].entries.clear();
     groups_[g].members.clear();
+    groups_[g].robots.clear();
     groups_[g].has_active = false;
   }
   for (int r = 0; r < N; ++r) {
@@ -770,6 +777,7 @@ void Controller::build_groups() {
     if (g >= 0) {
       local_of_[static_cast<size_t>(r)] = groups_[g].n / 2;
       groups_[g].n += 2;
+      groups_[g].robots.push_back(r);
     }
   }
   for (int idx : sorted_) {
@@ -804,6 +812,7 @@ void Controller::step(double t, const double* q, double* qdot) {
       throw_invalid(s.str());
     }
   started_ = true;
+  ensure_layout();
   update_activations(t);
 
   // Evaluate every task (triggers need the inactive ones too).
@@ -869,9 +878,8 @@ void Controller::step(double t, const double* q, double* qdot) {
     }
     diag_.restricted_solves += subsets - 1;
     const double* full = g.sol.data() + static_cast<size_t>(subsets - 1) * g.n;
-    for (int r = 0; r < n_robots_; ++r) {
-      if (robot_group_[static_cast<size_t>(r)] != gi) continue;
-      const int lr = local_of_[static_cast<size_t>(r)];
+    for (size_t lr = 0; lr < g.robots.size(); ++lr) {
+      const int r = g.robots[lr];
       qdot[2 * r] = full[2 * lr];
       qdot[2 * r + 1] = full[2 * lr + 1];
     }
@@ -917,6 +925,7 @@ Eigen::VectorXd Controller::step(double t, const Eigen::Ref<const Eigen::VectorX
 }
 
 std::vector<EntryStatus> Controller::status() const {
+  ensure_layout();
   std::vector<EntryStatus> out;
   out.reserve(entries_.size());
   for (int idx : sorted_) {
@@ -940,6 +949,7 @@ std::vector<EntryStatus> Controller::status() const {
 }
 
 Eigen::VectorXd Controller::error(const std::string& name) const {
+  ensure_layout();
   const Entry& en = find(name);
   return Eigen::Map<const Eigen::VectorXd>(e_.data() + en.off_e, en.m);
 }

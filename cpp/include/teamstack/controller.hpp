@@ -131,13 +131,19 @@ class Controller {
   // Index access to the stack entries in insertion order (for logging); indices change
   // only when the stack changes, which bumps stack_version().
   int num_entries() const { return static_cast<int>(entries_.size()); }
-  int stack_version() const { return version_; }
+  int stack_version() const {
+    ensure_layout();
+    return version_;
+  }
   int entry_index(const std::string& name) const { return find_index(name); }
   const std::string& entry_name(int i) const { return entries_[static_cast<size_t>(i)].name; }
-  int entry_dim(int i) const { return entries_[static_cast<size_t>(i)].m; }
+  int entry_dim(int i) const { return entries_[static_cast<size_t>(i)].task->dim(); }
   double entry_activation(int i) const { return entries_[static_cast<size_t>(i)].a; }
   double entry_alpha(int i) const { return entries_[static_cast<size_t>(i)].alpha; }
-  const double* entry_error(int i) const { return e_.data() + entries_[static_cast<size_t>(i)].off_e; }
+  const double* entry_error(int i) const {
+    ensure_layout();
+    return e_.data() + entries_[static_cast<size_t>(i)].off_e;
+  }
 
  private:
   struct Entry {
@@ -173,6 +179,7 @@ class Controller {
   std::vector<Entry> entries_;
   int next_order_ = 0;
   int version_ = 0;
+  bool dirty_ = true;  // the layout (offsets, order) must be rebuilt before use
   bool started_ = false;
   double last_t_ = -std::numeric_limits<double>::infinity();
   StepDiagnostics diag_;
@@ -198,6 +205,7 @@ class Controller {
   struct Group {
     int n = 0;                       // columns: 2 x robots of the group
     bool has_active = false;         // has fully active (non-U) entries
+    std::vector<int> robots;         // team indices of its robots, in local order
     std::vector<int> entries;        // active entries, by priority
     std::vector<int> members;        // entries in U, by priority
     std::vector<int> level_prefix;   // per level: U members on levels <= l
@@ -234,6 +242,7 @@ class Controller {
   void check_level(int level, bool allow_end) const;
   void check_yields(const std::string& name, const TaskOptions& o) const;
   void layout();
+  void ensure_layout() const;
   void update_activations(double t);
   void update_triggers(double t, const double* qdot);
   void build_groups();

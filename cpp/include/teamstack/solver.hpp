@@ -19,6 +19,9 @@ struct SolverOptions {
   /// projected off the levels above and off the rows of its level already taken, is below
   /// max(absolute_tolerance, rank_tolerance × its own norm). The rule is per row, so it does
   /// not depend on how the rows are split into groups or components, nor on their scale.
+  /// Rows found dependent are left out of the level's step too: a damped level solves
+  /// J̄ᵀ(J̄J̄ᵀ + λ²I)⁻¹ b on the rank-revealed part of J̄ (the dropped directions carry only
+  /// round-off, which 1/λ² would amplify).
   double rank_tolerance = 1e-10;
   double absolute_tolerance = 1e-12;
 };
