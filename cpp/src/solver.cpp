@@ -99,16 +99,32 @@ void LevelFactor::factor(const double* Z, int r, const double* J, int ldj, int m
   damping_ = damping;
   rank_ = 0;
   cod_ = false;
-  grow(zq_, static_cast<size_t>(n) * (thin ? std::max(std::min(r, m), 1) : std::max(r, 1)));
-  grow(a_, static_cast<size_t>(std::max(r, 1)) * std::max(m, 1));
-  grow(tau_, std::max(std::min(r, m), 1));
-  grow(perm_, std::max(m, 1));
-  grow(work_, std::max({m, r, n, 1}));
-  grow(norms_, std::max(m, 1));
-  grow(thresh_, std::max(m, 1));
+  // One buffer for every array of the factorization (few, contiguous allocations).
+  {
+    const size_t kk = static_cast<size_t>(std::max(std::min(r, m), 1));
+    const size_t mm = static_cast<size_t>(std::max(m, 1));
+    size_t at = 0;
+    auto take = [&at](size_t count) {
+      const size_t o = at;
+      at += count;
+      return o;
+    };
+    o_zq_ = take(static_cast<size_t>(n) * (thin ? kk : static_cast<size_t>(std::max(r, 1))));
+    o_a_ = take(static_cast<size_t>(std::max(r, 1)) * mm);
+    o_tau_ = take(kk);
+    o_work_ = take(static_cast<size_t>(std::max({m, r, n, 1})));
+    o_norms_ = take(mm);
+    o_thresh_ = take(mm);
+    o_s_ = take(kk * kk);
+    o_g_ = take(kk);
+    o_q2_ = take(mm * kk);
+    o_tau2_ = take(kk);
+    grow(buf_, at);
+    grow(perm_, mm);
+  }
 
   // Z Q starts as Z (or the identity).
-  double* zq = zq_.data();
+  double* zq = buf_.data() + o_zq_;
   if (Z) {
     std::copy(Z, Z + static_cast<size_t>(n) * r, zq);
   } else if (!thin) {
@@ -118,7 +134,9 @@ void LevelFactor::factor(const double* Z, int r, const double* J, int ldj, int m
   if (m == 0 || r == 0) return;
 
   // A = (J Z)ᵀ = Zᵀ Jᵀ, r x m, column j = Zᵀ (row j of J).
-  double* A = a_.data();
+  double* A = buf_.data() + o_a_;
+  double* tau_ = buf_.data() + o_tau_;
+  double* thresh_ = buf_.data() + o_thresh_;
   for (int j = 0; j < m; ++j) {
     double* aj = A + static_cast<size_t>(j) * r;
     if (Z) {
@@ -144,7 +162,8 @@ void LevelFactor::factor(const double* Z, int r, const double* J, int ldj, int m
       for (int l = 0; l < n; ++l) s2 += J[j + static_cast<size_t>(l) * ldj] * J[j + static_cast<size_t>(l) * ldj];
       nj = std::sqrt(s2);
     }
-    thresh_[j] = std::max(opt.absolute_tolerance, opt.rank_tolerance * nj);
+    const double th = std::max(opt.absolute_tolerance, opt.rank_tolerance * nj);
+    thresh_[j] = 1.0 / (th * th);  // stored as 1/threshold² for the pivot search
   }
   // Householder QR with column pivoting (largest remaining norm relative to the row's
   // threshold), stopped when no remaining row exceeds its threshold: the numerical rank.
@@ -156,7 +175,7 @@ void LevelFactor::factor(const double* Z, int r, const double* J, int ldj, int m
       const double* aj = A + static_cast<size_t>(j) * r;
       double s2 = 0.0;
       for (int l = i; l < r; ++l) s2 += aj[l] * aj[l];
-      const double ratio = std::sqrt(s2) / thresh_[perm_[j]];
+      const double ratio = s2 * thresh_[perm_[j]];  // (norm / threshold)²
       if (ratio > best) {
         best = ratio;
         p = j;
@@ -176,7 +195,7 @@ void LevelFactor::factor(const double* Z, int r, const double* J, int ldj, int m
     ai[0] = beta;
     // Z Q: columns i..r-1 of zq ← zq[:, i:] H_i.
     if (tau != 0.0 && !thin) {
-      double* w = work_.data();
+      double* w = buf_.data() + o_work_;
       const double* zc = zq + static_cast<size_t>(i) * n;
       for (int l = 0; l < n; ++l) w[l] = zc[l];
       for (int c = 1; c < r - i; ++c) {
@@ -207,9 +226,7 @@ void LevelFactor::factor(const double* Z, int r, const double* J, int ldj, int m
         apply_reflector(A + static_cast<size_t>(i) * r + i, tau_[i], col + i, r - i);
     }
   }
-  grow(s_, static_cast<size_t>(k) * k);
-  grow(g_, k);
-  double* S = s_.data();
+  double* S = buf_.data() + o_s_;
   auto R = [&](int i, int j) { return A[i + static_cast<size_t>(j) * r]; };  // R̃ = A[:k, :m]
 
   if (damping > 0.0) {
@@ -235,9 +252,8 @@ void LevelFactor::factor(const double* Z, int r, const double* J, int ldj, int m
   } else if (k < m) {
     // Complete orthogonal decomposition: R̃ᵀ (m x k, full column rank) = Q2 R2.
     cod_ = true;
-    grow(q2_, static_cast<size_t>(m) * k);
-    grow(tau2_, k);
-    double* B = q2_.data();
+    double* B = buf_.data() + o_q2_;
+    double* tau2_ = buf_.data() + o_tau2_;
     for (int j = 0; j < k; ++j)
       for (int i = 0; i < m; ++i) B[i + static_cast<size_t>(j) * m] = i >= j ? R(j, i) : 0.0;
     for (int j = 0; j < k; ++j) {
@@ -257,15 +273,15 @@ void LevelFactor::solve(const double* b, double* qdot) {
   const int k = rank_;
   if (k == 0) return;
   const int m = m_, r = r_, n = n_;
-  const double* A = a_.data();
-  double* c = work_.data();
+  const double* A = buf_.data() + o_a_;
+  double* c = buf_.data() + o_work_;
   for (int j = 0; j < m; ++j) c[j] = b[perm_[j]];  // c = Pᵀ b
   auto R = [&](int i, int j) { return A[i + static_cast<size_t>(j) * r]; };
-  const double* S = s_.data();
+  const double* S = buf_.data() + o_s_;
   // y (k) is written over c[0:k].
   if (damping_ > 0.0) {
     // (R̃ R̃ᵀ + λ²I) y = R̃ c with S = chol.
-    double* g = g_.data();
+    double* g = buf_.data() + o_g_;
     for (int i = 0; i < k; ++i) {
       double s = 0.0;
       for (int j = i; j < m; ++j) s += R(i, j) * c[j];
@@ -291,7 +307,8 @@ void LevelFactor::solve(const double* b, double* qdot) {
     }
   } else {
     // min ‖R̃ᵀ y − c‖ with R̃ᵀ = Q2 R2: y = R2⁻¹ (Q2ᵀ c)[:k].
-    const double* B = q2_.data();
+    const double* B = buf_.data() + o_q2_;
+    const double* tau2_ = buf_.data() + o_tau2_;
     for (int j = 0; j < k; ++j) apply_reflector(B + static_cast<size_t>(j) * m + j, tau2_[j], c + j, m - j);
     for (int i = k - 1; i >= 0; --i) {
       double s = c[i];
@@ -300,7 +317,7 @@ void LevelFactor::solve(const double* b, double* qdot) {
     }
   }
   // q̇ += (Z Q)[:, :k] y
-  const double* zq = zq_.data();
+  const double* zq = buf_.data() + o_zq_;
   for (int i = 0; i < k; ++i) {
     const double yi = c[i];
     const double* col = zq + static_cast<size_t>(i) * n;

@@ -1,3 +1,6 @@
 add_executable(teamstack_tests test_main.cpp)
 target_link_libraries(teamstack_tests PRIVATE teamstack_core)
 add_test(NAME teamstack_tests COMMAND teamstack_tests)
+add_executable(teamstack_alloc_tests test_alloc.cpp)
+target_link_libraries(teamstack_alloc_tests PRIVATE teamstack_core)
+add_test(NAME teamstack_alloc_tests COMMAND teamstack_alloc_tests)

@@ -67,24 +67,22 @@ class LevelFactor {
   int nullity() const { return r_ - rank_; }
   /// n x nullity() column-major orthonormal basis of the null space of all levels so far
   /// (not available after a thin factorization).
-  const double* null_basis() const { return zq_.data() + static_cast<size_t>(rank_) * n_; }
+  const double* null_basis() const { return buf_.data() + o_zq_ + static_cast<size_t>(rank_) * n_; }
   /// n x rank() column-major orthonormal basis of the range of the level's step.
-  const double* range_basis() const { return zq_.data(); }
+  const double* range_basis() const { return buf_.data() + o_zq_; }
 
  private:
   int n_ = 0, m_ = 0, r_ = 0, rank_ = 0;
   double damping_ = 0.0;
   bool cod_ = false;
-  std::vector<double> zq_;    // n x r: Z Q
-  std::vector<double> a_;     // r x m: QR of (J Z)ᵀ in place (R above, reflectors below)
-  std::vector<double> tau_;   // reflector coefficients
+  // One buffer, sub-arrays at these offsets: zq (n x r: Z Q), a (r x m: QR of (J Z)ᵀ in
+  // place, R above and reflectors below), tau, work, norms, thresh (per-row rank
+  // thresholds), s (rank x rank: Cholesky factor or R2 of the COD), g, q2 (m x rank: COD
+  // reflectors), tau2.
+  std::vector<double> buf_;
   std::vector<int> perm_;     // column j of A P is row perm_[j] of J
-  std::vector<double> s_;     // rank x rank: Cholesky factor (damped) or R2 (COD)
-  std::vector<double> q2_;    // m x rank reflectors of the COD (undamped, rank < m)
-  std::vector<double> tau2_;
-  std::vector<double> work_;  // scratch: max(m, r)
-  std::vector<double> norms_, thresh_;
-  std::vector<double> g_;     // scratch: rank
+  size_t o_zq_ = 0, o_a_ = 0, o_tau_ = 0, o_work_ = 0, o_norms_ = 0, o_thresh_ = 0, o_s_ = 0, o_g_ = 0,
+         o_q2_ = 0, o_tau2_ = 0;
 };
 
 /// Reusable solver: keeps its workspace between calls (no allocation once shapes repeat).

@@ -1,0 +1,91 @@
+// The controller's hot path allocates nothing once its workspace has grown to the
+// stack's shape: every call to the global operator new is counted here.
+#include <atomic>
+#include <cstdio>
+#include <cstdlib>
+#include <memory>
+#include <new>
+
+#include "teamstack/controller.hpp"
+#include "teamstack/tasks.hpp"
+
+static std::atomic<long> g_allocations{0};
+
+void* operator new(std::size_t size) {
+  ++g_allocations;
+  if (void* p = std::malloc(size ? size : 1)) return p;
+  throw std::bad_alloc();
+}
+void* operator new[](std::size_t size) {
+  ++g_allocations;
+  if (void* p = std::malloc(size ? size : 1)) return p;
+  throw std::bad_alloc();
+}
+void operator delete(void* p) noexcept { std::free(p); }
+void operator delete[](void* p) noexcept { std::free(p); }
+void operator delete(void* p, std::size_t) noexcept { std::free(p); }
+void operator delete[](void* p, std::size_t) noexcept { std::free(p); }
+
+using namespace teamstack;
+
+static int count_step_allocations(Controller& c, const Eigen::VectorXd& q, double t0, double t1) {
+  Eigen::VectorXd qdot(q.size());
+  const long start = g_allocations.load();
+  c.step(t0, q.data(), qdot.data());  // warm-up: the workspace grows to the stack's shape
+  c.step(t0 + 1e-3, q.data(), qdot.data());
+  const long before = g_allocations.load();
+  if (before == start) {
+    std::printf("the allocation counter saw nothing during warm-up: it does not work\n");
+    return -1;
+  }
+  for (int k = 0; k < 100; ++k) c.step(t0 + 2e-3 + (t1 - t0) * k / 100.0, q.data(), qdot.data());
+  return static_cast<int>(g_allocations.load() - before);
+}
+
+int main() {
+  int failures = 0;
+  // Experiment-1-like stack (3 robots, groups of one robot), two tasks mid-transition.
+  {
+    Controller c(3);
+    for (int l = 0; l < 3; ++l) c.add_level(l == 0 ? 0.0 : 1e-3);
+    c.add_task(std::make_shared<ObstacleTask>(0, Path::fixed({-1.0, -0.7}), 0.25, "avoid"), 0, TaskOptions{});
+    for (int i = 0; i < 3; ++i) {
+      TaskOptions o;
+      o.gain = Gain::tbg(0.0, 20.0, 0.0, 0.01);
+      c.add_task(std::make_shared<CircleTask>(i, Path::fixed({0.0, 0.0}), 0.9, "circle" + std::to_string(i)), 1, o);
+    }
+    Eigen::VectorXd q(6);
+    q << -1.4, -1.0, 1.3, -1.0, 0.3, 1.2;
+    TaskOptions ins;
+    ins.duration = 10.0;
+    ins.gain = Gain::tbg(1.0, 10.0, 0.0, 0.01);
+    c.insert(std::make_shared<GoalTask>(2, Path::fixed({0.6, 0.6}), "goal2"), 2, 1.0, ins);
+    c.insert(std::make_shared<GoalTask>(1, Path::fixed({-0.6, 0.6}), "goal1"), 2, 1.0, ins);
+    const int n = count_step_allocations(c, q, 2.0, 3.0);
+    std::printf("exp1-like stack, 2 tasks in transition: %d allocations in 100 steps\n", n);
+    failures += n != 0;
+  }
+  // A coupled group on the structured path (20 robots, global tasks), one task in transition.
+  {
+    const int N = 20;
+    Controller c(N);
+    for (int l = 0; l < 4; ++l) c.add_level(1e-3);
+    Eigen::VectorXd q(2 * N);
+    for (int i = 0; i < N; ++i) {
+      q[2 * i] = std::cos(0.3 * i) * (1.0 + 0.05 * i);
+      q[2 * i + 1] = std::sin(0.3 * i) * (1.0 + 0.03 * i);
+      c.add_task(std::make_shared<ObstacleTask>(i, Path::fixed({0.1 * i, -0.2}), 0.1, "obst" + std::to_string(i)),
+                 0, TaskOptions{});
+    }
+    c.add_task(std::make_shared<VarianceTask>(Eigen::Vector2d(0.5, 0.5), std::vector<int>{}, "var"), 1, TaskOptions{});
+    c.add_task(std::make_shared<AdjacentDistanceTask>(3.0, std::vector<int>{}, "adj"), 2, TaskOptions{});
+    TaskOptions ins;
+    ins.duration = 10.0;
+    c.insert(std::make_shared<MeanTask>(Path::fixed({0.2, 0.1}), std::vector<int>{}, "mean"), 3, 0.0, ins);
+    const int n = count_step_allocations(c, q, 1.0, 2.0);
+    std::printf("structured group of %d robots, 1 task in transition: %d allocations in 100 steps\n", N, n);
+    failures += n != 0;
+  }
+  std::printf("%d failures\n", failures);
+  return failures == 0 ? 0 : 1;
+}
