@@ -107,7 +107,7 @@ int Controller::find_index(const std::string& name) const {
   return found;
 }
 
-bool Controller::has_task(const std::string& name) const { return find_index(name) >= 0; }
+bool Controller::has_task(const std::string& name) const { return names_.count(name) > 0; }
 
 std::vector<std::string> Controller::task_names() const {
   std::vector<std::string> out;
@@ -174,20 +174,27 @@ void Controller::add_task(TaskPtr task, int level, const TaskOptions& options) {
   check_task(task, name);
   check_options(*task, options);
   check_yields(name, options);
+  const bool on = options.policy == Policy::Always ||
+                  (options.policy == Policy::Window && std::isinf(options.start) && options.start < 0);
+  Entry& en = push_entry(std::move(task), name, options, level);
+  en.act = Activation(on ? 1.0 : 0.0);
+  en.initial = en.act;
+  en.started = on;
+  if (on) en.activations = 1;
+}
+
+Controller::Entry& Controller::push_entry(TaskPtr task, const std::string& name, const TaskOptions& options,
+                                          int level) {
   Entry en;
   en.task = std::move(task);
   en.name = name;
   en.opt = options;
   en.level = level;
   en.order = next_order_++;
-  const bool on = options.policy == Policy::Always ||
-                  (options.policy == Policy::Window && std::isinf(options.start) && options.start < 0);
-  en.act = Activation(on ? 1.0 : 0.0);
-  en.initial = en.act;
-  en.started = on;
-  if (on) en.activations = 1;
   entries_.push_back(std::move(en));
+  names_.insert(name);
   dirty_ = true;
+  return entries_.back();
 }
 
 void Controller::check_yields(const std::string& name, const TaskOptions& o) const {
@@ -232,12 +239,7 @@ void Controller::insert(TaskPtr task, int level, double t, const TaskOptions& op
   }
   check_yields(name, options);
   if (new_level) add_level(0.0, level);
-  Entry en;
-  en.task = std::move(task);
-  en.name = name;
-  en.opt = options;
-  en.level = level;
-  en.order = next_order_++;
+  Entry& en = push_entry(std::move(task), name, options, level);
   en.act = Activation(0.0);
   if (!is_trigger(options.policy)) {
     en.opt.policy = Policy::Always;
@@ -246,8 +248,6 @@ void Controller::insert(TaskPtr task, int level, double t, const TaskOptions& op
     en.activations = 1;
   }
   en.initial = Activation(0.0);
-  entries_.push_back(std::move(en));
-  dirty_ = true;
 }
 
 void Controller::remove(const std::string& name, double t, double duration, TransitionShape shape) {
@@ -261,6 +261,7 @@ void Controller::remove(const std::string& name, double t, double duration, Tran
     throw Error(ErrorKind::TransitionLimit, s.str());
   }
   en.leaving = true;
+  names_.erase(name);
   en.act.ramp(t, 0.0, duration, shape);
   ++en.deactivations;
   dirty_ = true;

@@ -11,6 +11,7 @@
 #pragma once
 
 #include <limits>
+#include <unordered_set>
 #include <string>
 #include <vector>
 
@@ -178,6 +179,7 @@ class Controller {
   std::vector<LevelInfo> levels_;
   std::vector<Entry> entries_;
   int next_order_ = 0;
+  std::unordered_set<std::string> names_;  // names of the tasks in the stack (not leaving)
   int version_ = 0;
   bool dirty_ = true;  // the layout (offsets, order) must be rebuilt before use
   bool started_ = false;
@@ -241,6 +243,7 @@ class Controller {
   void check_task(const TaskPtr& task, const std::string& name) const;
   void check_level(int level, bool allow_end) const;
   void check_yields(const std::string& name, const TaskOptions& o) const;
+  Entry& push_entry(TaskPtr task, const std::string& name, const TaskOptions& options, int level);
   void layout();
   void ensure_layout() const;
   void update_activations(double t);
