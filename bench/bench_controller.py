@@ -31,17 +31,15 @@ Usage:  python bench/bench_controller.py [--batches B] [--batch N] [--seed S] [-
 from __future__ import annotations
 
 import argparse
-import gc
-import os
-import platform
 import sys
 import time
-from importlib import metadata
 from pathlib import Path
 
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+from _common import machine_info, save_report, timed  # noqa: E402
 
 N_ROBOTS = 3
 CENTER = (0.0, 0.0)
@@ -133,8 +131,9 @@ def scaling_controller(ts, n_tr, q, x_o, targets):
 # --------------------------------------------------------------------------
 
 
-def cpp_batch(c, q, batch):
-    out = c._bench_step(T_BENCH, 0.0, q, repeats=1, batch=batch)
+def cpp_batch(c, q, batch, t=T_BENCH):
+    """One C++-timed batch of `batch` steps at time t; ns per step."""
+    out = c._bench_step(t, 0.0, q, repeats=1, batch=batch)
     return float(np.mean(np.asarray(out, dtype=float)))
 
 
@@ -146,69 +145,6 @@ def python_batch(c, q, batch):
         step(t, q)
     t1 = time.perf_counter_ns()
     return (t1 - t0) / batch
-
-
-def stats_ns(samples):
-    a = np.asarray(samples, dtype=float)
-    return float(np.median(a)), float(np.percentile(a, 90))
-
-
-def timed(runs, batches, warmup):
-    """runs: {name: fn() -> ns per call}; interleaved batches, rotating order, GC off."""
-    names = list(runs)
-    for _ in range(warmup):
-        for n in names:
-            runs[n]()
-    samples = {n: [] for n in names}
-    gc_was = gc.isenabled()
-    gc.disable()
-    try:
-        for k in range(batches):
-            s = k % len(names)
-            order = names[s:] + names[:s]
-            if k % 2:
-                order.reverse()
-            for n in order:
-                samples[n].append(runs[n]())
-    finally:
-        if gc_was:
-            gc.enable()
-    return {n: stats_ns(v) for n, v in samples.items()}
-
-
-# --------------------------------------------------------------------------
-# machine / report
-# --------------------------------------------------------------------------
-
-
-def _version(pkg):
-    try:
-        return metadata.version(pkg)
-    except metadata.PackageNotFoundError:
-        return "not installed"
-
-
-def machine_info():
-    cpu = platform.processor() or "?"
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.lower().startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    gov = "?"
-    try:
-        gov = Path("/sys/devices/system/cpu/cpu0/cpufreq/scaling_governor").read_text().strip()
-    except OSError:
-        pass
-    return [
-        f"platform: {platform.platform()}",
-        f"CPU: {cpu} ({os.cpu_count()} logical CPUs, governor {gov})",
-        f"python: {platform.python_version()} ({platform.python_implementation()})",
-        f"numpy: {np.__version__}, teamstack: {_version('teamstack')}",
-    ]
 
 
 def main(argv=None):
@@ -327,10 +263,7 @@ def main(argv=None):
     report = "\n".join(lines) + "\n"
     print(report, end="")
     if args.save:
-        out = args.out or HERE / "results" / "controller.md"
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(report)
-        print(f"\nwritten to {out}")
+        save_report(report, args.out or HERE / "results" / "controller.md")
     return 0
 
 

@@ -65,11 +65,10 @@ import numpy as np  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
+from _common import interleaved, machine_info, med, p90, py_batch  # noqa: E402
 from _numpy_reference import solve_hierarchy_numpy  # noqa: E402
-from bench_controller import T_BENCH, configuration, experiment_stack  # noqa: E402
-from bench_solver import machine_info  # noqa: E402
+from bench_controller import T_BENCH, configuration, cpp_batch, experiment_stack, insert_at  # noqa: E402
 
-LONG = 1e9  # ramp duration [s] that holds an activation fixed
 TARGET_1000 = 1e6     # ns, Exp-2-like N = 1000
 TARGET_10000 = 1e7    # ns, Exp-2-like N = 10000
 TARGET_EXPONENT = 1.2
@@ -81,37 +80,6 @@ TARGET_SIM = 0.1      # s, simulate("exp1")
 # --------------------------------------------------------------------------
 
 
-def interleaved(runs, batches, warmup=1):
-    """runs: {name: fn() -> ns per call of one batch}; rotating order, GC off -> {name: [ns]}."""
-    names = list(runs)
-    for _ in range(warmup):
-        for n in names:
-            runs[n]()
-    out = {n: [] for n in names}
-    gc_was = gc.isenabled()
-    gc.disable()
-    try:
-        for k in range(batches):
-            s = k % len(names)
-            order = names[s:] + names[:s]
-            if k % 2:
-                order.reverse()
-            for n in order:
-                out[n].append(runs[n]())
-    finally:
-        if gc_was:
-            gc.enable()
-    return out
-
-
-def med(v):
-    return float(np.median(np.asarray(v, dtype=float)))
-
-
-def p90(v):
-    return float(np.percentile(np.asarray(v, dtype=float), 90))
-
-
 def fmt_ns(ns):
     if ns is None or not np.isfinite(ns):
         return "—"
@@ -120,17 +88,6 @@ def fmt_ns(ns):
     if ns < 1e7:
         return f"{ns / 1e6:.3f} ms"
     return f"{ns / 1e9:.3f} s"
-
-
-def cpp_batch(c, q, steps, t=0.0):
-    return float(np.mean(c._bench_step(t, 0.0, q, repeats=1, batch=steps)))
-
-
-def py_batch(fn, steps):
-    t0 = time.perf_counter_ns()
-    for _ in range(steps):
-        fn()
-    return (time.perf_counter_ns() - t0) / steps
 
 
 def fit_exponent(ns, ts_, nmin=100):
@@ -368,7 +325,7 @@ def part_b(ts, args, lines, log):
             runs = {}
             for key, (c, t1) in ctrls.items():
                 steps = max(1, int(args.batch_ns / max(t1 * 1e9, 1.0)))
-                runs[key] = (lambda c=c, s=steps: cpp_batch(c, q, s))
+                runs[key] = (lambda c=c, s=steps: cpp_batch(c, q, s, 0.0))
                 last[key] = (N, t1)
             # python-side peers
             levels = None
@@ -525,12 +482,6 @@ def plot(results, fits, sizes, path):
 # --------------------------------------------------------------------------
 # (c) transitions: one coupled group vs independent groups
 # --------------------------------------------------------------------------
-
-
-def insert_at(c, task, level, a, gain, t=T_BENCH):
-    """Insert `task` so that its cosine ramp is at activation a at time t (held: very long ramp)."""
-    t0 = t - LONG * math.acos(1.0 - 2.0 * a) / math.pi
-    c.insert(task, level, t0, gain=gain, duration=LONG)
 
 
 def transition_controller(ts, layout, n_tr, seed, N=10):

@@ -28,13 +28,9 @@ Usage:  python bench/bench_solver.py [--repeats N] [--batches B] [--damped] [--s
 from __future__ import annotations
 
 import argparse
-import gc
-import os
-import platform
 import sys
 import time
 from dataclasses import dataclass, field
-from importlib import metadata
 from pathlib import Path
 from typing import Callable, Optional
 
@@ -42,6 +38,7 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
+from _common import interleaved, machine_info, med_p90, py_batch, save_report  # noqa: E402
 from _numpy_reference import RCOND, level_report, solve_hierarchy_numpy  # noqa: E402
 
 # --------------------------------------------------------------------------
@@ -119,15 +116,7 @@ class Method:
 
 
 def _python_batch(fn: Callable[[], object]) -> Callable[[int], float]:
-    def run(repeats: int) -> float:
-        rng = range(repeats)
-        t0 = time.perf_counter_ns()
-        for _ in rng:
-            fn()
-        t1 = time.perf_counter_ns()
-        return (t1 - t0) / repeats
-
-    return run
+    return lambda repeats: py_batch(fn, repeats)
 
 
 def teamstack_methods(prob: Problem, ref: np.ndarray) -> tuple[list[Method], str]:
@@ -252,38 +241,8 @@ def daqp_methods(prob: Problem) -> tuple[list[Method], str]:
 
 
 # --------------------------------------------------------------------------
-# Machine / reporting
+# Reporting
 # --------------------------------------------------------------------------
-
-
-def _version(pkg: str) -> str:
-    try:
-        return metadata.version(pkg)
-    except metadata.PackageNotFoundError:
-        return "not installed"
-
-
-def machine_info() -> list[str]:
-    cpu = platform.processor() or "?"
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.lower().startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    gov = "?"
-    try:
-        gov = Path("/sys/devices/system/cpu/cpu0/cpufreq/scaling_governor").read_text().strip()
-    except OSError:
-        pass
-    return [
-        f"platform: {platform.platform()}",
-        f"CPU: {cpu} ({os.cpu_count()} logical CPUs, governor {gov})",
-        f"python: {platform.python_version()} ({platform.python_implementation()})",
-        f"numpy: {np.__version__}, daqp: {_version('daqp')}, teamstack: {_version('teamstack')}",
-    ]
 
 
 def fmt(x: Optional[float], spec: str) -> str:
@@ -319,28 +278,15 @@ def main(argv=None) -> int:
     active = [m for m in methods if m.run_batch is not None]
 
     # warm-up, then interleaved timed batches (rotating order)
-    for _ in range(args.warmup):
-        for m in active:
-            m.run_batch(args.repeats)
-    gc_was = gc.isenabled()
-    gc.disable()
-    try:
-        for k in range(args.batches):
-            s = k % len(active)
-            order = active[s:] + active[:s]
-            if k % 2:
-                order.reverse()
-            for m in order:
-                m.samples.append(m.run_batch(args.repeats))
-    finally:
-        if gc_was:
-            gc.enable()
+    samples = interleaved({k: (lambda m=m: m.run_batch(args.repeats)) for k, m in enumerate(active)},
+                          args.batches, args.warmup)
+    for k, m in enumerate(active):
+        m.samples = samples[k]
 
     def stats(m: Method):
         if not m.samples:
             return None, None
-        a = np.asarray(m.samples) / 1e3  # µs
-        return float(np.median(a)), float(np.percentile(a, 90))
+        return med_p90(np.asarray(m.samples) / 1e3)  # µs
 
     base, _ = stats(methods[0])  # teamstack C++ loop
 
@@ -380,10 +326,7 @@ def main(argv=None) -> int:
     print(report, end="")
 
     if args.save:
-        out = args.out or HERE / "results" / ("solver_damped.md" if lam else "solver.md")
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(report)
-        print(f"\nwritten to {out}")
+        save_report(report, args.out or HERE / "results" / ("solver_damped.md" if lam else "solver.md"))
     return 0
 
 

@@ -305,7 +305,7 @@ def format_summary(summary: dict, *, name: str = "", wall_time: Optional[float] 
                      f"at t = {p['time']:.2f} s")
     timing = summary.get("step_wall_time_us", {})
     if timing.get("median") is not None:
-        lines.append(f"control step: median {timing['median']:.0f} us, p99 {timing['p99']:.0f} us")
+        lines.append(f"control step: median {timing['median']:.3g} us, p99 {timing['p99']:.3g} us")
     return "\n".join(lines)
 
 

@@ -337,6 +337,14 @@ def _transitioning(result) -> List[int]:
     return [i for i in range(result.n_tasks) if np.any(np.abs(a[:, i] - 1.0) > 1e-12)]
 
 
+def _legend_or_note(ax, n_lines: int, note: str) -> None:
+    """The legend of the ``n_lines`` plotted lines, or ``note`` when there are none."""
+    if n_lines:
+        ax.legend(loc="best", fontsize=7, ncol=1 if n_lines < 7 else 2)
+    else:
+        ax.text(0.5, 0.5, note, transform=ax.transAxes, ha="center", va="center", color="0.4")
+
+
 def draw_activations(ax, result) -> None:
     styles = _task_styles(result)
     idx = _transitioning(result)
@@ -347,11 +355,7 @@ def draw_activations(ax, result) -> None:
     ax.set_ylim(-0.05, 1.08)
     ax.set_ylabel("activation $a_k$")
     ax.grid(True, alpha=0.3)
-    if idx:
-        ax.legend(loc="best", fontsize=7, ncol=1 if len(idx) < 7 else 2)
-    else:
-        ax.text(0.5, 0.5, "every task fully active throughout", transform=ax.transAxes,
-                ha="center", va="center", color="0.4")
+    _legend_or_note(ax, len(idx), "every task fully active throughout")
 
 
 def draw_gains(ax, result) -> None:
@@ -366,11 +370,7 @@ def draw_gains(ax, result) -> None:
             ax.axvline(tf, color=c, ls="--", lw=1.0, alpha=0.8)
     ax.set_ylabel("gain α(t) [1/s]")
     ax.grid(True, alpha=0.3)
-    if idx:
-        ax.legend(loc="best", fontsize=7, ncol=1 if len(idx) < 7 else 2)
-    else:
-        ax.text(0.5, 0.5, "no task has a prescribed-time (TBG) gain", transform=ax.transAxes,
-                ha="center", va="center", color="0.4")
+    _legend_or_note(ax, len(idx), "no task has a prescribed-time (TBG) gain")
 
 
 # ----------------------------------------------------------------------------
@@ -425,22 +425,22 @@ def fig_errors(result, log: bool) -> Figure:
     return fig
 
 
-def fig_activations(result) -> Figure:
+def _time_figure(result, draw, title: str) -> Figure:
+    """One axes against time, drawn by ``draw(ax, result)``."""
     fig = _new_figure((9.0, 3.6))
     ax = fig.add_subplot(1, 1, 1)
-    draw_activations(ax, result)
+    draw(ax, result)
     ax.set_xlabel("time [s]")
-    ax.set_title(f"{_title(result)}task activations (tasks not constantly active)")
+    ax.set_title(f"{_title(result)}{title}")
     return fig
+
+
+def fig_activations(result) -> Figure:
+    return _time_figure(result, draw_activations, "task activations (tasks not constantly active)")
 
 
 def fig_gains(result) -> Figure:
-    fig = _new_figure((9.0, 3.6))
-    ax = fig.add_subplot(1, 1, 1)
-    draw_gains(ax, result)
-    ax.set_xlabel("time [s]")
-    ax.set_title(f"{_title(result)}TBG gains α(t)")
-    return fig
+    return _time_figure(result, draw_gains, "TBG gains α(t)")
 
 
 def fig_overview(result, log: bool) -> Figure:
@@ -486,6 +486,45 @@ def _save(fig: Figure, path: Path, fmt: str) -> None:
         raise
 
 
+def _check_formats(formats: Sequence[str], who: str) -> List[str]:
+    if isinstance(formats, str):
+        formats = (formats,)
+    formats = [f.lower().lstrip(".") for f in formats]
+    if not formats:
+        raise InvalidArgumentError(f"{who}: expected at least one format, e.g. ('png', 'pdf')")
+    supported = FigureCanvasAgg(Figure()).get_supported_filetypes()
+    for f in formats:
+        if f not in supported:
+            raise InvalidArgumentError(f"unknown figure format {f!r}; valid formats: {', '.join(sorted(supported))}")
+    return formats
+
+
+def _make_out_dir(out_dir: Union[str, os.PathLike]) -> Path:
+    """``out_dir`` as a Path, created if missing (an error if it is a file)."""
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise InvalidArgumentError(f"{out}: exists and is not a directory")
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+def _write_figures(builders: Dict[str, Any], panels: Sequence[str], out: Path,
+                   formats: Sequence[str]) -> List[Path]:
+    """Build each panel's figure (``builders[panel]()``), write it to
+    ``out/<panel>.<fmt>`` in every format and return the written paths."""
+    written: List[Path] = []
+    for panel in panels:
+        fig = builders[panel]()
+        try:
+            for fmt in formats:
+                path = out / f"{panel}.{fmt}"
+                _save(fig, path, fmt)
+                written.append(path)
+        finally:
+            fig.clear()
+    return written
+
+
 def plot_result(
     result_or_dir: Any,
     out_dir: Optional[Union[str, os.PathLike]] = None,
@@ -515,22 +554,11 @@ def plot_result(
         if src_dir is None:
             raise InvalidArgumentError("plot_result: out_dir is required when a SimulationResult is given")
         out_dir = src_dir
-    out = Path(out_dir)
-    if isinstance(formats, str):
-        formats = (formats,)
-    formats = [f.lower().lstrip(".") for f in formats]
-    if not formats:
-        raise InvalidArgumentError("plot_result: expected at least one format, e.g. ('png', 'pdf')")
-    supported = FigureCanvasAgg(Figure()).get_supported_filetypes()
-    for f in formats:
-        if f not in supported:
-            raise InvalidArgumentError(f"unknown figure format {f!r}; valid formats: {', '.join(sorted(supported))}")
+    formats = _check_formats(formats, "plot_result")
     for p in panels:
         if p not in PANELS:
             raise InvalidArgumentError(f"unknown panel {p!r}; valid panels: {', '.join(PANELS)}")
-    if out.exists() and not out.is_dir():
-        raise InvalidArgumentError(f"{out}: exists and is not a directory")
-    out.mkdir(parents=True, exist_ok=True)
+    out = _make_out_dir(out_dir)
 
     builders = {
         "birdseye": lambda: fig_birdseye(result),
@@ -540,17 +568,7 @@ def plot_result(
         "gains": lambda: fig_gains(result),
         "overview": lambda: fig_overview(result, log_errors),
     }
-    written: List[Path] = []
-    for panel in panels:
-        fig = builders[panel]()
-        try:
-            for fmt in formats:
-                path = out / f"{panel}.{fmt}"
-                _save(fig, path, fmt)
-                written.append(path)
-        finally:
-            fig.clear()
-    return written
+    return _write_figures(builders, panels, out, formats)
 
 
 # ----------------------------------------------------------------------------
@@ -575,19 +593,6 @@ def run_styles(n: int) -> List[Dict[str, Any]]:
         out.append({"color": color, "ls": _RUN_LINESTYLES[k % len(_RUN_LINESTYLES)],
                     "lw": max(2.6 - 0.35 * k, 1.2)})
     return out
-
-
-def _check_formats(formats: Sequence[str], who: str) -> List[str]:
-    if isinstance(formats, str):
-        formats = (formats,)
-    formats = [f.lower().lstrip(".") for f in formats]
-    if not formats:
-        raise InvalidArgumentError(f"{who}: expected at least one format, e.g. ('png', 'pdf')")
-    supported = FigureCanvasAgg(Figure()).get_supported_filetypes()
-    for f in formats:
-        if f not in supported:
-            raise InvalidArgumentError(f"unknown figure format {f!r}; valid formats: {', '.join(sorted(supported))}")
-    return formats
 
 
 def _scenario_title(runs: Dict[str, Any]) -> str:
@@ -794,6 +799,16 @@ def _absent_note(ax, runs: Dict[str, Any], task: str) -> None:
                 color="0.35", va="top")
 
 
+def _note_figure(note: str, title: str) -> Figure:
+    """A comparison figure with nothing to plot: ``note`` in the middle."""
+    fig = _new_figure((9.5, 3.6))
+    ax = fig.add_subplot(1, 1, 1)
+    ax.text(0.5, 0.5, note, transform=ax.transAxes, ha="center", va="center", color="0.4")
+    ax.set_axis_off()
+    fig.suptitle(title, fontsize=12)
+    return fig
+
+
 def _name_list_text(names: Sequence[str], at_most: int = 6) -> str:
     shown = ", ".join(names[:at_most])
     return shown + (f" and {len(names) - at_most} more" if len(names) > at_most else "")
@@ -808,13 +823,7 @@ def fig_comparison_errors(runs: Dict[str, Any], log: bool = True) -> Figure:
     if idle:
         title += f"\nnever active in any run: {_name_list_text(idle)}"
     if not tasks:
-        fig = _new_figure((9.5, 3.6))
-        ax = fig.add_subplot(1, 1, 1)
-        ax.text(0.5, 0.5, "no task is ever active" if idle else "no tasks", transform=ax.transAxes,
-                ha="center", va="center", color="0.4")
-        ax.set_axis_off()
-        fig.suptitle(title, fontsize=12)
-        return fig
+        return _note_figure("no task is ever active" if idle else "no tasks", title)
     fig, axes, corner = _task_grid(len(tasks), 2.3)
     for ax, (task, level, kind) in zip(axes, tasks):
         tops = []
@@ -879,13 +888,7 @@ def fig_comparison_activations(runs: Dict[str, Any]) -> Figure:
     if idle:
         title += f"\nnever active in any run: {_name_list_text(idle)}"
     if not tasks:
-        fig = _new_figure((9.5, 3.6))
-        ax = fig.add_subplot(1, 1, 1)
-        ax.text(0.5, 0.5, "no task switches on or off, in any run", transform=ax.transAxes,
-                ha="center", va="center", color="0.4")
-        ax.set_axis_off()
-        fig.suptitle(title, fontsize=12)
-        return fig
+        return _note_figure("no task switches on or off, in any run", title)
     fig, axes, corner = _task_grid(len(tasks), 2.0)
     for ax, (task, level, kind) in zip(axes, tasks):
         for (name, r), st in zip(runs.items(), styles):
@@ -928,24 +931,11 @@ def plot_comparison(
         raise InvalidArgumentError("plot_comparison: expected a non-empty dict {run name: result or directory}")
     runs = {str(name): _as_result(r)[0] for name, r in results.items()}
     formats = _check_formats(formats, "plot_comparison")
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise InvalidArgumentError(f"{out}: exists and is not a directory")
-    out.mkdir(parents=True, exist_ok=True)
+    out = _make_out_dir(out_dir)
     builders = {
         "compare_birdseye": lambda: fig_comparison_birdseye(runs),
         "compare_velocities": lambda: fig_comparison_velocities(runs),
         "compare_errors": lambda: fig_comparison_errors(runs, log_errors),
         "compare_activations": lambda: fig_comparison_activations(runs),
     }
-    written: List[Path] = []
-    for panel in COMPARISON_PANELS:
-        fig = builders[panel]()
-        try:
-            for fmt in formats:
-                path = out / f"{panel}.{fmt}"
-                _save(fig, path, fmt)
-                written.append(path)
-        finally:
-            fig.clear()
-    return written
+    return _write_figures(builders, COMPARISON_PANELS, out, formats)

@@ -153,10 +153,13 @@ def simulate(scenario, *, progress: Optional[Callable[[float], object]] = None) 
     sim = scenario.simulation
     log = _core._simulate(ctrl, robots, poses, sim.duration, sim.dt, sim.control_period, sim.integrator, progress)
     t = log["t"]
-    names: Sequence[str] = log["task_names"]
+    logged: Sequence[str] = log["task_names"]
     dims: Sequence[int] = log["task_dims"]
     offsets = np.concatenate([[0], np.cumsum(dims)]).astype(int)
-    task_error = {n: log["error"][:, offsets[i]:offsets[i + 1]] for i, n in enumerate(names)}
+    # results list the tasks in the scenario's order (the controller may hold them otherwise)
+    names = [tk.name for tk in scenario.tasks]
+    order = [list(logged).index(n) for n in names]
+    task_error = {n: log["error"][:, offsets[i]:offsets[i + 1]] for n, i in zip(names, order)}
     specs = {tk.name: tk for tk in scenario.tasks}
     obstacles = scenario.obstacles
     if obstacles:
@@ -175,8 +178,8 @@ def simulate(scenario, *, progress: Optional[Callable[[float], object]] = None) 
         task_kinds=[specs[n].kind for n in names],
         task_robots=[list(specs[n].robots) for n in names],
         task_error=task_error,
-        activation=log["activation"],
-        gain=log["alpha"],
+        activation=log["activation"][:, order],
+        gain=log["alpha"][:, order],
         tbg_t0=[specs[n].gain.t0 if b else None for n, b in zip(names, tbg)],
         tbg_tf=[specs[n].gain.tf if b else None for n, b in zip(names, tbg)],
         delta=[specs[n].gain.delta if b else None for n, b in zip(names, tbg)],

@@ -1,0 +1,123 @@
+"""Helpers shared by the benchmark scripts: machine description, interleaved
+batch timing and the statistics over batches.
+
+The scripts are run as ``python bench/<script>.py`` and import this module
+through their own folder on ``sys.path`` (like ``_numpy_reference``).
+"""
+
+from __future__ import annotations
+
+import gc
+import os
+import platform
+import time
+from importlib import metadata
+from pathlib import Path
+from typing import Callable, Dict, Hashable, List, Sequence, Tuple
+
+import numpy as np
+
+# --------------------------------------------------------------------------
+# machine / report
+# --------------------------------------------------------------------------
+
+
+def _version(pkg: str) -> str:
+    try:
+        return metadata.version(pkg)
+    except metadata.PackageNotFoundError:
+        return "not installed"
+
+
+def machine_info() -> List[str]:
+    """Lines describing the machine and the versions of what is benchmarked."""
+    cpu = platform.processor() or "?"
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.lower().startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    gov = "?"
+    try:
+        gov = Path("/sys/devices/system/cpu/cpu0/cpufreq/scaling_governor").read_text().strip()
+    except OSError:
+        pass
+    return [
+        f"platform: {platform.platform()}",
+        f"CPU: {cpu} ({os.cpu_count()} logical CPUs, governor {gov})",
+        f"python: {platform.python_version()} ({platform.python_implementation()})",
+        f"numpy: {np.__version__}, daqp: {_version('daqp')}, teamstack: {_version('teamstack')}",
+    ]
+
+
+def save_report(report: str, out: Path) -> None:
+    """Write the report to ``out`` (parents created) and say so."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(report)
+    print(f"\nwritten to {out}")
+
+
+# --------------------------------------------------------------------------
+# timing
+# --------------------------------------------------------------------------
+
+
+def py_batch(fn: Callable[[], object], steps: int) -> float:
+    """Call ``fn()`` ``steps`` times; ns per call."""
+    t0 = time.perf_counter_ns()
+    for _ in range(steps):
+        fn()
+    return (time.perf_counter_ns() - t0) / steps
+
+
+def interleaved(runs: Dict[Hashable, Callable[[], float]], batches: int,
+                warmup: int = 1) -> Dict[Hashable, List[float]]:
+    """runs: {name: fn() -> ns per call of one batch}; ``warmup`` untimed rounds,
+    then ``batches`` rounds in rotating order (reversed every other round), GC off
+    -> {name: [ns per call, one per batch]}."""
+    names = list(runs)
+    for _ in range(warmup):
+        for n in names:
+            runs[n]()
+    out: Dict[Hashable, List[float]] = {n: [] for n in names}
+    gc_was = gc.isenabled()
+    gc.disable()
+    try:
+        for k in range(batches):
+            s = k % len(names)
+            order = names[s:] + names[:s]
+            if k % 2:
+                order.reverse()
+            for n in order:
+                out[n].append(runs[n]())
+    finally:
+        if gc_was:
+            gc.enable()
+    return out
+
+
+# --------------------------------------------------------------------------
+# statistics over batches
+# --------------------------------------------------------------------------
+
+
+def med(v: Sequence[float]) -> float:
+    return float(np.median(np.asarray(v, dtype=float)))
+
+
+def p90(v: Sequence[float]) -> float:
+    return float(np.percentile(np.asarray(v, dtype=float), 90))
+
+
+def med_p90(v: Sequence[float]) -> Tuple[float, float]:
+    """(median, p90) of the per-batch values."""
+    return med(v), p90(v)
+
+
+def timed(runs: Dict[Hashable, Callable[[], float]], batches: int,
+          warmup: int) -> Dict[Hashable, Tuple[float, float]]:
+    """``interleaved`` reduced to {name: (median, p90)}."""
+    return {n: med_p90(v) for n, v in interleaved(runs, batches, warmup).items()}
