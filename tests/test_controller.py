@@ -820,3 +820,49 @@ def test_split_groups_equal_dense_and_cost_per_group(n_tr, pool):
     expected = sum(2 ** sum(1 for tk in g if tk.a < 1.0) - 1 for g in comps)
     assert d.restricted_solves == expected
     assert d.n_transition == n_tr
+
+
+def test_yield_to_gives_way_to_a_trigger_and_rejoins_with_a_fresh_tbg():
+    """A task that gives way to a trigger ramps out while it is on and back in after; with
+    rejoin_time its gain becomes a TBG starting when it comes back."""
+    from teamstack.gains import TBG
+
+    c = ts.Controller(1)
+    for _ in range(3):
+        c.add_level()
+    c.add_task(T.Obstacle(0, (0.0, 0.0), 0.3, name="obs"), 0, gain=Constant(1.0), policy="early",
+               activation_distance=1.5, duration=0.5)
+    c.add_task(T.Circle(0, (-1.0, 0.5), 0.5, name="ring"), 1, gain=TBG(0.0, 1.0), duration=0.5,
+               yield_to=["obs"], rejoin_time=2.0)
+    c.add_task(T.Goal(0, (1.0, 0.0), name="goal"), 2, gain=Constant(1.0))
+    status = lambda: {s.name: s for s in c.status()}  # noqa: E731
+    approach = np.array([[-1.0, 0.0]])  # the goal drives the robot towards the obstacle
+    c.step(0.0, approach)
+    assert status()["obs"].activations == 1  # switched on at t = 0
+    c.step(0.1, approach)
+    c.step(0.35, approach)
+    st = status()
+    assert 0.0 < st["ring"].activation < 1.0 and st["ring"].deactivations == 1
+    c.step(0.7, approach)
+    assert status()["ring"].activation == 0.0
+    away = np.array([[0.5, 0.0]])  # the goal now drives it away: the trigger switches off
+    c.step(2.0, away)
+    assert status()["obs"].deactivations == 1
+    c.step(2.1, away)  # the ring comes back from here, with TBG(2.1, 4.1)
+    c.step(3.1, away)
+    st = status()
+    assert st["ring"].activation == 1.0 and st["ring"].activations == 2
+    assert st["ring"].alpha == pytest.approx(TBG(2.1, 4.1).alpha(3.1), rel=1e-12)
+
+
+def test_yield_to_must_name_a_trigger_in_the_stack():
+    c = ts.Controller(1)
+    c.add_level()
+    c.add_task(T.Goal(0, (1.0, 0.0), name="goal"), 0)
+    with pytest.raises(ts.UnknownTaskError, match="nope"):
+        c.add_task(T.Circle(0, (0, 0), 1.0, name="ring"), 0, yield_to=["nope"])
+    with pytest.raises(ts.InvalidArgumentError, match="state-triggered"):
+        c.add_task(T.Circle(0, (0, 0), 1.0, name="ring"), 0, yield_to=["goal"])
+    with pytest.raises(ts.InvalidArgumentError, match="rejoin_time"):
+        c.add_task(T.Obstacle(0, (0, 0), 0.2, name="obs"), 0, policy="early")
+        c.add_task(T.Circle(0, (0, 0), 1.0, name="ring"), 0, yield_to=["obs"], rejoin_time=-1.0)

@@ -61,3 +61,6 @@ waypoints_without_timing.yaml: obstacles[0]
 window_end_before_start.yaml: tasks[0].active.end
 wrong_pose_length.yaml: robots[0].pose
 zero_speed.yaml: obstacles[0].speed
+yield_to_untriggered.yaml: tasks[1].yield_to
+rejoin_without_yield.yaml: tasks[0].rejoin_time
+yield_to_unknown_task.yaml: tasks[1].yield_to
