@@ -113,7 +113,6 @@ void LevelFactor::factor(const double* Z, int r, const double* J, int ldj, int m
     o_a_ = take(static_cast<size_t>(std::max(r, 1)) * mm);
     o_tau_ = take(kk);
     o_work_ = take(static_cast<size_t>(std::max({m, r, n, 1})));
-    o_norms_ = take(mm);
     o_thresh_ = take(mm);
     o_s_ = take(kk * kk);
     o_g_ = take(kk);
@@ -135,8 +134,8 @@ void LevelFactor::factor(const double* Z, int r, const double* J, int ldj, int m
 
   // A = (J Z)ᵀ = Zᵀ Jᵀ, r x m, column j = Zᵀ (row j of J).
   double* A = buf_.data() + o_a_;
-  double* tau_ = buf_.data() + o_tau_;
-  double* thresh_ = buf_.data() + o_thresh_;
+  double* taus = buf_.data() + o_tau_;
+  double* inv_thr2 = buf_.data() + o_thresh_;
   for (int j = 0; j < m; ++j) {
     double* aj = A + static_cast<size_t>(j) * r;
     if (Z) {
@@ -163,7 +162,7 @@ void LevelFactor::factor(const double* Z, int r, const double* J, int ldj, int m
       nj = std::sqrt(s2);
     }
     const double th = std::max(opt.absolute_tolerance, opt.rank_tolerance * nj);
-    thresh_[j] = 1.0 / (th * th);  // stored as 1/threshold² for the pivot search
+    inv_thr2[j] = 1.0 / (th * th);  // 1/threshold², for the pivot search
   }
   // Householder QR with column pivoting (largest remaining norm relative to the row's
   // threshold), stopped when no remaining row exceeds its threshold: the numerical rank.
@@ -175,7 +174,7 @@ void LevelFactor::factor(const double* Z, int r, const double* J, int ldj, int m
       const double* aj = A + static_cast<size_t>(j) * r;
       double s2 = 0.0;
       for (int l = i; l < r; ++l) s2 += aj[l] * aj[l];
-      const double ratio = s2 * thresh_[perm_[j]];  // (norm / threshold)²
+      const double ratio = s2 * inv_thr2[perm_[j]];  // (norm / threshold)²
       if (ratio > best) {
         best = ratio;
         p = j;
@@ -190,7 +189,7 @@ void LevelFactor::factor(const double* Z, int r, const double* J, int ldj, int m
     double* ai = A + static_cast<size_t>(i) * r + i;
     double beta;
     const double tau = make_reflector(ai, r - i, beta);
-    tau_[i] = tau;
+    taus[i] = tau;
     for (int j = i + 1; j < m; ++j) apply_reflector(ai, tau, A + static_cast<size_t>(j) * r + i, r - i);
     ai[0] = beta;
     // Z Q: columns i..r-1 of zq ← zq[:, i:] H_i.
@@ -223,7 +222,7 @@ void LevelFactor::factor(const double* Z, int r, const double* J, int ldj, int m
       std::fill(col, col + n, 0.0);
       col[j] = 1.0;
       for (int i = std::min(j, k - 1); i >= 0; --i)
-        apply_reflector(A + static_cast<size_t>(i) * r + i, tau_[i], col + i, r - i);
+        apply_reflector(A + static_cast<size_t>(i) * r + i, taus[i], col + i, r - i);
     }
   }
   double* S = buf_.data() + o_s_;
@@ -253,14 +252,14 @@ void LevelFactor::factor(const double* Z, int r, const double* J, int ldj, int m
     // Complete orthogonal decomposition: R̃ᵀ (m x k, full column rank) = Q2 R2.
     cod_ = true;
     double* B = buf_.data() + o_q2_;
-    double* tau2_ = buf_.data() + o_tau2_;
+    double* taus2 = buf_.data() + o_tau2_;
     for (int j = 0; j < k; ++j)
       for (int i = 0; i < m; ++i) B[i + static_cast<size_t>(j) * m] = i >= j ? R(j, i) : 0.0;
     for (int j = 0; j < k; ++j) {
       double* bj = B + static_cast<size_t>(j) * m + j;
       double beta;
       const double tau = make_reflector(bj, m - j, beta);
-      tau2_[j] = tau;
+      taus2[j] = tau;
       for (int c = j + 1; c < k; ++c) apply_reflector(bj, tau, B + static_cast<size_t>(c) * m + j, m - j);
       bj[0] = beta;
     }
@@ -308,8 +307,8 @@ void LevelFactor::solve(const double* b, double* qdot) {
   } else {
     // min ‖R̃ᵀ y − c‖ with R̃ᵀ = Q2 R2: y = R2⁻¹ (Q2ᵀ c)[:k].
     const double* B = buf_.data() + o_q2_;
-    const double* tau2_ = buf_.data() + o_tau2_;
-    for (int j = 0; j < k; ++j) apply_reflector(B + static_cast<size_t>(j) * m + j, tau2_[j], c + j, m - j);
+    const double* taus2 = buf_.data() + o_tau2_;
+    for (int j = 0; j < k; ++j) apply_reflector(B + static_cast<size_t>(j) * m + j, taus2[j], c + j, m - j);
     for (int i = k - 1; i >= 0; --i) {
       double s = c[i];
       for (int j = i + 1; j < k; ++j) s -= S[i + static_cast<size_t>(j) * k] * c[j];

@@ -8,11 +8,13 @@
 // in order of |W|, each task k ∈ W with the intermediate desired value
 //   ė'_k(W) = a_k ė_k + (1 − a_k) J_k S(W ∖ {k}),
 // sharing the level factorizations of common priority prefixes between subsets.
+// Robots coupled by no active task are solved as independent groups, each with its
+// own subsets, on the dense or the structured path (ControllerOptions).
 #pragma once
 
 #include <limits>
-#include <unordered_set>
 #include <string>
+#include <unordered_set>
 #include <vector>
 
 #include "teamstack/activation.hpp"

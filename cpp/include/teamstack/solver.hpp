@@ -76,12 +76,12 @@ class LevelFactor {
   double damping_ = 0.0;
   bool cod_ = false;
   // One buffer, sub-arrays at these offsets: zq (n x r: Z Q), a (r x m: QR of (J Z)ᵀ in
-  // place, R above and reflectors below), tau, work, norms, thresh (per-row rank
+  // place, R above and reflectors below), tau, work, thresh (per-row rank
   // thresholds), s (rank x rank: Cholesky factor or R2 of the COD), g, q2 (m x rank: COD
   // reflectors), tau2.
   std::vector<double> buf_;
   std::vector<int> perm_;     // column j of A P is row perm_[j] of J
-  size_t o_zq_ = 0, o_a_ = 0, o_tau_ = 0, o_work_ = 0, o_norms_ = 0, o_thresh_ = 0, o_s_ = 0, o_g_ = 0,
+  size_t o_zq_ = 0, o_a_ = 0, o_tau_ = 0, o_work_ = 0, o_thresh_ = 0, o_s_ = 0, o_g_ = 0,
          o_q2_ = 0, o_tau2_ = 0;
 };
 
