@@ -207,6 +207,30 @@ int callback_clear(PyObject* self) {
   return 0;
 }
 
+// The controller holds its tasks through shared_ptr; tasks defined in Python (Custom)
+// may refer back to it, so the collector must see those references.
+int controller_traverse(PyObject* self, visitproc visit, void* arg) {
+  Py_VISIT(Py_TYPE(self));
+  if (!nb::inst_ready(self)) return 0;
+  const auto* c = nb::inst_ptr<Controller>(self);
+  int rc = 0;
+  c->for_each_task([&](const TaskPtr& task) {
+    if (rc) return;
+    nb::object h = nb::find(task.get());  // the task's Python instance, if it has one
+    if (h.is_valid()) rc = visit(h.ptr(), arg);
+  });
+  return rc;
+}
+
+int controller_clear(PyObject* self) {
+  if (nb::inst_ready(self)) nb::inst_ptr<Controller>(self)->clear_tasks();
+  return 0;
+}
+
+PyType_Slot controller_slots[] = {{Py_tp_traverse, reinterpret_cast<void*>(controller_traverse)},
+                                  {Py_tp_clear, reinterpret_cast<void*>(controller_clear)},
+                                  {0, nullptr}};
+
 PyType_Slot callback_slots[] = {{Py_tp_traverse, reinterpret_cast<void*>(callback_traverse)},
                                 {Py_tp_clear, reinterpret_cast<void*>(callback_clear)},
                                 {0, nullptr}};
@@ -461,7 +485,7 @@ NB_MODULE(_core, m) {
         return o.str();
       });
 
-  nb::class_<Controller>(m, "Controller",
+  nb::class_<Controller>(m, "Controller", nb::type_slots(controller_slots),
                          "Online hierarchical controller of a team: a stack of tasks on priority levels "
                          "(level 0 highest) with gains, activation policies and smooth transitions.")
       .def("__init__", [](Controller* self, int num_robots, int transition_cap, double rank_tolerance,

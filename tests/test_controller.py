@@ -866,3 +866,21 @@ def test_yield_to_must_name_a_trigger_in_the_stack():
     with pytest.raises(ts.InvalidArgumentError, match="rejoin_time"):
         c.add_task(T.Obstacle(0, (0, 0), 0.2, name="obs"), 0, policy="early")
         c.add_task(T.Circle(0, (0, 0), 1.0, name="ring"), 0, yield_to=["obs"], rejoin_time=-1.0)
+
+
+def test_a_controller_in_a_cycle_with_a_python_task_is_collected():
+    """The collector sees the controller's references to tasks defined in Python."""
+    import gc
+    import weakref
+
+    c = ts.Controller(1)
+    c.add_level()
+    holder = {"c": c}  # the task's callable refers back to the controller: a cycle
+    task = T.Custom(1, lambda q, t: [q[0, 0] + 0.0 * holder["c"].num_robots],
+                    lambda q, t: np.eye(1, 2), name="x")
+    c.add_task(task, 0)
+    c.step(0.0, np.zeros((1, 2)))
+    ref = weakref.ref(task)
+    del c, task, holder
+    gc.collect()
+    assert ref() is None

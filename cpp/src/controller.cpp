@@ -346,6 +346,12 @@ void Controller::layout() {
   diag_.levels.resize(levels_.size());
 }
 
+void Controller::clear_tasks() {
+  entries_.clear();
+  names_.clear();
+  dirty_ = true;
+}
+
 void Controller::reset() {
   entries_.erase(std::remove_if(entries_.begin(), entries_.end(), [](const Entry& e) { return e.leaving; }),
                  entries_.end());

@@ -130,6 +130,13 @@ class Controller {
 
   /// Restarts every activation and trigger as before the first step.
   void reset();
+  /// Calls fn on every task object held by the stack (e.g. for a garbage collector).
+  template <class Fn>
+  void for_each_task(Fn&& fn) const {
+    for (const auto& en : entries_) fn(en.task);
+  }
+  /// Drops every task (the levels stay).
+  void clear_tasks();
 
   // Index access to the stack entries in insertion order (for logging); indices change
   // only when the stack changes, which bumps stack_version().
