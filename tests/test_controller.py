@@ -868,19 +868,22 @@ def test_yield_to_must_name_a_trigger_in_the_stack():
         c.add_task(T.Circle(0, (0, 0), 1.0, name="ring"), 0, yield_to=["obs"], rejoin_time=-1.0)
 
 
-def test_a_controller_in_a_cycle_with_a_python_task_is_collected():
-    """The collector sees the controller's references to tasks defined in Python."""
-    import gc
-    import weakref
+def test_no_leaked_objects_at_exit_with_python_tasks_in_a_controller():
+    """A controller holding a task defined in Python, both module globals whose callables
+    refer to the module: the collector must see the controller's references to its tasks,
+    or the objects leak at interpreter exit (nanobind reports them)."""
+    import subprocess
+    import sys
 
-    c = ts.Controller(1)
-    c.add_level()
-    holder = {"c": c}  # the task's callable refers back to the controller: a cycle
-    task = T.Custom(1, lambda q, t: [q[0, 0] + 0.0 * holder["c"].num_robots],
-                    lambda q, t: np.eye(1, 2), name="x")
-    c.add_task(task, 0)
-    c.step(0.0, np.zeros((1, 2)))
-    ref = weakref.ref(task)
-    del c, task, holder
-    gc.collect()
-    assert ref() is None
+    script = (
+        "import numpy as np, teamstack as ts\n"
+        "c = ts.Controller(2); c.add_level(); c.add_level()\n"
+        "x = ts.tasks.Custom(1, lambda q, t: [q[0, 0] - q[1, 0]], lambda q, t: np.array([[1., 0, -1, 0]]),"
+        " robots=[0, 1], name='dx')\n"
+        "c.add_task(x, 0)\n"
+        "c.add_task(ts.tasks.Mean((0, 0), name='m'), 1)\n"
+        "c.step(0.0, np.array([[0., 0], [1, 1]]))\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "leaked" not in proc.stderr, proc.stderr
