@@ -4,3 +4,7 @@ add_test(NAME teamstack_tests COMMAND teamstack_tests)
 add_executable(teamstack_alloc_tests test_alloc.cpp)
 target_link_libraries(teamstack_alloc_tests PRIVATE teamstack_core)
 add_test(NAME teamstack_alloc_tests COMMAND teamstack_alloc_tests)
+# The C++ example doubles as a test of the core used without Python.
+add_executable(teamstack_example_reach ${PROJECT_SOURCE_DIR}/examples/cpp/reach.cpp)
+target_link_libraries(teamstack_example_reach PRIVATE teamstack_core)
+add_test(NAME teamstack_example_reach COMMAND teamstack_example_reach)
