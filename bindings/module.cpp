@@ -8,7 +8,6 @@
 #include <nanobind/stl/shared_ptr.h>
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/vector.h>
-#include <nanobind/stl/pair.h>
 
 #include <chrono>
 #include <optional>
@@ -280,12 +279,12 @@ NB_MODULE(_core, m) {
   // ------------------------------------------------------------ Path
   nb::class_<Path>(m, "Path", "A point in the plane that may move: static, constant velocity or waypoints.")
       .def_static("fixed", [](nb::handle p) { return Path::fixed(as_point(p, "position")); },
-                  "position"_a, "A fixed point (x, y) [m].")
+                  "position"_a.none(), "A fixed point (x, y) [m].")
       .def_static("constant_velocity",
                   [](nb::handle p, nb::handle v, double t0) {
                     return Path::constant_velocity(as_point(p, "position"), as_point(v, "velocity"), t0);
                   },
-                  "position"_a, "velocity"_a, "t0"_a = 0.0,
+                  "position"_a.none(), "velocity"_a.none(), "t0"_a = 0.0,
                   "position(t) = position + velocity (t − t0) [m, m/s, s].")
       .def_static("waypoints",
                   [](nb::handle pts, nb::handle times) {
@@ -293,7 +292,7 @@ NB_MODULE(_core, m) {
                     if (P.cols() != 2) throw_shape("points: expected shape (K, 2), got (" + std::to_string(P.rows()) + ", " + std::to_string(P.cols()) + ")");
                     return Path::waypoints(P, as_vector(times, "times"));
                   },
-                  "points"_a, "times"_a,
+                  "points"_a.none(), "times"_a.none(),
                   "Piecewise-linear through points (K, 2) [m] at strictly increasing times (K,) [s], held at the ends.")
       .def("position", &Path::position, "t"_a, "Position at time t [m], shape (2,).")
       .def("velocity", &Path::velocity, "t"_a, "Velocity at time t [m/s], shape (2,).")
@@ -310,12 +309,12 @@ NB_MODULE(_core, m) {
       }, "Robot indices the task acts on (None: all robots of the team).")
       .def_prop_rw("name", &Task::name, &Task::set_name)
       .def("value", [](const Task& t, nb::handle q, double time) { return t.value(as_q(q), time); },
-           "q"_a, "t"_a = 0.0, "Error e(q, t), shape (m,). q: (N, 2) or (2N,) [m]; t [s].")
+           "q"_a.none(), "t"_a = 0.0, "Error e(q, t), shape (m,). q: (N, 2) or (2N,) [m]; t [s].")
       .def("jacobian", [](const Task& t, nb::handle q, double time) { return t.jacobian(as_q(q), time); },
-           "q"_a, "t"_a = 0.0, "Jacobian de/dq, shape (m, 2N).")
+           "q"_a.none(), "t"_a = 0.0, "Jacobian de/dq, shape (m, 2N).")
       .def("time_derivative",
            [](const Task& t, nb::handle q, double time) { return t.time_derivative(as_q(q), time); },
-           "q"_a, "t"_a = 0.0, "Explicit time derivative de/dt of moving references, shape (m,).")
+           "q"_a.none(), "t"_a = 0.0, "Explicit time derivative de/dt of moving references, shape (m,).")
       .def("__repr__", [](const Task& t) {
         std::ostringstream s;
         s << "<teamstack." << t.kind() << " task";
@@ -327,14 +326,14 @@ NB_MODULE(_core, m) {
   nb::class_<CircleTask, Task>(m, "Circle", "Keep a robot on a circle, eq. (10): e = ½‖q_i − x_c‖² − ½r² [m²].")
       .def("__init__", [](CircleTask* self, int robot, nb::handle center, double radius, std::string name) {
         new (self) CircleTask(robot, as_path(center, "center"), radius, std::move(name));
-      }, "robot"_a, "center"_a, "radius"_a, "name"_a = "")
+      }, "robot"_a, "center"_a.none(), "radius"_a, "name"_a = "")
       .def_prop_ro("radius", &CircleTask::radius)
       .def_prop_ro("center", &CircleTask::center);
   nb::class_<ObstacleTask, Task>(m, "Obstacle",
                                  "Keep a robot at distance d_s from a point, eq. (11): e = ‖q_i − x_o(t)‖ − d_s [m].")
       .def("__init__", [](ObstacleTask* self, int robot, nb::handle obstacle, double ds, std::string name) {
         new (self) ObstacleTask(robot, as_path(obstacle, "obstacle"), ds, std::move(name));
-      }, "robot"_a, "obstacle"_a, "safety_distance"_a, "name"_a = "")
+      }, "robot"_a, "obstacle"_a.none(), "safety_distance"_a, "name"_a = "")
       .def_prop_ro("safety_distance", &ObstacleTask::safety_distance)
       .def_prop_ro("obstacle", &ObstacleTask::obstacle);
   nb::class_<PairAvoidanceTask, Task>(m, "PairAvoidance", "Keep two robots apart: e = ‖q_i − q_j‖ − d_s [m].")
@@ -343,22 +342,22 @@ NB_MODULE(_core, m) {
   nb::class_<GoalTask, Task>(m, "Goal", "Reach a target, eq. (12): e = q_i − x_d(t) [m].")
       .def("__init__", [](GoalTask* self, int robot, nb::handle target, std::string name) {
         new (self) GoalTask(robot, as_path(target, "target"), std::move(name));
-      }, "robot"_a, "target"_a, "name"_a = "")
+      }, "robot"_a, "target"_a.none(), "name"_a = "")
       .def_prop_ro("target", &GoalTask::target);
   nb::class_<MeanTask, Task>(m, "Mean", "Centroid of the robots, eqs. (13)-(14): e = (1/N)Σq_i − x_m^d [m].")
       .def("__init__", [](MeanTask* self, nb::handle target, std::optional<std::vector<int>> robots, std::string name) {
         new (self) MeanTask(as_path(target, "target"), as_robots(robots), std::move(name));
-      }, "target"_a, "robots"_a = nb::none(), "name"_a = "");
+      }, "target"_a.none(), "robots"_a = nb::none(), "name"_a = "");
   nb::class_<VarianceTask, Task>(m, "Variance", "Per-axis spread of the robots, eqs. (15)-(16) [m²].")
       .def("__init__", [](VarianceTask* self, nb::handle target, std::optional<std::vector<int>> robots, std::string name) {
         new (self) VarianceTask(as_point(target, "target"), as_robots(robots), std::move(name));
-      }, "target"_a, "robots"_a = nb::none(), "name"_a = "")
+      }, "target"_a.none(), "robots"_a = nb::none(), "name"_a = "")
       .def_prop_ro("target", &VarianceTask::target);
   nb::class_<AdjacentDistanceTask, Task>(m, "AdjacentDistance",
                                          "Sum of squared cyclic neighbour distances, eqs. (17)-(18) [m²].")
       .def("__init__", [](AdjacentDistanceTask* self, double target, std::optional<std::vector<int>> robots, std::string name) {
         new (self) AdjacentDistanceTask(target, as_robots(robots), std::move(name));
-      }, "target"_a, "robots"_a = nb::none(), "name"_a = "")
+      }, "target"_a.none(), "robots"_a = nb::none(), "name"_a = "")
       .def_prop_ro("target", &AdjacentDistanceTask::target);
   nb::class_<PyCallbackTask, Task>(m, "CallbackTask", nb::type_slots(callback_slots),
                                    "A task computed by user callables (see teamstack.tasks.Custom).")
@@ -366,7 +365,7 @@ NB_MODULE(_core, m) {
                           std::optional<std::vector<int>> robots, std::string name, std::string kind) {
         new (self) PyCallbackTask(dim, std::move(value), std::move(jac), std::move(dt), as_robots(robots),
                                   std::move(name), std::move(kind));
-      }, "dim"_a, "value"_a, "jacobian"_a, "time_derivative"_a = nb::none(), "robots"_a = nb::none(),
+      }, "dim"_a, "value"_a, "jacobian"_a.none(), "time_derivative"_a = nb::none(), "robots"_a = nb::none(),
          "name"_a = "", "kind"_a = "custom");
 
   m.def("regular_polygon_variance", &regular_polygon_variance, "radius"_a,
@@ -410,7 +409,7 @@ NB_MODULE(_core, m) {
       .def("__init__", [](Level* self, nb::handle J, nb::handle rate, double damping) {
         Eigen::MatrixXd Jm = as_matrix(J, "jacobian");
         new (self) Level(std::move(Jm), as_vector(rate, "rate"), damping);
-      }, "jacobian"_a, "rate"_a, "damping"_a = 0.0)
+      }, "jacobian"_a.none(), "rate"_a.none(), "damping"_a = 0.0)
       .def_ro("jacobian", &Level::jacobian)
       .def_ro("rate", &Level::rate)
       .def_ro("damping", &Level::damping)
@@ -578,7 +577,7 @@ NB_MODULE(_core, m) {
         c.step(t, a.data(), out);  // on error the capsule frees `out`
         size_t shape[2] = {static_cast<size_t>(n), 2};
         return nb::ndarray<nb::numpy, double, nb::ndim<2>>(out, 2, shape, owner);
-      }, "t"_a, "positions"_a,
+      }, "t"_a, "positions"_a.none(),
          "One control step: measured positions (N, 2) [m] at time t [s] -> commanded velocities (N, 2) [m/s].")
       .def_prop_ro("diagnostics", &Controller::diagnostics, nb::rv_policy::copy)
       .def("status", &Controller::status, "Per-task state at the last step, in priority order.")
@@ -599,7 +598,7 @@ NB_MODULE(_core, m) {
           t += dt;
         }
         return per_call;
-      }, "t"_a, "dt"_a, "positions"_a, "repeats"_a = 50, "batch"_a = 1000,
+      }, "t"_a, "dt"_a, "positions"_a.none(), "repeats"_a = 50, "batch"_a = 1000,
          "Benchmark helper: time step() in a C++ loop at fixed positions; ns per call per batch.");
 
   // ------------------------------------------------------------ robots and simulation
@@ -631,7 +630,7 @@ NB_MODULE(_core, m) {
       .def_rw("wheel_time_constant", &RobotParams::wheel_time_constant);
   m.def("wheel_speeds", [](const RobotParams& p, double theta, nb::handle u) {
     return wheel_speeds(p, theta, as_point(u, "u"));
-  }, "params"_a, "theta"_a, "u"_a, "Saturated wheel speeds (v_R, v_L) [m/s] for a velocity u of B.");
+  }, "params"_a, "theta"_a, "u"_a.none(), "Saturated wheel speeds (v_R, v_L) [m/s] for a velocity u of B.");
   m.def("controlled_point", [](const RobotParams& p, const Eigen::Vector3d& pose) { return controlled_point(p, pose); },
         "params"_a, "pose"_a);
 
@@ -674,7 +673,7 @@ NB_MODULE(_core, m) {
           d["task_dims"] = log.task_dims;
           return d;
         },
-        "controller"_a, "robots"_a, "poses"_a, "duration"_a, "dt"_a = 1e-3, "control_period"_a = 1e-3,
+        "controller"_a, "robots"_a, "poses"_a.none(), "duration"_a, "dt"_a = 1e-3, "control_period"_a = 1e-3,
         "integrator"_a = "rk4", "progress"_a = nb::none(),
         "Closed-loop simulation in C++ (see teamstack.simulate for the scenario-level entry point).");
 }

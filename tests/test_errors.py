@@ -247,3 +247,16 @@ def test_out_of_range_message_lists_valid_range():
         T.Goal(2, (0, 0), name="reach").jacobian(np.zeros((2, 2)))
     msg = str(info.value)
     assert "reach" in msg and "2" in msg and "0..1" in msg
+
+
+def test_none_for_an_array_argument_names_it():
+    for call, name in [
+        (lambda: ts.Level(None, [1.0]), "jacobian"),
+        (lambda: ts.Level([[1.0, 0.0]], None), "rate"),
+        (lambda: ts.tasks.Goal(0, None), "target"),
+        (lambda: ts.tasks.Circle(0, None, 1.0), "center"),
+        (lambda: ts.tasks.Goal(0, (0, 0)).value(None), "q"),
+        (lambda: ts.Controller(1).step(0.0, None), "positions"),
+    ]:
+        with pytest.raises(ts.InvalidArgumentError, match=name):
+            call()
