@@ -837,6 +837,7 @@ void Controller::step(double t, const double* q, double* qdot) {
   diag_.solve_count = 0;
   diag_.restricted_solves = 0;
   int u_total = 0;
+  level_r2_.assign(p, 0.0);
   std::fill(qdot, qdot + n, 0.0);
   for (int gi = 0; gi < n_groups_; ++gi) {
     Group& g = groups_[static_cast<size_t>(gi)];
@@ -890,6 +891,15 @@ void Controller::step(double t, const double* q, double* qdot) {
       qdot[2 * r] = full[2 * lr];
       qdot[2 * r + 1] = full[2 * lr + 1];
     }
+    // residuals of the full solve against the desired values it used (while the group is hot)
+    for (int idx : g.entries) {
+      const Entry& en = entries_[idx];
+      task_J_local(en, full, jq_.data());
+      for (int i = 0; i < en.m; ++i) {
+        const double d = jq_[i] - des_[en.off_e + i];
+        level_r2_[en.level] += d * d;
+      }
+    }
   }
   for (int i = 0; i < n; ++i)
     if (!std::isfinite(qdot[i])) {
@@ -898,20 +908,7 @@ void Controller::step(double t, const double* q, double* qdot) {
         << "); add damping to the levels with singular tasks";
       throw Error(ErrorKind::Numerical, s.str());
     }
-  // Residuals of the full solve against the desired values it used.
-  {
-    std::vector<double>& r2 = level_r2_;
-    r2.assign(p, 0.0);
-    for (const auto& en : entries_) {
-      if (!(en.a > 0.0)) continue;
-      task_J_times(en, qdot, jq_.data());
-      for (int i = 0; i < en.m; ++i) {
-        const double d = jq_[i] - des_[en.off_e + i];
-        r2[en.level] += d * d;
-      }
-    }
-    for (int l = 0; l < p; ++l) diag_.levels[l].residual = std::sqrt(r2[l]);
-  }
+  for (int l = 0; l < p; ++l) diag_.levels[l].residual = std::sqrt(level_r2_[l]);
   update_triggers(t, qdot);
   diag_.t = t;
   last_t_ = t;
