@@ -21,6 +21,7 @@ commands that need them.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
 import time
@@ -181,6 +182,26 @@ def _progress_bar(desc: str):
     return progress, bar.close
 
 
+@contextlib.contextmanager
+def _figures_bar(args: argparse.Namespace, name: str, total: int):
+    """Progress over `total` figure sets (drawing dominates a run's wall time); yields
+    a callable to call after each set. Shown only after ~1 s, never with --quiet."""
+    if args.quiet or total == 0:
+        yield lambda: None
+        return
+    progress, close = _progress_bar(f"{name}: figures")
+    done = [0]
+
+    def advance() -> None:
+        done[0] += 1
+        progress(done[0] / total)
+
+    try:
+        yield advance
+    finally:
+        close()
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     teamstack = _import_core()
     from .plots import plot_result
@@ -213,7 +234,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
     with atomic_directory(out) as tmp:
         result.write_files(tmp, csv=args.csv)
         if not args.no_plot:
-            plot_result(result, tmp, formats=args.format)
+            with _figures_bar(args, name, 1) as advance:
+                plot_result(result, tmp, formats=args.format)
+                advance()
     if not args.quiet:
         print(format_summary(result.summary, name=name, wall_time=wall))
         print(f"wrote {out}")
@@ -244,15 +267,18 @@ def _run_variants(args: argparse.Namespace, scenario: Any, name: str, out: Path,
         walls[key] = time.perf_counter() - start
 
     # Every run, its figures and the comparison appear together or not at all.
-    with atomic_directory(out) as tmp:
+    n_figure_sets = 0 if args.no_plot else len(results) + (len(results) > 1)
+    with atomic_directory(out) as tmp, _figures_bar(args, name, n_figure_sets) as advance:
         for key, result in results.items():
             where = tmp if key == BASE_RUN else tmp / key
             where.mkdir(exist_ok=True)
             result.write_files(where, csv=args.csv)
             if not args.no_plot:
                 plot_result(result, where, formats=args.format)
+                advance()
         if not args.no_plot and len(results) > 1:
             plot_comparison(results, tmp, formats=args.format)
+            advance()
     if not args.quiet:
         width = max(len(k) for k in results)
         print(f"{name}: {len(results)} runs ({', '.join(results)}), simulated in {sum(walls.values()):.3g} s")
