@@ -887,3 +887,16 @@ def test_no_leaked_objects_at_exit_with_python_tasks_in_a_controller():
     proc = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert "leaked" not in proc.stderr, proc.stderr
+
+
+def test_removing_a_task_already_in_transition_does_not_count_twice():
+    """Reversing an insertion (remove while it ramps in) keeps one task in transition."""
+    c = ts.Controller(1, transition_cap=1)
+    c.add_level()
+    c.add_task(T.Circle(0, (0.0, 0.0), 1.0, name="ring"), 0)
+    c.insert(T.Goal(0, (1.0, 0.0), name="goal"), 0, 0.0, duration=1.0)
+    c.remove("goal", 0.5, duration=1.0)  # no step in between: the ramp is reversed
+    c.step(0.6, np.array([[0.5, 0.5]]))
+    assert c.diagnostics.n_transition == 1
+    with pytest.raises(ts.TransitionLimitError):
+        c.remove("ring", 0.6, duration=1.0)  # a second task in transition exceeds the cap

@@ -213,13 +213,15 @@ void Controller::check_yields(const std::string& name, const TaskOptions& o) con
     throw_invalid("yield_to: a state-triggered task cannot itself give way to triggers");
 }
 
+bool Controller::in_transition(const Entry& en, double t) {
+  // in U at time t: ramping, or an active state trigger
+  const double a = en.act.at(t);
+  return (a > 0.0 && a < 1.0) || a != en.act.target() || (is_trigger(en.opt.policy) && a > 0.0);
+}
+
 int Controller::count_transitions(double t) const {
-  // Entries that will be in U at time t: ramping, or active state triggers.
   int c = 0;
-  for (const auto& en : entries_) {
-    const double a = en.act.at(t);
-    if ((a > 0.0 && a < 1.0) || a != en.act.target() || (is_trigger(en.opt.policy) && a > 0.0)) ++c;
-  }
+  for (const auto& en : entries_) c += in_transition(en, t);
   return c;
 }
 
@@ -254,7 +256,7 @@ void Controller::remove(const std::string& name, double t, double duration, Tran
   require_finite(t, "t");
   require_nonnegative(duration, "duration");
   Entry& en = find(name);
-  if (duration > 0 && !en.member && count_transitions(t) + 1 > options_.transition_cap) {
+  if (duration > 0 && !in_transition(en, t) && count_transitions(t) + 1 > options_.transition_cap) {
     std::ostringstream s;
     s << "remove '" << name << "': " << count_transitions(t) << " tasks are already in transition; the cap is "
       << options_.transition_cap;

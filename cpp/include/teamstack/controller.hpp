@@ -266,6 +266,7 @@ class Controller {
                          int mask, double damping);
   void solve_structured(StructuredNode& node, const double* b, double* out);
   void desired(const Group& g, const Entry& en, int mask, double* out) const;
+  static bool in_transition(const Entry& en, double t);
   int count_transitions(double t) const;
 };
 
