@@ -27,6 +27,16 @@ N_CONFIGS = 24  # random configurations per task kind (>= 20)
 # ---------------------------------------------------------------------------
 
 
+def random_subset(rng, n, k_min):
+    """All robots (robots=None) or a random subset of at least k_min, in random order:
+    returns (the robots argument, the robot indices involved)."""
+    if rng.random() < 0.4:
+        return None, list(range(n))
+    k = int(rng.integers(k_min, n + 1))
+    involved = [int(x) for x in rng.choice(n, k, replace=False)]
+    return involved, involved
+
+
 def close(a, b, tol):
     a = np.asarray(a, dtype=float)
     b = np.asarray(b, dtype=float)
@@ -167,13 +177,7 @@ def make_case(kind, rng, n):
 
         involved = [i]
     elif kind == "mean":
-        if rng.random() < 0.4:
-            sub = None
-            involved = list(range(n))
-        else:
-            k = int(rng.integers(1, n + 1))
-            involved = [int(x) for x in rng.choice(n, k, replace=False)]
-            sub = involved
+        sub, involved = random_subset(rng, n, 1)
         task = T.Mean(path.path, robots=sub)
 
         def expected(q, t):
@@ -182,13 +186,7 @@ def make_case(kind, rng, n):
     elif kind == "variance":
         target = rng.uniform(0, 2, 2)
         breaks = np.array([])
-        if rng.random() < 0.4:
-            sub = None
-            involved = list(range(n))
-        else:
-            k = int(rng.integers(2, n + 1))
-            involved = [int(x) for x in rng.choice(n, k, replace=False)]
-            sub = involved
+        sub, involved = random_subset(rng, n, 2)
         task = T.Variance(target, robots=sub)
 
         def expected(q, t):
@@ -199,13 +197,7 @@ def make_case(kind, rng, n):
     elif kind == "adjacent":
         target = float(rng.uniform(0, 5))
         breaks = np.array([])
-        if rng.random() < 0.4:
-            sub = None
-            involved = list(range(n))
-        else:
-            k = int(rng.integers(2, n + 1))
-            involved = [int(x) for x in rng.choice(n, k, replace=False)]  # random cyclic order
-            sub = involved
+        sub, involved = random_subset(rng, n, 2)  # random cyclic order
         task = T.AdjacentDistance(target, robots=sub)
 
         def expected(q, t):
