@@ -35,7 +35,12 @@ void bind_tasks(nb::module_& m) {
   nb::class_<Task>(m, "Task",
                    "A task function e(q, t) of dimension m over some robots, with its analytic Jacobian.")
       .def_prop_ro("dim", &Task::dim, "Task dimension m.")
-      .def_prop_ro("kind", &Task::kind)
+      .def_prop_ro("kind", &Task::kind, "Short kind name: 'circle', 'obstacle', ...")
+      .def_prop_ro("is_distance", &Task::is_distance,
+                   "Whether the task is a distance task: a signed distance e >= 0 that a trigger policy "
+                   "('early', 'paper') switches on.")
+      .def_prop_ro("safety_distance", &Task::safety_distance,
+                   "Safety distance d_s [m] of a distance task; 0 for other tasks.")
       .def_prop_ro("robots", [](const Task& t) -> nb::object {
         if (t.acts_on_all()) return nb::none();
         return nb::cast(t.robots());
@@ -69,7 +74,6 @@ void bind_tasks(nb::module_& m) {
                           double radius) {
         new (self) ObstacleTask(robot, as_path(obstacle, "obstacle"), ds, std::move(name), radius);
       }, "robot"_a, "obstacle"_a.none(), "safety_distance"_a, "name"_a = "", "radius"_a = 0.0)
-      .def_prop_ro("safety_distance", &ObstacleTask::safety_distance)
       .def_prop_ro("radius", &ObstacleTask::radius)
       .def_prop_ro("obstacle", &ObstacleTask::obstacle);
   nb::class_<PairAvoidanceTask, Task>(m, "PairAvoidance",
@@ -77,7 +81,6 @@ void bind_tasks(nb::module_& m) {
                                       "controlled points): e = ‖q_i − q_j‖ − r_i − r_j − d_s [m].")
       .def(nb::init<int, int, double, std::string, double, double>(), "robot_i"_a, "robot_j"_a,
            "safety_distance"_a, "name"_a = "", "radius_i"_a = 0.0, "radius_j"_a = 0.0)
-      .def_prop_ro("safety_distance", &PairAvoidanceTask::safety_distance)
       .def_prop_ro("radius_i", &PairAvoidanceTask::radius_i)
       .def_prop_ro("radius_j", &PairAvoidanceTask::radius_j);
   nb::class_<GoalTask, Task>(m, "Goal", "Reach a target, eq. (12): e = q_i − x_d(t) [m].")

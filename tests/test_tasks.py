@@ -581,3 +581,26 @@ def test_custom_task_in_hierarchy_with_builtin_tasks():
         # the custom task's own rate is achieved (levels 1-2 feasible here)
         e_c = np.asarray(mine.value(q))
         np.testing.assert_allclose(mine.jacobian(q) @ a.qdot, -1.5 * e_c, rtol=1e-9, atol=1e-10)
+
+
+def test_distance_metadata_is_a_property_of_the_core_task():
+    """Distance tasks say so themselves (the controller's triggers read it), and the
+    registry's ``distance_task`` flag of each built-in kind agrees with its core task."""
+    from teamstack.scenario.registry import TASK_KINDS
+
+    cases = {
+        "obstacle": (T.Obstacle(0, (1.0, 0.0), 0.3), 0.3),
+        "pair_avoidance": (T.PairAvoidance(0, 1, 0.45), 0.45),
+        "circle": (T.Circle(0, (0.0, 0.0), 1.0), 0.0),
+        "goal": (T.Goal(0, (1.0, 1.0)), 0.0),
+        "mean": (T.Mean((0.1, 0.2)), 0.0),
+        "variance": (T.Variance((0.5, 0.5)), 0.0),
+        "adjacent_distance": (T.AdjacentDistance(2.0), 0.0),
+        "custom": (T.Custom(1, value=lambda q, t: [q[0, 0]], jacobian=lambda q, t: np.eye(1, 2 * len(q))), 0.0),
+    }
+    for kind, (task, ds) in cases.items():
+        assert task.kind == kind
+        assert task.is_distance == (ds > 0.0), kind
+        assert task.safety_distance == ds, kind
+        if kind in TASK_KINDS:
+            assert TASK_KINDS[kind].distance_task == task.is_distance, kind

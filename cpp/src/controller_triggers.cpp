@@ -9,7 +9,6 @@
 namespace teamstack {
 
 using controller_detail::is_trigger;
-using controller_detail::safety_distance_of;
 
 Policy parse_policy(const std::string& name) {
   if (name == "always") return Policy::Always;
@@ -98,7 +97,7 @@ void Controller::update_triggers(double t, const double* qdot) {
     if (en.opt.policy == Policy::Early) {
       const double margin = std::isnan(en.opt.activation_distance)
                                 ? defaults::early_margin
-                                : en.opt.activation_distance - safety_distance_of(*en.task);
+                                : en.opt.activation_distance - en.task->safety_distance();
       if (!on && e < margin && rest < bound) on = true;
       else if (on && rest >= bound + en.opt.hysteresis) on = false;
     } else {  // Paper: on inside d_s while the rest drives inwards; off once it no longer does

@@ -175,6 +175,13 @@ static void test_tasks() {
       CHECK((task->time_derivative(q, t) - dt).cwiseAbs().maxCoeff() < 1e-6, task->kind() + " de/dt");
     }
   }
+  // Distance metadata through the Task interface: the distance tasks and their d_s, 0 elsewhere.
+  for (const auto& task : tasks) {
+    const bool distance = task->kind() == "obstacle" || task->kind() == "pair_avoidance";
+    CHECK(task->is_distance() == distance, task->kind() + " is_distance");
+    const double ds = task->kind() == "obstacle" ? 0.3 : task->kind() == "pair_avoidance" ? 0.4 : 0.0;
+    CHECK(task->safety_distance() == ds, task->kind() + " safety_distance");
+  }
   // A robot exactly on an obstacle: finite answer.
   ObstacleTask on(0, Path::fixed({1.0, 1.0}), 0.5);
   Eigen::VectorXd q(2);

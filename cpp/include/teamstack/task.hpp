@@ -19,6 +19,11 @@ class Task {
 
   /// Short kind name: "circle", "obstacle", ...
   virtual std::string kind() const = 0;
+  /// Whether the task is a distance task: a scalar signed distance e >= 0 that must be kept
+  /// non-negative, switched on by a trigger policy (docs/design.md#switching).
+  virtual bool is_distance() const { return false; }
+  /// Safety distance d_s [m] a distance task subtracts from its distance; 0 for other tasks.
+  virtual double safety_distance() const { return 0.0; }
   /// Task dimension m.
   int dim() const { return dim_; }
   /// Robot indices the task acts on; empty means "all robots of the team".

@@ -34,7 +34,8 @@ class ObstacleTask : public Task {
   std::string kind() const override { return "obstacle"; }
   void evaluate(const double* q, int n, double t, double* e, double* J, double* e_t) const override;
   const Path& obstacle() const { return obstacle_; }
-  double safety_distance() const { return safety_distance_; }
+  bool is_distance() const override { return true; }
+  double safety_distance() const override { return safety_distance_; }
 
  private:
   Path obstacle_;
@@ -50,7 +51,8 @@ class PairAvoidanceTask : public Task {
                     double radius_i = 0.0, double radius_j = 0.0);
   std::string kind() const override { return "pair_avoidance"; }
   void evaluate(const double* q, int n, double t, double* e, double* J, double* e_t) const override;
-  double safety_distance() const { return safety_distance_; }
+  bool is_distance() const override { return true; }
+  double safety_distance() const override { return safety_distance_; }
   double radius_i() const { return radius_i_; }
   double radius_j() const { return radius_j_; }
 

@@ -172,7 +172,8 @@ def _normalize_geometry(geometry: Optional[Mapping[str, Any]], robot_names: Sequ
     out: Dict[str, Any] = {"circles": [], "targets": [], "mean_target": None, "formation": []}
     for i, c in enumerate(geometry.get("circles") or []):
         out["circles"].append(
-            {"center": _point(c["center"], f"geometry.circles[{i}].center"), "radius": float(c["radius"])}
+            {"center": _point(c["center"], f"geometry.circles[{i}].center"), "radius": float(c["radius"]),
+             "tasks": [str(n) for n in c.get("tasks") or ()]}  # the tasks on the circle (plot colours)
         )
     for i, tg in enumerate(geometry.get("targets") or []):
         robot = str(tg["robot"])
@@ -180,7 +181,8 @@ def _normalize_geometry(geometry: Optional[Mapping[str, Any]], robot_names: Sequ
             raise RobotIndexError(
                 f"geometry.targets[{i}].robot: unknown robot {robot!r}; robots are {list(robot_names)}"
             )
-        out["targets"].append({"robot": robot, "position": _point(tg["position"], f"geometry.targets[{i}].position")})
+        out["targets"].append({"robot": robot, "position": _point(tg["position"], f"geometry.targets[{i}].position"),
+                               "task": str(tg.get("task") or "")})  # the task reaching it ("" if unknown)
     if geometry.get("mean_target") is not None:
         out["mean_target"] = _point(geometry["mean_target"], "geometry.mean_target")
     for i, f in enumerate(geometry.get("formation") or []):

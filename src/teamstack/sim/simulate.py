@@ -85,11 +85,15 @@ def _geometry(scenario: Scenario) -> dict:
     circles, targets, formation = [], [], []
     mean_target = None
     shapes = [geometry(task) for task in scenario.tasks]
-    for g in shapes:
-        if "circle" in g and g["circle"] not in circles:
-            circles.append(g["circle"])
+    for task, g in zip(scenario.tasks, shapes):
+        if "circle" in g:  # each circle once, with the tasks that share it
+            same = [c for c in circles if (c["center"], c["radius"]) == (g["circle"]["center"], g["circle"]["radius"])]
+            if same:
+                same[0]["tasks"].append(task.name)
+            else:
+                circles.append({**g["circle"], "tasks": [task.name]})
         if "target" in g:
-            targets.append(g["target"])
+            targets.append({**g["target"], "task": task.name})
         if "mean_target" in g:
             mean_target = g["mean_target"]
     for g in shapes:

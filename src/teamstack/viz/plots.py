@@ -297,23 +297,15 @@ def draw_birdseye(ax, result, *, legend: bool = True, label_robots: bool = True)
     g = result.geometry
     handles: List[Any] = []
 
-    # circle tasks: each circle once, in the colour of its task (neutral if shared)
-    circle_tasks: Dict[Tuple[float, float, float], List[int]] = {}
-    for i, kind in enumerate(result.task_kinds):
-        if kind == "circle":
-            p = _scenario_task(result, result.task_names[i]).get("params", {})
-            if "center" in p and "radius" in p:
-                key = (float(p["center"][0]), float(p["center"][1]), float(p["radius"]))
-                circle_tasks.setdefault(key, []).append(i)
-    if not circle_tasks:  # results without a scenario description: the geometry
-        for c in g.get("circles", []):
-            circle_tasks[(float(c["center"][0]), float(c["center"][1]), float(c["radius"]))] = []
-    for (cx, cy, r), idx in circle_tasks.items():
-        col = colors[result.task_names[idx[0]]] if len(idx) == 1 else "0.35"
-        ax.add_patch(Circle((cx, cy), r, fill=False, color=col, lw=1.3, zorder=1))
-        names = ", ".join(result.task_names[i] for i in idx)
+    # formation circles (each once, from the kinds' geometry): in the colour of their task, neutral if shared
+    for c in g.get("circles", []):
+        names = [n for n in c.get("tasks", []) if n in colors]
+        col = colors[names[0]] if len(names) == 1 else "0.35"
+        r = float(c["radius"])
+        ax.add_patch(Circle((float(c["center"][0]), float(c["center"][1])), r, fill=False, color=col, lw=1.3,
+                            zorder=1))
         handles.append(Line2D([], [], color=col, lw=1.3,
-                              label=f"formation circle r = {r:g} m" + (f" ({names})" if names else "")))
+                              label=f"formation circle r = {r:g} m" + (f" ({', '.join(names)})" if names else "")))
 
     # obstacles with their safety distance
     for o, name in enumerate(result.obstacle_names):
@@ -332,19 +324,14 @@ def draw_birdseye(ax, result, *, legend: bool = True, label_robots: bool = True)
         if any(_moving(result.obstacle_position[:, o, :]) for o in range(len(result.obstacle_names))):
             handles.append(Line2D([], [], ls=":", color=_OBSTACLE_COLOR, label="obstacle path"))
 
-    # goal targets in their task's colour
-    for i, kind in enumerate(result.task_kinds):
-        if kind != "goal":
-            continue
-        p = _scenario_task(result, result.task_names[i]).get("params", {}).get("target")
-        if p is None:
-            tg = [t for t in g.get("targets", []) if t["robot"] in result.task_robots[i]]
-            p = tg[0]["position"] if tg else None
-        if p is not None:
-            c = colors[result.task_names[i]]
-            ax.plot(p[0], p[1], "o", ms=13, mfc="none", mec=c, mew=2.2, zorder=4)
-            handles.append(Line2D([], [], ls="none", marker="o", ms=10, mfc="none", mec=c, mew=2.0,
-                                  label=f"target of {result.task_names[i]}"))
+    # targets (from the kinds' geometry) in their task's colour
+    for tg in g.get("targets", []):
+        name = tg.get("task", "")
+        c = colors.get(name, "0.35")
+        p = tg["position"]
+        ax.plot(p[0], p[1], "o", ms=13, mfc="none", mec=c, mew=2.2, zorder=4)
+        handles.append(Line2D([], [], ls="none", marker="o", ms=10, mfc="none", mec=c, mew=2.0,
+                              label=f"target of {name or tg['robot']}"))
 
     # paths: one line style per robot
     for i, name in enumerate(result.robot_names):
