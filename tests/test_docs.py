@@ -10,14 +10,14 @@ from pathlib import Path
 import teamstack as ts
 
 ROOT = Path(__file__).resolve().parents[1]
-SOURCES = ("src", "cpp", "bindings", "tests", "bench", "docs", "examples", "README.md")
+SOURCES = ("src", "cpp", "bindings", "tests", "bench", "docs", "examples", "scripts", "fuzz", "README.md")
 
 
 def _files():
     for top in SOURCES:
         p = ROOT / top
         for f in ([p] if p.is_file() else p.rglob("*")):
-            if f.is_file() and f.suffix in {".py", ".hpp", ".cpp", ".md", ".yaml", ".txt"}:
+            if f.is_file() and f.suffix in {".py", ".hpp", ".cpp", ".md", ".yaml", ".txt", ".sh"}:
                 yield f
 
 
@@ -37,6 +37,37 @@ def test_design_anchors_cited_exist():
         assert "DESIGN.md" not in text and "DESIGN §" not in text, f
     assert len(cited) >= 6
     missing = {a: files for a, files in cited.items() if a not in anchors}
+    assert not missing, missing
+
+
+def _anchors(doc: Path) -> set:
+    """The explicit anchors of a document and the ones its headings get (GitHub's rule:
+    lower case, punctuation dropped, spaces to hyphens)."""
+    text = doc.read_text()
+    out = set(re.findall(r'<a id="([A-Za-z0-9_-]+)"></a>', text))
+    for heading in re.findall(r"^#+ +(.+?) *$", text, re.M):
+        out.add(re.sub(r"[^\w\- ]", "", heading.lower()).replace(" ", "-"))
+    return out
+
+
+def test_every_cited_document_anchor_exists():
+    """``docs/<file>.md#anchor`` cited anywhere (code, scripts, documents) names an anchor
+    of that document: a section renamed or removed shows up here."""
+    cited = {}
+    for f in _files():
+        if f.name == "test_docs.py":
+            continue
+        for doc, anchor in re.findall(r"(?<![\w.-])([a-z_]+)\.md#([A-Za-z0-9_-]+)", f.read_text(errors="replace")):
+            cited.setdefault((doc, anchor), set()).add(str(f.relative_to(ROOT)))
+    assert any(doc != "design" for doc, _ in cited)
+    anchors = {}
+    missing = {}
+    for (doc, anchor), files in cited.items():
+        path = ROOT / "docs" / f"{doc}.md"
+        path = path if path.exists() else ROOT / f"{doc}.md"
+        assert path.exists(), (doc, files)
+        if anchor not in anchors.setdefault(doc, _anchors(path)):
+            missing[f"{doc}.md#{anchor}"] = sorted(files)
     assert not missing, missing
 
 

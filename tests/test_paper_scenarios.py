@@ -89,11 +89,24 @@ def test_exp1_claims(runs):
         d20 = np.linalg.norm(res.q[k20, r[robot]] - targets[robot])
         assert np.linalg.norm(res.q[k08, r[robot]] - targets[robot]) > 0.03 * d20, robot
     # R1 and R2 never closer than d_s - 1 cm, and they do meet (the avoidance acts)
+    spec = {t.name: t for t in ts.load_scenario("exp1").tasks}
+    pair_spec, goal_spec = spec["avoid_R1_R2"], spec["goal_R1"]
     d12 = np.linalg.norm(res.q[:, r["R1"]] - res.q[:, r["R2"]], axis=1)
-    assert d12.min() >= 0.30 - 0.01
-    pair = res.task_names.index("avoid_R1_R2")
-    on = res.t[res.activation[:, pair] > 0]
-    assert on.size and 30.0 < on[0] < 34.0 and 34.0 < on[-1] < 38.0
+    assert d12.min() >= pair_spec.params["safety_distance"] - 0.01
+    # The pair trigger ('early' policy) acts in Phase 2 only, as the scenario defines it:
+    # it cannot switch on before the goals start or before the robots come within its
+    # activation distance, it ramps in and out over the transition duration, it is on
+    # through the closest approach, and it is off again before the goals' t_f.
+    period = ts.load_scenario("exp1").simulation.control_period
+    a = res.activation[:, res.task_names.index("avoid_R1_R2")]
+    on = res.t[a > 0]
+    full = res.t[a >= 1.0 - 1e-12]
+    assert on.size and full.size
+    crossing = res.t[np.argmax(d12 < pair_spec.activation.activation_distance)]
+    assert goal_spec.activation.start < crossing <= on[0]
+    assert full[0] - on[0] == pytest.approx(pair_spec.transition.duration, abs=period + 1e-9)
+    assert on[-1] - full[-1] == pytest.approx(pair_spec.transition.duration, abs=period + 1e-9)
+    assert on[0] <= res.t[np.argmin(d12)] <= on[-1] < goal_spec.gain.tf
     # R1 meets the obstacle in Phase 1 and keeps its safety distance
     obst = res.task_names.index("avoid_O1")
     on = res.t[res.activation[:, obst] > 0]
@@ -111,9 +124,21 @@ def test_smooth_transitions_remove_the_velocity_jumps(runs):
     _, smooth = load(runs["exp2"])
     _, abrupt = load(runs["exp2"] / "abrupt")
     assert smooth["max_velocity_jump"]["value"] * 10 <= abrupt["max_velocity_jump"]["value"]
-    # and the abrupt jump happens when R4's obstacle task switches on
+    # and the abrupt jump happens when R4's obstacle task switches (within one control period),
+    # which it does on reaching the safety distance (the paper's policy: on inside d_s)
     assert abrupt["max_velocity_jump"]["robot"] == "R4"
-    assert 8.0 < abrupt["max_velocity_jump"]["time"] < 12.0
+    scenario = ts.load_scenario("exp2")
+    period = scenario.simulation.control_period
+    obstacle = next(o for o in scenario.obstacles if o.name == "O1")
+    res, _ = load(runs["exp2"] / "abrupt")
+    a = res.activation[:, res.task_names.index("avoid_R4")]
+    switches = np.nonzero(np.diff(a) != 0)[0] + 1
+    assert switches.size >= 2 and a[switches[0]] == 1.0
+    assert np.min(abs(res.t[switches] - abrupt["max_velocity_jump"]["time"])) <= period + 1e-9
+    r4 = res.robot_names.index("R4")
+    speed = np.linalg.norm(np.diff(res.q[:, r4], axis=0), axis=1).max()  # largest move per sample [m]
+    distance = np.linalg.norm(res.q[switches[0], r4] - np.asarray(obstacle.position))
+    assert distance <= obstacle.safety_distance + speed + 1e-9
 
 
 def test_fig2_runs(runs):

@@ -9,6 +9,7 @@ duration and remove the obstacle task). The simulations are real and short
 from __future__ import annotations
 
 import json
+import re
 import warnings
 from pathlib import Path
 
@@ -47,6 +48,17 @@ def _ramp_time(result: SimulationResult, task: str) -> float:
     return float(result.t[k1] - result.t[k0])
 
 
+def _straight_line_clearance() -> float:
+    """Distance from the obstacle to the segment start -> target, less the safety distance [m]."""
+    s = load_scenario(SCENARIO)
+    (o,) = s.obstacles
+    start = np.asarray(s.robots[0].pose[:2], dtype=float)
+    target = np.asarray(next(t for t in s.tasks if t.name == "reach").params["target"], dtype=float)
+    p, d = np.asarray(o.position, dtype=float) - start, target - start
+    foot = start + np.clip(p @ d / (d @ d), 0.0, 1.0) * d
+    return float(np.linalg.norm(np.asarray(o.position) - foot) - o.safety_distance)
+
+
 @pytest.fixture(scope="module")
 def results() -> dict:
     with warnings.catch_warnings():
@@ -76,9 +88,12 @@ def test_run_variants(results: dict) -> None:
     assert "avoid" not in results["no_avoid"].summary["tasks"]
     for name in ("base", "fast", "slow"):
         assert results[name].task_names == ["avoid", "reach"]
-    # ... and goes through the safety distance, which the base run keeps
+    # ... and goes through the safety distance, which the base run keeps: alone, the goal
+    # task drives the single integrator along the straight line to its target, whose
+    # distance to the obstacle gives the clearance in closed form
     clearance = {n: r.summary["obstacles"]["O1"]["min_clearance"] for n, r in results.items()}
-    assert clearance["no_avoid"] < -0.1 < 0.0 < clearance["base"]
+    assert clearance["no_avoid"] == pytest.approx(_straight_line_clearance(), abs=1e-3)
+    assert clearance["no_avoid"] < 0.0 < clearance["base"]
     # the transition durations reach the controller (base 0.2 s, fast 0.05 s, slow 0.5 s)
     for name, duration in [("base", 0.2), ("fast", 0.05), ("slow", 0.5)]:
         assert _ramp_time(results[name], "avoid") == pytest.approx(duration, abs=0.011), name
@@ -104,7 +119,14 @@ def test_run_variants_progress_and_names() -> None:
 def test_run_line(results: dict) -> None:
     line = run_line("no_avoid", results["no_avoid"].summary, width=10)
     assert line.startswith("no_avoid    max velocity jump ")
-    assert "reach: |e(tf)|" in line and "vs residual" in line and "min clearance -0.1" in line
+    summary = results["no_avoid"].summary
+    assert "reach: |e(tf)|" in line and "vs residual" in line
+    # the line shows the run's numbers, to three digits: the clearance of the closed form
+    # above, the error at t_f of the summary
+    shown = float(re.search(r"min clearance ([-+0-9.e]+) m", line).group(1))
+    assert shown == pytest.approx(_straight_line_clearance(), abs=2e-3)
+    shown = float(re.search(r"\|e\(tf\)\| ([-+0-9.e]+) ", line).group(1))
+    assert shown == pytest.approx(summary["tasks"]["reach"]["error_at_tf"], rel=5e-3)
     several = {"max_velocity_jump": {"value": 0.5, "robot": "R1", "time": 1.0},
                "tasks": {"a": {"tf": 2.0, "error_at_tf": 0.1, "residual": 0.1, "error_at_tf_over_residual": 1.0},
                          "b": {"tf": 2.0, "error_at_tf": 0.3, "residual": 0.1, "error_at_tf_over_residual": 3.0},
