@@ -46,6 +46,8 @@ add_library(teamstack_core STATIC
   cpp/src/simulator.cpp
   cpp/src/limits.cpp
   cpp/src/controller_constrained.cpp
+  cpp/src/controller_fast.cpp
+  cpp/src/block_qp.cpp
 )
 add_library(teamstack::core ALIAS teamstack_core)
 target_include_directories(teamstack_core PUBLIC

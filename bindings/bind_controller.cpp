@@ -21,7 +21,11 @@ void bind_controller(nb::module_& m) {
       .def_ro("dropped_barrier_rows", &StepDiagnostics::dropped_barrier_rows,
               "Barrier rows left out: they provably cannot bind within the speed limits.")
       .def_ro("capped_levels", &StepDiagnostics::capped_levels,
-              "Levels that stopped at the active-set iteration cap.");
+              "Levels that stopped at the active-set iteration cap.")
+      .def_ro("fast_groups", &StepDiagnostics::fast_groups,
+              "Groups solved as one strictly convex QP (limits, barriers, one full-rank equality level).")
+      .def_ro("fast_fallbacks", &StepDiagnostics::fast_fallbacks,
+              "Groups of that form that fell back to the lexicographic solver.");
   nb::class_<EntryStatus>(m, "TaskStatus", "State of one task of the stack at the last step.")
       .def_ro("name", &EntryStatus::name)
       .def_ro("kind", &EntryStatus::kind)
@@ -123,6 +127,9 @@ void bind_controller(nb::module_& m) {
          "Robot model of one robot (or all): a unicycle's wheel limit gives exact rows at the heading given to step().")
       .def("set_drop_inactive_barriers", &Controller::set_drop_inactive_barriers, "on"_a,
            "Leave out barrier rows that provably cannot bind within the speed limits (exact; on by default).")
+      .def("set_fast_constrained", &Controller::set_fast_constrained, "on"_a,
+           "Solve limits + barrier levels + one full-rank equality level of single-robot tasks as one "
+           "strictly convex QP (exact; on by default). Off: always the lexicographic solver.")
       .def("step", [](Controller& c, double t, nb::handle positions, nb::handle headings) {
         const int n = c.num_robots();
         CArray a = as_array(positions, "positions");

@@ -182,6 +182,8 @@ void Controller::step(double t, const double* q, double* qdot, const double* hea
   diag_.limit_levels[1] = LevelReport{};
   diag_.barrier_rows = 0;
   diag_.capped_levels = 0;
+  diag_.fast_groups = 0;
+  diag_.fast_fallbacks = 0;
   int u_total = 0;
   level_r2_.assign(p, 0.0);
   std::fill(qdot, qdot + n, 0.0);

@@ -57,6 +57,7 @@ void Controller::solve_subset_constrained(Group& g, int gi, int mask, double* ou
   Constrained& C = csolve_[static_cast<size_t>(gi)];
   const int n = g.n;
   const bool full = mask == (1 << g.members.size()) - 1;
+  if (g.members.empty() && fast_constrained_ && solve_fast(g, gi, out)) return;
   auto present = [mask](const Entry& en) { return !en.member || ((mask >> en.bit) & 1); };
   std::vector<Level>& L = C.levels;
   std::vector<int> origin;  // per level of L: −1, −2 the limit levels, else the controller level

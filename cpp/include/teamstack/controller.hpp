@@ -13,6 +13,7 @@
 #pragma once
 
 #include <limits>
+#include <memory>
 #include <string>
 #include <unordered_set>
 #include <vector>
@@ -115,6 +116,11 @@ struct StepDiagnostics {
   int barrier_rows = 0;          ///< barrier rows in the full solves
   int dropped_barrier_rows = 0;  ///< barrier rows left out: they provably cannot bind within the limits
   int capped_levels = 0;         ///< levels that stopped at the active-set iteration cap
+  /// Groups solved as one strictly convex QP (limits, barrier levels, then one full-rank
+  /// equality level: docs/design.md#crowds) and groups of that form that fell back to the
+  /// lexicographic solver (dependent active rows, infeasible limits or barriers, cap).
+  int fast_groups = 0;
+  int fast_fallbacks = 0;
 };
 
 class Controller {
@@ -168,6 +174,10 @@ class Controller {
   void set_robot_model(int robot, const RobotParams& params);
   /// Drop barrier rows that provably cannot bind within the speed limits (exact; default on).
   void set_drop_inactive_barriers(bool on) { drop_barriers_ = on; }
+  /// Solve a group whose stack is limits, barrier levels and one full-column-rank equality
+  /// level of single-robot tasks as one strictly convex QP (exact; default on). Off: always
+  /// the lexicographic solver.
+  void set_fast_constrained(bool on) { fast_constrained_ = on; }
   /// Whether a step is running (task callbacks run inside it; edits are refused then).
   bool in_step() const { return in_step_; }
   Eigen::VectorXd step(double t, const Eigen::Ref<const Eigen::VectorXd>& q);
@@ -307,6 +317,10 @@ class Controller {
     std::vector<int> signature;  // rows per level of the last full solve (warm start key)
   };
   std::vector<Constrained> csolve_;  // per group index
+  struct FastPath;                   // the block QP of a group (controller_fast.cpp)
+  std::vector<std::shared_ptr<FastPath>> fast_;  // per group index
+  bool fast_constrained_ = true;
+  bool solve_fast(Group& g, int gi, double* out);
   std::vector<int> sorted_;          // entry indices by (level, order)
   std::vector<Group> groups_;
   int n_groups_ = 0;

@@ -1,0 +1,106 @@
+"""The constrained path's block QP (cpp/src/controller_fast.cpp, docs/design.md#crowds):
+a group whose stack is limits -> barrier levels -> one full-rank equality level of
+single-robot tasks is solved as one strictly convex QP. It must give the lexicographic
+solver's answer (an independent implementation, itself checked against scipy in
+tests/test_inequality.py) to round-off, fall back to it when the barriers cannot all
+hold, and give the same answer whether the team is split into groups or not."""
+
+import numpy as np
+import pytest
+
+from teamstack import _core
+
+CREATE = _core.RobotParams.preset("create2")
+FR = CREATE.footprint_radius
+
+
+def spread_crowd(rng, n, gap=0.62, side=None):
+    """n robots uniformly in a square, centres at least `gap` apart (bodies 0.539 m)."""
+    side = side or np.sqrt(n) * 0.75
+    pts = []
+    while len(pts) < n:
+        c = rng.uniform(-side / 2, side / 2, 2)
+        if all(np.hypot(*(c - p)) > gap for p in pts):
+            pts.append(c)
+    return np.array(pts)
+
+
+def crowd_controller(q0, goals, limits, fast, split=True, goal_gain=1.0):
+    n = len(q0)
+    c = _core.Controller(n, split_groups=split)
+    c.add_level()
+    c.add_level()
+    c.set_robot_model(CREATE)
+    c.set_limits(limits)
+    for i in range(n):
+        for j in range(i + 1, n):
+            c.add_task(_core.PairAvoidance(i, j, 0.05, name=f"p{i}_{j}", radius_i=FR, radius_j=FR), 1, barrier=2.0)
+    for i in range(n):
+        c.add_task(_core.Goal(i, tuple(goals[i]), name=f"g{i}"), 2, gain=_core.Constant(goal_gain))
+    c.set_fast_constrained(fast)
+    return c
+
+
+def run(c, q, th, steps, dt=0.033):
+    """Closed loop of single integrators at the controlled points (headings held)."""
+    out = []
+    for k in range(steps):
+        u = c.step(k * dt, q, headings=th)
+        out.append((u.copy(), c.diagnostics.fast_groups, c.diagnostics.fast_fallbacks))
+        q = q + dt * u.reshape(-1, 2)
+        th = th + 0.1 * dt
+    return out
+
+
+LIMITS = {
+    "wheels+accel": lambda: _core.RobotLimits(max_acceleration=1.0),
+    "speed polygon": lambda: _core.RobotLimits(max_speed=0.35),
+    "box+accel": lambda: _core.RobotLimits(max_speed=0.3, max_acceleration=2.0, shape="box"),
+}
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("limits", sorted(LIMITS))
+def test_block_qp_equals_lexicographic_solver_on_random_crowds(seed, limits):
+    rng = np.random.default_rng(seed)
+    n = 10
+    q0 = spread_crowd(rng, n)
+    goals = -q0 + rng.normal(0, 0.3, q0.shape)   # everyone crosses the middle: the barriers bind
+    th = rng.uniform(-np.pi, np.pi, n)
+    fast = run(crowd_controller(q0, goals, LIMITS[limits](), True), q0, th, 60)
+    lex = run(crowd_controller(q0, goals, LIMITS[limits](), False), q0, th, 60)
+    worst = max(np.abs(a[0] - b[0]).max() for a, b in zip(fast, lex))
+    assert worst <= 1e-9 * max(1.0, max(np.abs(b[0]).max() for b in lex))
+    assert all(f[1] >= 1 for f in fast)          # the block QP did solve every step
+    assert sum(f[2] for f in fast) == 0          # and never fell back
+    assert all(b[1] == 0 for b in lex)           # the reference did not use it
+
+
+def test_block_qp_falls_back_when_the_barriers_cannot_hold():
+    # two robots start overlapping and are pushed together by their goals
+    q0 = np.array([[0.0, 0.0], [0.3, 0.0]])
+    goals = np.array([[2.0, 0.0], [-2.0, 0.0]])
+    th = np.array([0.0, np.pi])
+    c = crowd_controller(q0, goals, _core.RobotLimits(max_speed=0.3), True)
+    ref = crowd_controller(q0, goals, _core.RobotLimits(max_speed=0.3), False)
+    u = c.step(0.0, q0, headings=th)
+    r = ref.step(0.0, q0, headings=th)
+    assert c.diagnostics.fast_fallbacks == 1 and c.diagnostics.fast_groups == 0
+    assert c.diagnostics.levels[0].slack_norm > 0     # the least violation is reported
+    np.testing.assert_allclose(u, r, atol=1e-12)
+    assert np.all(np.isfinite(u)) and np.abs(u).max() <= 0.3 * (1 + 1e-9)
+
+
+def test_split_groups_equal_one_team_wide_solve():
+    # a spread-out crowd: most pairs cannot bind, the team splits into many groups
+    rng = np.random.default_rng(7)
+    n = 16
+    q0 = spread_crowd(rng, n, gap=1.0, side=8.0)
+    goals = q0 + rng.normal(0, 1.0, q0.shape)
+    th = rng.uniform(-np.pi, np.pi, n)
+    lim = _core.RobotLimits(max_acceleration=1.0)
+    split = run(crowd_controller(q0, goals, lim, True, split=True), q0, th, 40)
+    whole = run(crowd_controller(q0, goals, lim, False, split=False), q0, th, 40)
+    for a, b in zip(split, whole):
+        np.testing.assert_allclose(a[0], b[0], atol=1e-10)
+    assert max(a[1] for a in split) > 1     # several groups, each one block QP
