@@ -10,6 +10,7 @@
 #include <nanobind/stl/string.h>
 #include <nanobind/stl/vector.h>
 
+#include <cmath>
 #include <optional>
 #include <sstream>
 
@@ -114,8 +115,15 @@ inline std::vector<int> as_robots(const std::optional<std::vector<int>>& r) {
 }
 
 inline nb::object vectorize(nb::handle t, double (*f)(const Gain&, double), const Gain& g) {
-  if (PyFloat_Check(t.ptr()) || PyLong_Check(t.ptr())) return nb::float_(f(g, nb::cast<double>(t)));
+  // a NaN time has no α, ζ or error ratio (±inf are the limits before and after the window)
+  if (PyFloat_Check(t.ptr()) || PyLong_Check(t.ptr())) {
+    const double v = nb::cast<double>(t);
+    if (std::isnan(v)) throw_invalid("t: expected a time [s], got nan");
+    return nb::float_(f(g, v));
+  }
   CArray a = as_array(t, "t");
+  for (size_t i = 0; i < a.size(); ++i)
+    if (std::isnan(a.data()[i])) throw_invalid("t: expected times [s], got nan at flat index " + std::to_string(i));
   double* out = new double[a.size()];
   for (size_t i = 0; i < a.size(); ++i) out[i] = f(g, a.data()[i]);
   nb::capsule owner(out, [](void* p) noexcept { delete[] static_cast<double*>(p); });

@@ -185,7 +185,7 @@ void Controller::step(double t, const double* q, double* qdot, const double* hea
   diag_.fast_groups = 0;
   diag_.fast_fallbacks = 0;
   int u_total = 0;
-  level_r2_.assign(p, 0.0);
+  level_norm_.assign(p, ScaledNorm{});
   std::fill(qdot, qdot + n, 0.0);
   for (int gi = 0; gi < n_groups_; ++gi) {
     Group& g = groups_[static_cast<size_t>(gi)];
@@ -200,7 +200,7 @@ void Controller::step(double t, const double* q, double* qdot, const double* hea
         << "); add damping to the levels with singular tasks";
       throw Error(ErrorKind::Numerical, s.str());
     }
-  for (int l = 0; l < p; ++l) diag_.levels[l].residual = std::sqrt(level_r2_[l]);
+  for (int l = 0; l < p; ++l) diag_.levels[l].residual = level_norm_[l].value();
   update_triggers(t, qdot);
   std::copy(qdot, qdot + n, prev_qdot_.begin());
   have_prev_ = true;
@@ -235,9 +235,7 @@ std::vector<EntryStatus> Controller::status() const {
     st.level = en.level + 1;
     st.activation = en.a;
     st.alpha = en.alpha;
-    double e2 = 0.0;
-    for (int i = 0; i < en.m; ++i) e2 += e_[en.off_e + i] * e_[en.off_e + i];
-    st.error_norm = std::sqrt(e2);
+    st.error_norm = scaled_norm(e_.data() + en.off_e, en.m);
     st.in_transition = en.a > 0.0 && en.a < 1.0;
     st.leaving = en.leaving;
     st.activations = en.activations;

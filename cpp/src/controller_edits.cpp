@@ -131,8 +131,37 @@ static void check_options(const Task& task, const TaskOptions& o) {
     s << "end: expected end > start = " << o.start << ", got " << o.end;
     throw_invalid(s.str());
   }
-  if (!std::isnan(o.activation_distance)) require_nonnegative(o.activation_distance, "activation_distance");
-  if (!std::isnan(o.rejoin_time)) require_positive(o.rejoin_time, "rejoin_time");
+  if (std::isnan(o.start) || std::isnan(o.end))
+    throw_invalid(std::string(std::isnan(o.start) ? "start" : "end") +
+                  ": expected a time [s] (or none for an open window), got nan");
+  // Unset optional values mean "default"; a set one is checked like any other value (a NaN
+  // is refused, never read as "unset").
+  if (o.activation_distance) {
+    const double d = *o.activation_distance;
+    require_nonnegative(d, "activation_distance");
+    if (is_trigger(o.policy)) {
+      const double ds = task.safety_distance();
+      const bool early = o.policy == Policy::Early;
+      if (early ? !(d > ds) : !(d >= ds)) {
+        std::ostringstream s;
+        s << "activation_distance: expected activation_distance " << (early ? ">" : ">=") << " safety_distance = "
+          << ds << " m for the " << policy_name(o.policy) << " policy of task '" << task.name() << "', got " << d;
+        throw_invalid(s.str());
+      }
+    }
+  }
+  if (o.rejoin_time) {
+    require_positive(*o.rejoin_time, "rejoin_time");
+    // the rejoin window is a TBG over [t, t + rejoin_time]: it must be one (finite α)
+    const Gain& g = o.gain;
+    try {
+      (void)Gain::tbg(0.0, *o.rejoin_time, g.is_tbg() ? g.alpha0() : defaults::alpha0,
+                      g.is_tbg() ? g.delta() : defaults::delta);
+    } catch (const Error& e) {
+      throw_invalid(std::string("rejoin_time: the window of the gain after rejoining is not valid (") + e.what() +
+                    ")");
+    }
+  }
   if (o.barrier) {
     if (!(o.gamma > 0.0) || !std::isfinite(o.gamma)) {
       std::ostringstream s;

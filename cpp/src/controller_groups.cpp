@@ -160,7 +160,7 @@ void Controller::solve_group(Group& g, double* qdot, int gi) {
     for (int i = 0; i < en.m; ++i) {
       double d = jq_[i] - des_[en.off_e + i];
       if (en.opt.barrier) d = std::min(d, 0.0);  // a barrier row is violated only below its bound
-      level_r2_[en.level] += d * d;
+      level_norm_[en.level].add(d);
     }
   }
 }

@@ -51,9 +51,16 @@ void Controller::update_activations(double t) {
       if (target != en.act.target()) {
         en.act.ramp(anchor, target, en.opt.duration, en.opt.shape);
         ++(target > 0.0 ? en.activations : en.deactivations);
-        if (target > 0.0 && en.rejoining && !std::isnan(en.opt.rejoin_time)) {
+        if (target > 0.0 && en.rejoining && en.opt.rejoin_time) {
           const Gain& g = en.opt.gain;
-          en.opt.gain = Gain::tbg(anchor, anchor + en.opt.rejoin_time, g.is_tbg() ? g.alpha0() : defaults::alpha0,
+          const double tf = anchor + *en.opt.rejoin_time;
+          if (!(tf > anchor)) {
+            std::ostringstream s;
+            s << "task '" << en.name << "': rejoin_time = " << *en.opt.rejoin_time << " s is lost in rounding at t = "
+              << anchor << " s (the rejoin window would be empty); use a longer rejoin_time";
+            throw Error(ErrorKind::Numerical, s.str());
+          }
+          en.opt.gain = Gain::tbg(anchor, tf, g.is_tbg() ? g.alpha0() : defaults::alpha0,
                                   g.is_tbg() ? g.delta() : defaults::delta);
         }
         en.rejoining = target == 0.0 && yielded;
@@ -95,9 +102,9 @@ void Controller::update_triggers(double t, const double* qdot) {
     const double e = e_[en.off_e], bound = rate_[en.off_e];
     bool on = en.trigger_on;
     if (en.opt.policy == Policy::Early) {
-      const double margin = std::isnan(en.opt.activation_distance)
+      const double margin = !en.opt.activation_distance
                                 ? defaults::early_margin
-                                : en.opt.activation_distance - en.task->safety_distance();
+                                : *en.opt.activation_distance - en.task->safety_distance();
       if (!on && e < margin && rest < bound) on = true;
       else if (on && rest >= bound + en.opt.hysteresis) on = false;
     } else {  // Paper: on inside d_s while the rest drives inwards; off once it no longer does

@@ -36,6 +36,14 @@ Gain Gain::tbg(double t0, double tf, double alpha0, double delta) {
     s << "tf: expected tf > t0 = " << t0 << ", got " << tf;
     throw_invalid(s.str());
   }
+  // The window's length T = tf − t0 enters every formula (s = (t − t0)/T, ζ̇ = ζ'(s)/T,
+  // e^{−α0 T}): it must be a finite number, not an overflow of two finite times.
+  if (!std::isfinite(tf - t0)) {
+    std::ostringstream s;
+    s << "tf: expected a window tf - t0 that is a finite number of seconds, got t0 = " << t0 << ", tf = " << tf
+      << " (tf - t0 overflows)";
+    throw_invalid(s.str());
+  }
   require_nonnegative(alpha0, "alpha0");
   require_positive(delta, "delta");
   Gain g;
@@ -44,6 +52,14 @@ Gain Gain::tbg(double t0, double tf, double alpha0, double delta) {
   g.tf_ = tf;
   g.alpha0_ = alpha0;
   g.delta_ = delta;
+  // α peaks near ~3.42/(T δ^{1/3}): a window too short for its δ overflows it
+  const double peak = g.peak_alpha();
+  if (!std::isfinite(peak)) {
+    std::ostringstream s;
+    s << "tf: expected a window tf - t0 long enough for alpha to stay finite with delta = " << delta
+      << ", got tf - t0 = " << tf - t0 << " s (alpha would overflow)";
+    throw_invalid(s.str());
+  }
   return g;
 }
 
@@ -65,7 +81,9 @@ double Gain::alpha(double t) const {
 
 double Gain::error_ratio(double t) const {
   if (kind_ != Kind::TBG) return std::exp(-alpha0_ * std::max(t, 0.0));
-  return std::exp(-alpha0_ * (t - t0_)) * (1.0 - zeta(t) + delta_) / (1.0 + delta_);
+  // α0 = 0: no exponential part (also when t − t0 overflows, where 0·∞ would be NaN)
+  const double decay = alpha0_ == 0.0 ? 1.0 : std::exp(-alpha0_ * (t - t0_));
+  return decay * (1.0 - zeta(t) + delta_) / (1.0 + delta_);
 }
 
 double Gain::residual_ratio() const {
@@ -75,27 +93,32 @@ double Gain::residual_ratio() const {
 
 double Gain::peak_alpha() const {
   if (kind_ != Kind::TBG) return alpha0_;
-  // α is unimodal on [t0, tf]: golden-section search on the normalized time.
-  const double T = tf_ - t0_;
-  auto f = [&](double s) { return alpha(t0_ + s * T); };
+  // α(t) = α0 + φ(s)/T with φ(s) = ζ'(s)/(1 − ζ(s) + δ) on the normalized time s, which is
+  // unimodal on [0, 1]: golden-section search on φ (free of T and t0, so neither a tiny
+  // window nor a far-away one degrades it), then one division by T.
+  auto phi = [&](double s) { return quintic_derivative(s) / (1.0 - quintic(s) + delta_); };
   double a = 0.0, b = 1.0;
   const double r = 0.5 * (std::sqrt(5.0) - 1.0);
   double c = b - r * (b - a), d = a + r * (b - a);
   for (int i = 0; i < 100; ++i) {
-    if (f(c) > f(d)) b = d; else a = c;
+    if (phi(c) > phi(d)) b = d; else a = c;
     c = b - r * (b - a);
     d = a + r * (b - a);
   }
-  return f(0.5 * (a + b));
+  return alpha0_ + phi(0.5 * (a + b)) / (tf_ - t0_);
 }
 
 Gain Gain::shifted(double dt) const {
-  Gain g = *this;
-  if (kind_ == Kind::TBG) {
-    g.t0_ += dt;
-    g.tf_ += dt;
+  require_finite(dt, "dt");
+  if (kind_ != Kind::TBG) return *this;
+  const double t0 = t0_ + dt, tf = tf_ + dt;
+  if (!std::isfinite(t0) || !std::isfinite(tf) || !(tf > t0)) {
+    std::ostringstream s;
+    s << "dt: expected a shift that keeps the window [t0, tf] = [" << t0_ << ", " << tf_
+      << "] finite and non-empty, got dt = " << dt << " (window [" << t0 << ", " << tf << "])";
+    throw_invalid(s.str());
   }
-  return g;
+  return tbg(t0, tf, alpha0_, delta_);
 }
 
 }  // namespace teamstack

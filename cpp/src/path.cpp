@@ -1,6 +1,7 @@
 #include "teamstack/path.hpp"
 
 #include <algorithm>
+#include <cmath>
 #include <sstream>
 
 #include "teamstack/errors.hpp"
@@ -43,6 +44,27 @@ Path Path::waypoints(const Eigen::MatrixX2d& points, const Eigen::VectorXd& time
       s << "times: expected strictly increasing times, got " << times[k - 1] << " then " << times[k];
       throw_invalid(s.str());
     }
+  // Each segment's velocity (p_{k+1} − p_k)/(t_{k+1} − t_k) and the interpolation
+  // s = (t − t_k)/(t_{k+1} − t_k) must be finite: refuse intervals that overflow, and intervals
+  // too short (down to subnormal) for the distance covered in them.
+  for (Eigen::Index k = 1; k < times.size(); ++k) {
+    const double dt = times[k] - times[k - 1];
+    const double dx = points(k, 0) - points(k - 1, 0), dy = points(k, 1) - points(k - 1, 1);
+    if (!std::isfinite(dx) || !std::isfinite(dy)) {
+      std::ostringstream s;
+      s << "waypoints: expected waypoints " << k - 1 << " and " << k << " a finite distance apart, got ("
+        << points(k - 1, 0) << ", " << points(k - 1, 1) << ") and (" << points(k, 0) << ", " << points(k, 1)
+        << ") (their difference overflows)";
+      throw_invalid(s.str());
+    }
+    if (!std::isfinite(dt) || !std::isfinite(dx / dt) || !std::isfinite(dy / dt)) {
+      std::ostringstream s;
+      s << "times: expected times that give a finite velocity from waypoint " << k - 1 << " to " << k
+        << " (a finite interval, not too short for the distance), got " << times[k - 1] << " then " << times[k]
+        << " s (an interval of " << dt << " s for a displacement of (" << dx << ", " << dy << ") m)";
+      throw_invalid(s.str());
+    }
+  }
   Path p;
   p.kind_ = points.rows() == 1 ? Kind::Static : Kind::Waypoints;
   p.p0_ = points.row(0).transpose();

@@ -6,6 +6,7 @@
 #include <sstream>
 
 #include "teamstack/errors.hpp"
+#include "teamstack/scaled_norm.hpp"
 
 namespace teamstack {
 
@@ -498,15 +499,15 @@ void HierarchySolver::solve_unchecked(const std::vector<Level>& levels, Hierarch
   for (int k = 0; k < p; ++k) {
     const Level& L = levels[k];
     const int m = static_cast<int>(L.jacobian.rows());
-    double s2 = 0.0;
+    ScaledNorm s2;
     const double* Jd = L.jacobian.data();
     for (int i = 0; i < m; ++i) {
       double v = -L.rate[i];
       for (int l = 0; l < n; ++l) v += Jd[i + static_cast<size_t>(l) * m] * qdot[l];
-      s2 += v * v;
+      s2.add(v);
     }
     LevelReport& rep = res.levels[k];
-    rep.residual = std::sqrt(s2);
+    rep.residual = s2.value();
     rep.slack_norm = rep.residual;
     rep.active.clear();
     rep.iterations = 0;

@@ -14,6 +14,7 @@
 #include <cmath>
 #include <limits>
 
+#include "teamstack/scaled_norm.hpp"
 #include "teamstack/solver.hpp"
 
 namespace teamstack {
@@ -102,7 +103,7 @@ void HierarchySolver::solve_lexicographic(const std::vector<Level>& levels, Hier
     // inequality rows stay inequalities on their own bounds.
     grow(jw_, static_cast<size_t>(std::max(m, 1)) * n);
     int mf = 0;
-    double s2 = 0.0;
+    ScaledNorm s2;
     for (int i = 0; i < m; ++i) {
       const signed char st = state_[i];
       if (st == kUnconstrained) continue;
@@ -111,7 +112,7 @@ void HierarchySolver::solve_lexicographic(const std::vector<Level>& levels, Hier
       if (st == kEquality) w = v - lo;
       else if (v > hi) w = v - hi;
       else if (v < lo) w = v - lo;
-      s2 += w * w;
+      s2.add(w);
       bool fixed = st == kEquality;
       if (st == kUpper || st == kLower) {
         const double bound = st == kUpper ? hi : lo;
@@ -124,7 +125,7 @@ void HierarchySolver::solve_lexicographic(const std::vector<Level>& levels, Hier
         hard_.push_back(HardRow{k, i, lo, hi, an_[i], st == kFree ? kFree : st});
       }
     }
-    rep.slack_norm = std::sqrt(s2);
+    rep.slack_norm = s2.value();
     // rows were gathered with leading dimension m (mf <= m): factor with ldj = m
     LevelFactor& F = factors_[k];
     F.factor(Z, r, jw_.data(), m, mf, n, 0.0, options_);
@@ -147,18 +148,18 @@ void HierarchySolver::solve_lexicographic(const std::vector<Level>& levels, Hier
     const int m = static_cast<int>(L.jacobian.rows());
     LevelReport& rep = res.levels[k];
     rep.active.clear();
-    double s2 = 0.0;
+    ScaledNorm s2;
     for (int i = 0; i < m; ++i) {
       const double v = row_dot(L.jacobian, i, res.qdot.data()), lo = L.lo(i), hi = L.hi(i);
       double w = 0.0;
       if (v > hi) w = v - hi;
       else if (v < lo) w = v - lo;
-      s2 += w * w;
+      s2.add(w);
       if (lo != hi && (v >= hi - options_.slack_tolerance * scale_of(hi) ||
                        v <= lo + options_.slack_tolerance * scale_of(lo)))
         rep.active.push_back(i);
     }
-    rep.residual = std::sqrt(s2);
+    rep.residual = s2.value();
   }
 }
 

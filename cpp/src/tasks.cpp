@@ -1,5 +1,6 @@
 #include "teamstack/tasks.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <set>
 #include <sstream>
@@ -70,7 +71,12 @@ void Task::check_team(int team_size) const {
         << team_size - 1 << ")";
       throw Error(ErrorKind::RobotIndex, s.str());
     }
-  if (robots_.empty() && team_size < 1) throw_invalid("team: expected at least one robot");
+  if (robots_.empty() && team_size < std::max(1, min_robots())) {
+    std::ostringstream s;
+    s << "task '" << (name_.empty() ? kind() : name_) << "': robots: expected at least " << std::max(1, min_robots())
+      << " robots (a " << kind() << " task over all robots), got a team of " << team_size;
+    throw_invalid(s.str());
+  }
 }
 
 void Task::check_q(const Eigen::Ref<const Eigen::VectorXd>& q, double t) const {

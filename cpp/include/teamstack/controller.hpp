@@ -14,6 +14,7 @@
 
 #include <limits>
 #include <memory>
+#include <optional>
 #include <string>
 #include <unordered_set>
 #include <vector>
@@ -23,6 +24,7 @@
 #include "teamstack/gains.hpp"
 #include "teamstack/limits.hpp"
 #include "teamstack/models.hpp"
+#include "teamstack/scaled_norm.hpp"
 #include "teamstack/solver.hpp"
 #include "teamstack/task.hpp"
 
@@ -44,8 +46,10 @@ struct TaskOptions {
   double end = std::numeric_limits<double>::infinity();     ///< Window policy [s]
   TransitionShape shape = TransitionShape::Cosine;
   double duration = 0.0;  ///< transition duration [s]; 0 = abrupt
-  /// Early policy: switch-on distance d_a [m] (error e < d_a − d_s). NaN = d_s + defaults::early_margin.
-  double activation_distance = std::numeric_limits<double>::quiet_NaN();
+  /// Early policy: switch-on distance d_a [m] (error e < d_a − d_s); unset = d_s +
+  /// defaults::early_margin. When set it must be finite and > d_s (early) or >= d_s (paper);
+  /// NaN is refused, not taken as unset.
+  std::optional<double> activation_distance;
   /// Triggers switch off only when the rest of the stack beats the bound by this margin
   /// [task units/s] (hysteresis against chattering).
   double hysteresis = defaults::hysteresis;
@@ -54,8 +58,9 @@ struct TaskOptions {
   std::vector<std::string> yield_to;
   /// When a task that gave way comes back at time t, its gain becomes a TBG over
   /// [t, t + rejoin_time] (keeping α0 and δ of its gain): it converges again at a
-  /// prescribed time. NaN: keep the original gain.
-  double rejoin_time = std::numeric_limits<double>::quiet_NaN();
+  /// prescribed time. Unset: keep the original gain. When set it must be finite, > 0 and
+  /// long enough for that TBG's α to stay finite (NaN is refused, not taken as unset).
+  std::optional<double> rejoin_time;
   /// Barrier form: the task is the always-present inequality ė ≥ −γ e on each row (e ≥ 0
   /// is the safe set), J q̇ ≥ −γ e − ∂e/∂t, instead of the equality ė = −α e. It never
   /// switches, so the command stays continuous. With a window (or insert/remove) the bound
@@ -325,7 +330,8 @@ class Controller {
   std::vector<Group> groups_;
   int n_groups_ = 0;
   std::vector<int> parent_, group_of_, robot_group_, local_of_;
-  std::vector<double> Jlevel_, rhs_, des_, jq_, level_r2_;
+  std::vector<double> Jlevel_, rhs_, des_, jq_;
+  std::vector<ScaledNorm> level_norm_;  // per-level residual of the step
   // structured path workspace
   std::vector<double> sw_;                    // scatter values (group columns), kept zero
   std::vector<int> smark_, spos_, sroot_;     // column marks / positions, robot union-find

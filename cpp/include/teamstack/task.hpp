@@ -35,6 +35,9 @@ class Task {
   }
   /// Team index of the j-th robot of the task.
   int robot(int j) const { return robots_.empty() ? j : robots_[static_cast<size_t>(j)]; }
+  /// Fewest robots the task is defined on (2 for variance and adjacent distance): an
+  /// explicit robot list or, for a task over all robots, the team (checked by check_team).
+  virtual int min_robots() const { return 1; }
   /// Smallest team size for which the task is defined (largest index + 1).
   int min_team_size() const;
   /// Throws RobotIndex / InvalidArgument errors if the task cannot act on a team of that size.

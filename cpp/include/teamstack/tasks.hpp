@@ -90,6 +90,7 @@ class VarianceTask : public Task {
  public:
   VarianceTask(const Eigen::Vector2d& target, std::vector<int> robots = {}, std::string name = "");
   std::string kind() const override { return "variance"; }
+  int min_robots() const override { return 2; }
   void evaluate(const double* q, int n, double t, double* e, double* J, double* e_t) const override;
   const Eigen::Vector2d& target() const { return target_; }
 
@@ -102,6 +103,7 @@ class AdjacentDistanceTask : public Task {
  public:
   AdjacentDistanceTask(double target, std::vector<int> robots = {}, std::string name = "");
   std::string kind() const override { return "adjacent_distance"; }
+  int min_robots() const override { return 2; }
   void evaluate(const double* q, int n, double t, double* e, double* J, double* e_t) const override;
   double target() const { return target_; }
 

@@ -777,6 +777,10 @@ def _tasks_of(tm: Any, ctx: _Context, loc: tuple[Any, ...]) -> list[TaskSpec]:
             gain.tf - gain.t0 < ctx.control_period:
         ctx.fail(loc + ("gain", "tf"), f"expected tf - t0 >= control_period = {_fmt(ctx.control_period)} s (a gain "
                  f"converges over at least one control tick), got tf - t0 = {_fmt(gain.tf - gain.t0)} s")
+    if tm.rejoin_time is not None and tm.rejoin_time < ctx.control_period:
+        ctx.fail(loc + ("rejoin_time",), f"expected rejoin_time >= control_period = {_fmt(ctx.control_period)} s "
+                 f"(the gain after rejoining converges over at least one control tick), got "
+                 f"{_fmt(tm.rejoin_time)} s")
     if (w := _tbg_warning(gain, ctx.control_period)) is not None:
         line, key = ctx.where(loc + ("gain",))
         ctx.warn.append((line, key or "", w))

@@ -324,7 +324,18 @@ class Obstacle(Section):
                                 f"{fmt(t)}" if i == 0 else
                                 f"expected strictly increasing times (> {fmt(times[-1])}), got {fmt(t)}", "times", i)
                 times.append(t)
-        return tuple([tuple(self.position)] + points), tuple(times)  # type: ignore[return-value]
+        # each segment's velocity must be finite (the core refuses it otherwise, without a line)
+        every = [tuple(self.position)] + points
+        for i in range(1, len(times)):
+            dt = times[i] - times[i - 1]
+            dx, dy = every[i][0] - every[i - 1][0], every[i][1] - every[i - 1][1]
+            if not (dt > 0.0 and math.isfinite(dx / dt) and math.isfinite(dy / dt)):
+                where = ("speed",) if self.speed is not None else ("times", i - 1)
+                raise error(f"expected waypoint times that give a finite velocity, got {fmt(times[i - 1])} then "
+                            f"{fmt(times[i])} s for {fmt(math.hypot(dx, dy))} m (from "
+                            f"{'position' if i == 1 else f'waypoint {i - 2}'} to waypoint {i - 1})",
+                            *where)
+        return tuple(every), tuple(times)  # type: ignore[return-value]
 
 
 # --------------------------------------------------------------------------

@@ -75,3 +75,6 @@ variant_null_misspelt_key.yaml: variants[0].obstacles.cart.veloity
 task_name_too_long.yaml: tasks[0].name
 deep_nesting.yaml: nested too deeply
 alias_bomb.yaml: too large
+waypoint_times_subnormal.yaml: obstacles[0].times[0]
+waypoint_speed_same_time.yaml: obstacles[0].speed
+rejoin_time_tiny.yaml: tasks[1].rejoin_time
