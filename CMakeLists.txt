@@ -47,6 +47,7 @@ add_library(teamstack_core STATIC
   cpp/src/limits.cpp
   cpp/src/controller_constrained.cpp
   cpp/src/controller_fast.cpp
+  cpp/src/controller_pairs.cpp
   cpp/src/block_qp.cpp
 )
 add_library(teamstack::core ALIAS teamstack_core)

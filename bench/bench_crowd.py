@@ -57,7 +57,7 @@ def crowd_metrics(t, B, axle, goals, qdot, radius):
     return contacts, float(clr.min()), arrival, dv, int(arrived[-1].sum())
 
 
-def run_teamstack(n, max_speed=None):
+def run_teamstack(n, max_speed=None, control_period=None):
     text = crowd_text(n)
     if max_speed is not None:
         text = text.replace("limits: {max_acceleration: 1.0}",
@@ -65,6 +65,8 @@ def run_teamstack(n, max_speed=None):
     spec = ts.scenario.parse_scenario(text, name=f"crowd{n}")
     if max_speed is not None:  # slower: more time to arrive
         spec = spec.with_overrides({"simulation.duration": math.ceil(2 * ring_radius(n) / (0.7 * max_speed) + 25)})
+    if control_period is not None:
+        spec = spec.with_overrides({"simulation.control_period": control_period})
     r = ts.simulate(spec)
     goals = np.array([tk.params["target"] for tk in spec.tasks if tk.kind == "goal"])
     m = crowd_metrics(r.t, r.q, r.pose[:, :, :2], goals, r.qdot, spec.robots[0].radius)
@@ -119,59 +121,120 @@ def run_rps(n, duration=None):
     return m, np.array(steps), sat, (np.array(ts_), np.array(axles))
 
 
-def step_timing(n, repeats=20):
-    """Controller step at the crowd's start and mid-crossing (random disc of the same density)."""
-    R = ring_radius(n)
+def _crowd_controller(n, q, goals):
     c = _core.Controller(n)
     c.add_level()
     c.add_level()
     p = _core.RobotParams.preset("create2")
     c.set_robot_model(p)
     c.set_limits(_core.RobotLimits(max_acceleration=1.0))
-    fr = p.footprint_radius
+    c.add_task(_core.PairAvoidanceSet(None, 0.05, [p.footprint_radius], name="apart"), 1, barrier=2.0)
     for i in range(n):
-        for j in range(i + 1, n):
-            c.add_task(_core.PairAvoidance(i, j, 0.05, name=f"p{i}_{j}", radius_i=fr, radius_j=fr), 1, barrier=2.0)
+        c.add_task(_core.Goal(i, tuple(goals[i]), name=f"g{i}"), 2, gain=_core.Constant(1.0))
+    return c
+
+
+def _disc(n, rng, gap=0.9):
+    """n points in a disc at the ring's neighbour spacing (the crowded middle), at least 0.6 m apart."""
+    radius = gap * math.sqrt(n) / 2
+    pts = np.empty((0, 2))
+    while len(pts) < n:
+        c = rng.uniform(-radius, radius, 2)
+        if c @ c <= radius * radius and (len(pts) == 0 or np.min(np.hypot(*(pts - c).T)) > 0.6):
+            pts = np.vstack([pts, c])
+    return pts
+
+
+def step_timing(n, steps):
+    """Controller step of the crowd (one PairAvoidanceSet, goals, Create limits) over a closed
+    loop of `steps` periods (points integrated, headings along the motion), from the ring and
+    from a dense disc: median and max step time, kept/dropped rows, groups, fallbacks."""
+    R = ring_radius(n)
     a = 2 * np.pi * np.arange(n) / n
     ring = np.column_stack([R * np.cos(a), R * np.sin(a)])
-    for i in range(n):
-        c.add_task(_core.Goal(i, tuple(-ring[i]), name=f"g{i}"), 2, gain=_core.Constant(1.0))
+    disc = _disc(n, np.random.default_rng(n))
     out = {}
-    for label, q in (("start", ring),):
-        c.reset()
-        th = np.arctan2(-q[:, 1], -q[:, 0])
-        c.step(0.0, q, headings=th)
-        per = []
-        for k in range(repeats):
+    for label, q0, goals in (("ring start", ring, -ring), ("dense disc", disc, -disc)):
+        c = _crowd_controller(n, q0, goals)
+        q = q0.copy()
+        th = np.arctan2(goals[:, 1] - q[:, 1], goals[:, 0] - q[:, 0])
+        per, kept, dropped, groups, fallbacks = [], [], [], [], 0
+        for k in range(steps):
             t0 = time.perf_counter()
-            c.step(0.033 * (k + 1), q, headings=th)
+            u = c.step(0.033 * k, q, headings=th)
             per.append(time.perf_counter() - t0)
-        out[label] = (float(np.median(per)), c.diagnostics.dropped_barrier_rows, c.diagnostics.barrier_rows)
+            d = c.diagnostics
+            kept.append(d.barrier_rows)
+            dropped.append(d.dropped_barrier_rows)
+            groups.append(d.groups)
+            fallbacks += d.fast_fallbacks
+            u = u.reshape(-1, 2)
+            q = q + 0.033 * u
+            moving = np.linalg.norm(u, axis=1) > 1e-3
+            th = np.where(moving, np.arctan2(u[:, 1], u[:, 0]), th)
+        out[label] = dict(median=float(np.median(per)), max=float(np.max(per)), kept=float(np.mean(kept)),
+                          dropped=float(np.mean(dropped)), groups=float(np.mean(groups)), fallbacks=fallbacks)
     return out
 
 
+def rps_step_timing(n, steps):
+    """The Robotarium's certificate on the same ring start (its cvxopt QP over every pair)."""
+    from cvxopt import solvers
+    from rps.utilities.barrier_certificates import create_single_integrator_barrier_certificate
+    solvers.options["show_progress"] = False
+    p = _core.RobotParams.preset("create2")
+    cert = create_single_integrator_barrier_certificate(barrier_gain=100,
+                                                        safety_radius=2 * p.footprint_radius + 0.05,
+                                                        magnitude_limit=0.2)
+    R = ring_radius(n)
+    a = 2 * np.pi * np.arange(n) / n
+    q = np.column_stack([R * np.cos(a), R * np.sin(a)])
+    goals = -q
+    per = []
+    for _ in range(steps):
+        dxi = (goals - q).T.copy()
+        t0 = time.perf_counter()
+        dxi = cert(dxi, q.T.copy())
+        per.append(time.perf_counter() - t0)
+        q = q + 0.033 * np.asarray(dxi).T
+    return float(np.median(per)), float(np.max(per))
+
+
 def chain_timing(sizes=(50, 100, 200, 400), repeats=3):
-    """Step time of a chain of pair-avoidance equality tasks (level 1) over goals (level 2)."""
+    """A chain of pair tasks over goals, N = 50 .. 400: the pair tasks as equality tasks
+    (level 1, structured path) and as barriers with speed limits (the goals squeeze the chain,
+    so every barrier binds; block QP). Median step time and the fitted exponent of each."""
     rows = []
     for n in sizes:
-        c = _core.Controller(n)
-        c.add_level()
-        c.add_level()
-        q = np.column_stack([np.arange(n) * 0.3, np.zeros(n)])
-        for i in range(n - 1):
-            c.add_task(_core.PairAvoidance(i, i + 1, 0.2, name=f"p{i}"), 1, gain=_core.Constant(1.0))
-        for i in range(n):
-            c.add_task(_core.Goal(i, (i * 0.3, 1.0), name=f"g{i}"), 2, gain=_core.Constant(1.0))
-        c.step(0.0, q)
-        per = []
-        for k in range(repeats):
-            t0 = time.perf_counter()
-            c.step(0.01 * (k + 1), q)
-            per.append(time.perf_counter() - t0)
-        rows.append((n, float(np.median(per))))
-    ns, tt = np.array([r[0] for r in rows], float), np.array([r[1] for r in rows])
-    slope = float(np.polyfit(np.log(ns[-3:]), np.log(tt[-3:]), 1)[0])
-    return rows, slope
+        times = []
+        for barrier in (False, True):
+            c = _core.Controller(n)
+            c.add_level()
+            c.add_level()
+            q = np.column_stack([np.arange(n) * 0.3, np.zeros(n)])
+            if barrier:
+                c.set_limits(_core.RobotLimits(max_speed=0.5))
+            for i in range(n - 1):
+                if barrier:
+                    c.add_task(_core.PairAvoidance(i, i + 1, 0.2, name=f"p{i}"), 1, barrier=2.0)
+                else:
+                    c.add_task(_core.PairAvoidance(i, i + 1, 0.2, name=f"p{i}"), 1, gain=_core.Constant(1.0))
+            for i in range(n):
+                target = (i * (0.15 if barrier else 0.3), 1.0)
+                c.add_task(_core.Goal(i, target, name=f"g{i}"), 2, gain=_core.Constant(1.0))
+            c.step(0.0, q)
+            per = []
+            for k in range(repeats):
+                t0 = time.perf_counter()
+                c.step(0.01 * (k + 1), q)
+                per.append(time.perf_counter() - t0)
+            if barrier:
+                assert c.diagnostics.fast_groups >= 1 and c.diagnostics.fast_fallbacks == 0
+            times.append(float(np.median(per)))
+        rows.append((n, *times))
+    ns = np.array([r[0] for r in rows], float)
+    slopes = [float(np.polyfit(np.log(ns[-3:]), np.log(np.array([r[i] for r in rows])[-3:]), 1)[0]) for i in (1, 2)]
+    return rows, slopes
 
 
 def figure(runs, path):
@@ -203,8 +266,9 @@ def main() -> None:
     sizes = args.sizes or ([8, 16, 32, 64] if args.full else [8, 16, 32])
     lines = machine_info() + ["", "## Antipodal crowd (Create 2, footprint r + b = 0.2695 m, 30 Hz)", "",
                               "| method | N | contacts | min body clearance [m] | robots arrived | arrival [s] | "
-                              "largest Δcommand [m/s] | wheel saturations | step median [ms] | step p99 [ms] |",
-                              "|---|---|---|---|---|---|---|---|---|---|"]
+                              "largest Δcommand [m/s] | at Δt/2 [m/s] | wheel saturations | step median [ms] | "
+                              "step max [ms] |",
+                              "|---|---|---|---|---|---|---|---|---|---|---|"]
     try:
         import rps  # noqa: F401
         have_rps = True
@@ -213,8 +277,10 @@ def main() -> None:
         lines.insert(0, f"rps not importable: {exc}")
     jobs = [(n, m) for n in sizes for m in ("teamstack", "teamstack 0.2 m/s") + (("rps",) if have_rps else ())]
     for n, method in tqdm(jobs, desc="crowd runs"):
+        half = ""
         if method == "teamstack":
             (c, clr, arr, dv, narr), steps, sat, traj = run_teamstack(n)
+            half = f"{run_teamstack(n, control_period=0.0165)[0][3]:.4f}"
         elif method == "teamstack 0.2 m/s":
             (c, clr, arr, dv, narr), steps, sat, traj = run_teamstack(n, max_speed=0.2)
         else:
@@ -223,17 +289,28 @@ def main() -> None:
             slug = method.replace(" ", "_").replace("/", "")
             figure({f"{method}, N = {n}": traj}, OUT / "crowd" / f"crowd{n}_{slug}.png")
         arr_s = f"{arr:.1f}" if arr is not None else "not all"
-        lines.append(f"| {method} | {n} | {c} | {clr:.3f} | {narr}/{n} | {arr_s} | {dv:.4f} | {sat} | "
-                     f"{np.median(steps) * 1e3:.3f} | {np.percentile(steps, 99) * 1e3:.3f} |")
-    lines += ["", "## Controller step of the crowd (all pairs as barrier tasks), from Python", "",
-              "| N | pair tasks | step [ms] | barrier rows kept / dropped |", "|---|---|---|---|"]
-    for n in tqdm((100,) if not args.full else (100, 1000), desc="step timing"):
-        for label, (sec, dropped, kept) in step_timing(n, repeats=10 if n == 100 else 3).items():
-            lines.append(f"| {n} ({label}) | {n * (n - 1) // 2} | {sec * 1e3:.3f} | {kept} / {dropped} |")
-    rows, slope = chain_timing()
-    lines += ["", "## Chain of pair-avoidance equality tasks over goals (structured path)", "",
-              "| robots | step [s] |", "|---|---|"] + [f"| {n} | {t:.4f} |" for n, t in rows]
-    lines.append(f"\nexponent (log-log fit over the last three sizes): {slope:.2f}")
+        lines.append(f"| {method} | {n} | {c} | {clr:.3f} | {narr}/{n} | {arr_s} | {dv:.4f} | {half} | {sat} | "
+                     f"{np.median(steps) * 1e3:.3f} | {np.max(steps) * 1e3:.3f} |")
+    lines += ["", "## Controller step of the crowd (one PairAvoidanceSet in barrier form, a goal per robot, "
+              "Create wheel and acceleration limits), closed loop, from Python", "",
+              "| N | start | steps | step median [ms] | step max [ms] | rows kept / dropped (mean) | groups (mean) | "
+              "fallbacks |", "|---|---|---|---|---|---|---|---|"]
+    for n in tqdm((100, 1000), desc="step timing"):
+        steps = 300 if n == 100 else 150
+        for label, r in step_timing(n, steps).items():
+            lines.append(f"| {n} | {label} | {steps} | {r['median'] * 1e3:.3f} | {r['max'] * 1e3:.3f} | "
+                         f"{r['kept']:.0f} / {r['dropped']:.0f} | {r['groups']:.1f} | {r['fallbacks']} |")
+    if have_rps:
+        med, mx = rps_step_timing(100, 30)
+        lines.append(f"\nrps `create_single_integrator_barrier_certificate` on the N = 100 ring start (30 steps): "
+                     f"median {med * 1e3:.1f} ms, max {mx * 1e3:.1f} ms. N = 1000 is not run: its QP is dense "
+                     "over all N(N-1)/2 pairs (a 499500 x 2000 constraint matrix, 8 GB).")
+    rows, slopes = chain_timing()
+    lines += ["", "## Chain of pair tasks over goals", "",
+              "| robots | equality pair tasks, structured path [s] | barrier pair tasks + speed limit, block QP [s] |",
+              "|---|---|---|"] + [f"| {n} | {a:.4f} | {b:.5f} |" for n, a, b in rows]
+    lines.append(f"\nexponent (log-log fit over the last three sizes): equality {slopes[0]:.2f}, "
+                 f"barrier {slopes[1]:.2f}")
     report = "\n".join(lines) + "\n"
     print(report)
     if args.save:

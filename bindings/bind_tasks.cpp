@@ -83,6 +83,16 @@ void bind_tasks(nb::module_& m) {
            "safety_distance"_a, "name"_a = "", "radius_i"_a = 0.0, "radius_j"_a = 0.0)
       .def_prop_ro("radius_i", &PairAvoidanceTask::radius_i)
       .def_prop_ro("radius_j", &PairAvoidanceTask::radius_j);
+  nb::class_<PairAvoidanceSetTask, Task>(m, "PairAvoidanceSet",
+                                         "Keep every pair of a set of robots apart (one task for all its pairs), "
+                                         "footprint to footprint; value: the smallest pair error "
+                                         "min ‖q_i − q_j‖ − r_i − r_j − d_s [m]. Barrier form only: the controller "
+                                         "keeps one row per pair that can bind within the speed limits.")
+      .def("__init__", [](PairAvoidanceSetTask* self, std::optional<std::vector<int>> robots, double safety_distance,
+                          std::vector<double> radii, std::string name) {
+        new (self) PairAvoidanceSetTask(as_robots(robots), safety_distance, std::move(radii), std::move(name));
+      }, "robots"_a = nb::none(), "safety_distance"_a = 0.0, "radii"_a = std::vector<double>{}, "name"_a = "")
+      .def_prop_ro("radii", &PairAvoidanceSetTask::radii);
   nb::class_<GoalTask, Task>(m, "Goal", "Reach a target, eq. (12): e = q_i − x_d(t) [m].")
       .def("__init__", [](GoalTask* self, int robot, nb::handle target, std::string name) {
         new (self) GoalTask(robot, as_path(target, "target"), std::move(name));

@@ -104,3 +104,75 @@ def test_split_groups_equal_one_team_wide_solve():
     for a, b in zip(split, whole):
         np.testing.assert_allclose(a[0], b[0], atol=1e-10)
     assert max(a[1] for a in split) > 1     # several groups, each one block QP
+
+
+def pair_set_controller(q0, goals, limits, *, per_pair=False, drop=True, fast=True):
+    n = len(q0)
+    c = _core.Controller(n)
+    c.add_level()
+    c.add_level()
+    c.set_robot_model(CREATE)
+    c.set_limits(limits)
+    if per_pair:
+        for i in range(n):
+            for j in range(i + 1, n):
+                c.add_task(_core.PairAvoidance(i, j, 0.05, name=f"p{i}_{j}", radius_i=FR, radius_j=FR), 1,
+                           barrier=2.0)
+    else:
+        c.add_task(_core.PairAvoidanceSet(None, 0.05, [FR], name="apart"), 1, barrier=2.0)
+    for i in range(n):
+        c.add_task(_core.Goal(i, tuple(goals[i]), name=f"g{i}"), 2, gain=_core.Constant(1.0))
+    c.set_drop_inactive_barriers(drop)
+    c.set_fast_constrained(fast)
+    return c
+
+
+@pytest.mark.parametrize("seed", [3, 4])
+def test_pair_set_equals_one_task_per_pair_pruned_or_not(seed):
+    rng = np.random.default_rng(seed)
+    n = 14
+    q0 = spread_crowd(rng, n)
+    goals = -q0 + rng.normal(0, 0.3, q0.shape)
+    th = rng.uniform(-np.pi, np.pi, n)
+    lim = _core.RobotLimits(max_acceleration=1.0)
+    runs = {
+        "set": run(pair_set_controller(q0, goals, lim), q0, th, 60),
+        "pairs": run(pair_set_controller(q0, goals, lim, per_pair=True), q0, th, 60),
+        "set, every row": run(pair_set_controller(q0, goals, lim, drop=False), q0, th, 60),
+        "set, lexicographic": run(pair_set_controller(q0, goals, lim, fast=False), q0, th, 60),
+    }
+    ref = runs.pop("set")
+    for name, other in runs.items():
+        worst = max(np.abs(a[0] - b[0]).max() for a, b in zip(ref, other))
+        assert worst <= 1e-12, name
+
+
+def test_pair_set_rows_are_the_pairs_that_can_bind():
+    # kept rows counted against a brute-force evaluation of the pruning test over all pairs
+    rng = np.random.default_rng(11)
+    n = 60
+    q = spread_crowd(rng, n, gap=0.6, side=9.0)
+    th = rng.uniform(-np.pi, np.pi, n)
+    c = pair_set_controller(q, q + 1.0, _core.RobotLimits())
+    c.step(0.0, q, headings=th)
+    s = CREATE.max_point_speed                 # every robot's speed bound (wheel rows)
+    d = np.linalg.norm(q[:, None] - q[None], axis=2)
+    e = d - 2 * FR - 0.05
+    iu = np.triu_indices(n, 1)
+    can_bind = ~(-2.0 * e[iu] <= -2 * s * (1 + 1e-9) - 1e-12)
+    assert 0 < can_bind.sum() < len(iu[0])
+    assert c.diagnostics.barrier_rows == can_bind.sum()
+    assert c.diagnostics.dropped_barrier_rows == len(iu[0]) - can_bind.sum()
+    # its value: the smallest pair error
+    assert c.error("apart")[0] == pytest.approx(e[iu].min(), abs=1e-12)
+    assert _core.PairAvoidanceSet(None, 0.05, [FR]).value(q.ravel(), 0.0)[0] == pytest.approx(e[iu].min(), abs=1e-12)
+
+
+def test_pair_set_needs_the_barrier_form():
+    from teamstack.errors import TeamstackError
+    c = _core.Controller(3)
+    c.add_level()
+    with pytest.raises(TeamstackError, match="barrier form only"):
+        c.add_task(_core.PairAvoidanceSet(None, 0.05, name="apart"), 1)
+    with pytest.raises(TeamstackError, match="radii"):
+        _core.PairAvoidanceSet([0, 1, 2], 0.05, [0.1, 0.2])

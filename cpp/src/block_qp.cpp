@@ -163,7 +163,31 @@ bool BlockQPSolver::solve(const BlockQP& p, double* x, int max_iterations) {
   };
   bool multi = true;  // add every violated row at once until a batch makes no progress
   bool warm = !P_.empty();
+  // warm start: the previous active rows, less those whose multiplier comes out negative,
+  // until every multiplier is positive (λ ≥ 0 is a feasible dual point to start from)
+  while (warm && !P_.empty()) {
+    if (++iterations_ > max_iterations) return false;
+    if (!factor_solve(p)) {
+      for (int i : P_) inP_[static_cast<size_t>(i)] = 0;
+      P_.clear();
+      break;
+    }
+    size_t w = 0;
+    for (size_t k = 0; k < P_.size(); ++k) {
+      const auto iu = static_cast<size_t>(P_[k]);
+      if (z_[iu] > 0.0) P_[w++] = P_[k];
+      else inP_[iu] = 0;
+    }
+    const bool done = w == P_.size();
+    P_.resize(w);
+    if (done) {
+      for (int i : P_) lam_[static_cast<size_t>(i)] = z_[static_cast<size_t>(i)];
+      break;
+    }
+  }
+  warm = false;
   int fresh_row = -1;  // single mode: the row just added
+  bool retry_multi = false;
   int added = 0;      // rows added by the last outer iteration
   std::vector<int>& P = P_;
   viol_.reserve(mu);
@@ -283,6 +307,8 @@ bool BlockQPSolver::solve(const BlockQP& p, double* x, int max_iterations) {
     primal();
     // rows outside P that are violated
     if (multi && added > 0 && fresh_kept == 0) multi = false;  // the batch was undone: one row at a time
+    else if (retry_multi) multi = true;                          // one single step, then batches again
+    retry_multi = false;
     // violated rows outside P, most violated first; a batch takes at most one new row per robot
     // (rows on one robot beyond two are dependent)
     viol_.clear();
@@ -312,6 +338,7 @@ bool BlockQPSolver::solve(const BlockQP& p, double* x, int max_iterations) {
       inP_[static_cast<size_t>(worst->second)] = 2;
       P.push_back(worst->second);
       fresh_row = worst->second;
+      retry_multi = true;
     }
     if (iterations_ > max_iterations) return false;
   }

@@ -131,7 +131,14 @@ void Controller::task_J_local(const Entry& en, const double* v, double* out) con
 
 // Evaluates every task (triggers need the inactive ones too) and its rate ė* = −α e − ∂e/∂t.
 void Controller::evaluate_tasks(double t, const double* q) {
+  prows_.clear();
+  pair_dropped_ = 0;
   for (auto& en : entries_) {
+    if (en.pairs) {
+      pair_rows(en, q);
+      en.alpha = en.opt.gain.alpha(t);
+      continue;
+    }
     en.task->evaluate(q, n_robots_, t, e_.data() + en.off_e, J_.data() + en.off_J, et_.data() + en.off_e);
     en.alpha = en.opt.gain.alpha(t);
     // equality: ė* = −α e − ∂e/∂t; barrier: the lower bound −γ e − ∂e/∂t of J q̇

@@ -22,7 +22,7 @@ void Controller::drop_barriers() {
   int dropped = 0;
   for (auto& en : entries_) {
     en.dropped = false;
-    if (!en.opt.barrier || !drop_barriers_ || !(en.a >= 1.0) || en.leaving) continue;
+    if (!en.opt.barrier || !drop_barriers_ || !(en.a >= 1.0) || en.leaving || en.pairs) continue;
     bool all = true;
     const double* J = J_.data() + en.off_J;
     for (int i = 0; i < en.m && all; ++i) {
@@ -40,7 +40,7 @@ void Controller::drop_barriers() {
       dropped += en.m;
     }
   }
-  diag_.dropped_barrier_rows = dropped;
+  diag_.dropped_barrier_rows = dropped + pair_dropped_;
 }
 
 static void add_report(LevelReport& into, const LevelReport& r) {
@@ -133,12 +133,14 @@ void Controller::solve_subset_constrained(Group& g, int gi, int mask, double* ou
     origin.push_back(-1 - pass);
   }
 
-  // ---- the controller's levels
+  // ---- the controller's levels (with the group's pair-set rows, sorted by level)
   size_t s = 0;
   const size_t ne = g.entries.size();
   int barrier_rows = 0;
-  for (int l = 0; l < num_levels() && s < ne; ++l) {
+  int pk = g.prow_begin;
+  for (int l = 0; l < num_levels() && (s < ne || pk < g.prow_end); ++l) {
     const size_t s0 = s;
+    const int pk0 = pk;
     int m = 0;
     bool bounded = false;
     for (; s < ne && entries_[g.entries[s]].level == l; ++s) {
@@ -146,6 +148,10 @@ void Controller::solve_subset_constrained(Group& g, int gi, int mask, double* ou
       if (!present(en)) continue;
       m += en.m;
       bounded = bounded || en.opt.barrier;
+    }
+    for (; pk < g.prow_end && prows_[static_cast<size_t>(prow_order_[static_cast<size_t>(pk)])].level == l; ++pk) {
+      ++m;
+      bounded = true;
     }
     if (m == 0) continue;
     Level& lv = next_level(m, bounded);
@@ -173,6 +179,17 @@ void Controller::solve_subset_constrained(Group& g, int gi, int mask, double* ou
       }
       if (en.opt.barrier) barrier_rows += en.m;
       row += en.m;
+    }
+    for (int k = pk0; k < pk; ++k, ++row) {
+      const PairRow& pr = prows_[static_cast<size_t>(prow_order_[static_cast<size_t>(k)])];
+      const int a = local_of_[static_cast<size_t>(pr.a)], b = local_of_[static_cast<size_t>(pr.b)];
+      lv.jacobian(row, 2 * a) = pr.ux;
+      lv.jacobian(row, 2 * a + 1) = pr.uy;
+      lv.jacobian(row, 2 * b) = -pr.ux;
+      lv.jacobian(row, 2 * b + 1) = -pr.uy;
+      lv.lower[row] = pr.lower;
+      lv.upper[row] = std::numeric_limits<double>::infinity();
+      ++barrier_rows;
     }
     origin.push_back(l);
   }

@@ -4,6 +4,7 @@
 #include <sstream>
 
 #include "controller_internal.hpp"
+#include "teamstack/tasks.hpp"
 #include "teamstack/errors.hpp"
 
 namespace teamstack {
@@ -210,6 +211,9 @@ void Controller::add_task(TaskPtr task, int level, const TaskOptions& given) {
 
 Controller::Entry& Controller::push_entry(TaskPtr task, const std::string& name, const TaskOptions& options,
                                           int level) {
+  if (dynamic_cast<const PairAvoidanceSetTask*>(task.get()) && !options.barrier)
+    throw_invalid("task '" + name + "': a pair-avoidance set (one task over every pair of its robots) is solved in "
+                  "barrier form only: give it a barrier (barrier=gamma)");
   Entry en;
   en.task = std::move(task);
   en.name = name;
@@ -350,6 +354,7 @@ void Controller::layout() {
   for (auto& en : entries_) {
     en.m = en.task->dim();
     en.k = en.task->num_robots(n_robots_);
+    en.pairs = dynamic_cast<const PairAvoidanceSetTask*>(en.task.get());
     en.off_e = off_e;
     en.off_J = off_J;
     off_e += en.m;

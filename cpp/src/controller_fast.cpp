@@ -37,6 +37,10 @@ bool Controller::solve_fast(Group& g, int gi, double* out) {
   if (ne == 0) return false;
   const int last = entries_[g.entries[ne - 1]].level;
   if (levels_[last].damping != 0.0) return false;
+  for (int k = g.prow_begin; k < g.prow_end; ++k) {
+    const int l = prows_[static_cast<size_t>(prow_order_[static_cast<size_t>(k)])].level;
+    if (l >= last || levels_[l].damping != 0.0) return false;
+  }
   for (int idx : g.entries) {
     const Entry& en = entries_[idx];
     if (en.level != last) {
@@ -130,6 +134,13 @@ bool Controller::solve_fast(Group& g, int gi, double* out) {
     }
     F.level_rows[static_cast<size_t>(en.level)] += en.m;
     barrier_rows += en.m;
+  }
+  for (int k = g.prow_begin; k < g.prow_end; ++k) {  // pair-set rows (type 3)
+    const PairRow& pr = prows_[static_cast<size_t>(prow_order_[static_cast<size_t>(k)])];
+    p.add(local_of_[static_cast<size_t>(pr.a)], pr.ux, pr.uy, local_of_[static_cast<size_t>(pr.b)], -pr.ux, -pr.uy,
+          pr.lower, key_of(3, static_cast<std::uint64_t>(pr.a), static_cast<std::uint64_t>(pr.b)));
+    F.level_rows[static_cast<size_t>(pr.level)] += 1;
+    ++barrier_rows;
   }
   const int cap = options_.solver.max_iterations > 0 ? options_.solver.max_iterations : 50 + 4 * p.rows();
   if (!F.solver.solve(p, out, cap)) {

@@ -27,8 +27,12 @@ void Controller::build_groups() {
   robot_group_.resize(N);
   local_of_.resize(N);
   for (int r = 0; r < N; ++r) parent_[static_cast<size_t>(r)] = r;
+  for (const PairRow& pr : prows_) {  // pair sets couple only through their kept rows
+    const int ra = find_root(pr.a), rb = find_root(pr.b);
+    if (ra != rb) parent_[static_cast<size_t>(rb)] = ra;
+  }
   for (const auto& en : entries_) {
-    if (!in_stack(en)) continue;
+    if (!in_stack(en) || en.pairs) continue;
     const int r0 = find_root(en.task->robot(0));
     for (int j = 1; j < en.k; ++j) {
       const int rj = find_root(en.task->robot(j));
@@ -41,8 +45,12 @@ void Controller::build_groups() {
   group_of_.assign(N, -1);
   int G = 0;
   for (const auto& en : entries_) {
-    if (!in_stack(en)) continue;
+    if (!in_stack(en) || en.pairs) continue;
     const int root = find_root(en.task->robot(0));
+    if (group_of_[static_cast<size_t>(root)] < 0) group_of_[static_cast<size_t>(root)] = G++;
+  }
+  for (const PairRow& pr : prows_) {
+    const int root = find_root(pr.a);
     if (group_of_[static_cast<size_t>(root)] < 0) group_of_[static_cast<size_t>(root)] = G++;
   }
   // robots with limits are solved (and held within them) even without a task
@@ -75,7 +83,7 @@ void Controller::build_groups() {
     Entry& en = entries_[idx];
     en.bit = -1;
     en.group = -1;
-    if (!in_stack(en)) {
+    if (!in_stack(en) || en.pairs) {  // a pair set's rows are laid out per group by order_pair_rows()
       en.member = false;
       continue;
     }
@@ -92,6 +100,9 @@ void Controller::build_groups() {
     }
   }
   n_groups_ = G;
+  order_pair_rows();
+  for (int g = 0; g < G; ++g)
+    if (groups_[g].prow_end > groups_[g].prow_begin) groups_[g].constrained = groups_[g].has_active = true;
 }
 
 // Checks the group's transition count against the cap and lays out its factor cache (per
@@ -152,6 +163,13 @@ void Controller::solve_group(Group& g, double* qdot, int gi) {
     const int r = g.robots[lr];
     qdot[2 * r] = full[2 * lr];
     qdot[2 * r + 1] = full[2 * lr + 1];
+  }
+  for (int k = g.prow_begin; k < g.prow_end; ++k) {
+    const PairRow& pr = prows_[static_cast<size_t>(prow_order_[static_cast<size_t>(k)])];
+    const int a = local_of_[static_cast<size_t>(pr.a)], b = local_of_[static_cast<size_t>(pr.b)];
+    const double jq = pr.ux * (full[2 * a] - full[2 * b]) + pr.uy * (full[2 * a + 1] - full[2 * b + 1]);
+    const double d = std::min(jq - pr.lower, 0.0);
+    level_r2_[pr.level] += d * d;
   }
   // residuals of the full solve against the desired values it used (while the group is hot)
   for (int idx : g.entries) {

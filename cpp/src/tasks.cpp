@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <set>
 #include <sstream>
 
@@ -197,6 +198,60 @@ void PairAvoidanceTask::evaluate(const double* q, int, double, double* e, double
   J[1] = u[1];
   J[2] = -u[0];
   J[3] = -u[1];
+  e_t[0] = 0.0;
+}
+
+// ---------------------------------------------------------------- pair-avoidance set
+
+PairAvoidanceSetTask::PairAvoidanceSetTask(std::vector<int> robots, double safety_distance,
+                                           std::vector<double> radii, std::string name)
+    : Task(1, checked_robots(std::move(robots), "robots", 2), std::move(name)),
+      safety_distance_(safety_distance),
+      radii_(std::move(radii)) {
+  require_nonnegative(safety_distance, "safety_distance");
+  for (double r : radii_) require_nonnegative(r, "radii");
+  if (radii_.size() > 1 && !robots_.empty() && radii_.size() != robots_.size()) {
+    std::ostringstream s;
+    s << "radii: expected one value or one per robot (" << robots_.size() << "), got " << radii_.size();
+    throw_invalid(s.str());
+  }
+}
+
+double PairAvoidanceSetTask::max_radius() const {
+  double r = 0.0;
+  for (double x : radii_) r = std::max(r, x);
+  return r;
+}
+
+void PairAvoidanceSetTask::evaluate(const double* q, int n, double, double* e, double* J, double* e_t) const {
+  const int k = num_robots(n);
+  if (radii_.size() > 1 && static_cast<int>(radii_.size()) != k) {
+    std::ostringstream s;
+    s << "radii: expected one value or one per robot (" << k << "), got " << radii_.size();
+    throw_invalid(s.str());
+  }
+  std::fill(J, J + 2 * k, 0.0);
+  double best = std::numeric_limits<double>::infinity();
+  int bi = 0, bj = 1;
+  double bu[2] = {1.0, 0.0};
+  for (int i = 0; i < k; ++i)
+    for (int j = i + 1; j < k; ++j) {
+      double u[2];
+      const double* qj = q + 2 * robot(j);
+      const double d = unit_from(q + 2 * robot(i), Eigen::Vector2d(qj[0], qj[1]), u) - radius(i) - radius(j);
+      if (d < best) {
+        best = d;
+        bi = i;
+        bj = j;
+        bu[0] = u[0];
+        bu[1] = u[1];
+      }
+    }
+  e[0] = best - safety_distance_;
+  J[2 * bi] = bu[0];
+  J[2 * bi + 1] = bu[1];
+  J[2 * bj] = -bu[0];
+  J[2 * bj + 1] = -bu[1];
   e_t[0] = 0.0;
 }
 

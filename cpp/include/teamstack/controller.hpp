@@ -30,6 +30,8 @@
 
 namespace teamstack {
 
+class PairAvoidanceSetTask;
+
 enum class Policy {
   Always,  ///< active from the start (or from its insertion)
   Window,  ///< active on [start, end): ramps up at start, down at end
@@ -244,6 +246,7 @@ class Controller {
     std::vector<int> yield_idx;  // entries of opt.yield_to (resolved by layout())
     int activations = 0, deactivations = 0;
     bool dropped = false;   // barrier that provably cannot bind this step: left out
+    const PairAvoidanceSetTask* pairs = nullptr;  // a pair set: rows per pair (pair_rows())
     // evaluation (offsets into the controller's buffers)
     int m = 0, k = 0, off_e = 0, off_J = 0;
     double a = 0.0, alpha = 0.0;
@@ -303,7 +306,24 @@ class Controller {
     std::vector<StructuredNode> snodes;  // structured path: one per factor-cache node
     std::vector<int> masks;          // subsets by popcount
     int masks_u = -1;
+    int prow_begin = 0, prow_end = 0;  // its pair-set rows: prow_order_[begin, end), by level
   };
+  // One kept row of a pair set: u·(q̇_a − q̇_b) ≥ lower (team robots a, b).
+  struct PairRow {
+    int entry, level, a, b;
+    double ux, uy, lower;
+  };
+  std::vector<PairRow> prows_;
+  std::vector<int> prow_order_;
+  struct GridItem {
+    long long cx, cy;
+    int j;
+  };
+  std::vector<GridItem> grid_;
+  std::vector<double> pspeed_;
+  int pair_dropped_ = 0;
+  void pair_rows(Entry& en, const double* q);
+  void order_pair_rows();
 
   // workspace (grown on shape changes only)
   std::vector<double> e_, J_, et_, rate_;

@@ -61,6 +61,33 @@ class PairAvoidanceTask : public Task {
   double radius_i_, radius_j_;
 };
 
+/// Keep every pair of a set of robots apart, footprint to footprint: one task for the
+/// k(k−1)/2 pairs of its robots (empty: all robots). As a task its value is the smallest
+/// pair error, e = min_{i<j} ‖q_i − q_j‖ − r_i − r_j − d_s [m] (its Jacobian that of the
+/// closest pair). The controller solves it in barrier form only, as one row per pair that
+/// can bind within the speed limits, found with a spatial grid (docs/design.md#crowds): the
+/// step never forms the k(k−1)/2 x 2k Jacobian.
+class PairAvoidanceSetTask : public Task {
+ public:
+  /// radii: empty (0 for all), one value for every robot, or one per robot of the set.
+  PairAvoidanceSetTask(std::vector<int> robots, double safety_distance, std::vector<double> radii = {},
+                       std::string name = "");
+  std::string kind() const override { return "pair_avoidance"; }
+  void evaluate(const double* q, int n, double t, double* e, double* J, double* e_t) const override;
+  bool is_distance() const override { return true; }
+  double safety_distance() const override { return safety_distance_; }
+  /// Footprint radius of the j-th robot of the set.
+  double radius(int j) const {
+    return radii_.empty() ? 0.0 : radii_.size() == 1 ? radii_[0] : radii_[static_cast<size_t>(j)];
+  }
+  double max_radius() const;
+  const std::vector<double>& radii() const { return radii_; }
+
+ private:
+  double safety_distance_;
+  std::vector<double> radii_;
+};
+
 /// Reach a (possibly moving) target, eq. (12): e = q_i − x_d(t) [m].
 class GoalTask : public Task {
  public:
