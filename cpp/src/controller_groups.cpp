@@ -169,7 +169,7 @@ void Controller::solve_group(Group& g, double* qdot, int gi) {
     const int a = local_of_[static_cast<size_t>(pr.a)], b = local_of_[static_cast<size_t>(pr.b)];
     const double jq = pr.ux * (full[2 * a] - full[2 * b]) + pr.uy * (full[2 * a + 1] - full[2 * b + 1]);
     const double d = std::min(jq - pr.lower, 0.0);
-    level_r2_[pr.level] += d * d;
+    level_norm_[pr.level].add(d);
   }
   // residuals of the full solve against the desired values it used (while the group is hot)
   for (int idx : g.entries) {
