@@ -6,8 +6,8 @@ namespace teamstack_py {
 void bind_controller(nb::module_& m) {
   // ------------------------------------------------------------ controller
   nb::class_<StepDiagnostics>(m, "StepDiagnostics", "What the last control step did.")
-      .def_ro("t", &StepDiagnostics::t)
-      .def_ro("n_transition", &StepDiagnostics::n_transition, "Tasks in transition (and active triggers), |U|.")
+      .def_ro("t", &StepDiagnostics::t, "Time of the step [s].")
+      .def_ro("n_transition", &StepDiagnostics::n_transition, "Tasks in transition (and active triggers): the size of the set U.")
       .def_ro("groups", &StepDiagnostics::groups, "Independent robot groups solved.")
       .def_ro("restricted_solves", &StepDiagnostics::restricted_solves, "Strict subsets of U solved: 2^|U| − 1.")
       .def_ro("solve_count", &StepDiagnostics::solve_count, "Hierarchy solves run in the step.")
@@ -27,16 +27,16 @@ void bind_controller(nb::module_& m) {
       .def_ro("fast_fallbacks", &StepDiagnostics::fast_fallbacks,
               "Groups of that form that fell back to the lexicographic solver.");
   nb::class_<EntryStatus>(m, "TaskStatus", "State of one task of the stack at the last step.")
-      .def_ro("name", &EntryStatus::name)
-      .def_ro("kind", &EntryStatus::kind)
-      .def_ro("level", &EntryStatus::level)
-      .def_ro("activation", &EntryStatus::activation)
+      .def_ro("name", &EntryStatus::name, "Name of the task.")
+      .def_ro("kind", &EntryStatus::kind, "Kind of the task ('circle', 'obstacle', ...).")
+      .def_ro("level", &EntryStatus::level, "Priority level (numbered from 1: level 1 is the highest priority).")
+      .def_ro("activation", &EntryStatus::activation, "Activation a in [0, 1] (1: fully active).")
       .def_ro("alpha", &EntryStatus::alpha, "α(t) of its gain [1/s].")
-      .def_ro("error_norm", &EntryStatus::error_norm)
-      .def_ro("in_transition", &EntryStatus::in_transition)
-      .def_ro("leaving", &EntryStatus::leaving)
-      .def_ro("activations", &EntryStatus::activations)
-      .def_ro("deactivations", &EntryStatus::deactivations)
+      .def_ro("error_norm", &EntryStatus::error_norm, "‖e‖ at the last step (units of the task).")
+      .def_ro("in_transition", &EntryStatus::in_transition, "Whether the activation is ramping (0 < a < 1).")
+      .def_ro("leaving", &EntryStatus::leaving, "Whether the task is being removed (ramping out).")
+      .def_ro("activations", &EntryStatus::activations, "Times its trigger switched it on.")
+      .def_ro("deactivations", &EntryStatus::deactivations, "Times its trigger switched it off.")
       .def("__repr__", [](const EntryStatus& s) {
         std::ostringstream o;
         o << "TaskStatus('" << s.name << "', level=" << s.level << ", activation=" << s.activation
@@ -46,7 +46,11 @@ void bind_controller(nb::module_& m) {
 
   nb::class_<Controller>(m, "Controller", nb::type_slots(controller_slots),
                          "Online hierarchical controller of a team: a stack of tasks on priority levels "
-                         "(numbered from 1: level 1 is the highest priority) with gains, activation policies and smooth transitions.")
+                         "(numbered from 1: level 1 is the highest priority) with gains, activation policies and smooth transitions.\n\n"
+                         "num_robots: team size N. transition_cap: most tasks in transition at once (2^cap subsets "
+                         "are solved). rank_tolerance, absolute_tolerance: the solver's rank decisions. "
+                         "split_groups: solve independent robot groups apart. path: 'auto', 'dense' or "
+                         "'structured' (docs/design.md#structure).")
       .def("__init__", [](Controller* self, int num_robots, int transition_cap, double rank_tolerance,
                           double absolute_tolerance, bool split_groups, const std::string& path) {
         ControllerOptions o;
@@ -59,18 +63,22 @@ void bind_controller(nb::module_& m) {
       }, "num_robots"_a, "transition_cap"_a = defaults::transition_cap,
          "rank_tolerance"_a = defaults::rank_tolerance, "absolute_tolerance"_a = defaults::absolute_tolerance,
          "split_groups"_a = true, "path"_a = "auto")
-      .def_prop_ro("split_groups", [](const Controller& c) { return c.options().split_groups; })
-      .def_prop_ro("path", [](const Controller& c) { return path_name(c.options().path); })
-      .def_prop_ro("num_robots", &Controller::num_robots)
-      .def_prop_ro("num_levels", &Controller::num_levels)
-      .def_prop_ro("transition_cap", [](const Controller& c) { return c.options().transition_cap; })
+      .def_prop_ro("split_groups", [](const Controller& c) { return c.options().split_groups; },
+                   "Whether independent robot groups are solved apart.")
+      .def_prop_ro("path", [](const Controller& c) { return path_name(c.options().path); },
+                   "Solution path: 'auto', 'dense' or 'structured'.")
+      .def_prop_ro("num_robots", &Controller::num_robots, "Team size N.")
+      .def_prop_ro("num_levels", &Controller::num_levels, "Number of priority levels.")
+      .def_prop_ro("transition_cap", [](const Controller& c) { return c.options().transition_cap; },
+                   "Most tasks in transition at once.")
       .def("add_level", [](Controller& c, double damping, std::optional<int> level) {
         return level ? c.add_level(damping, *level) : c.add_level(damping);
       }, "damping"_a = 0.0, "level"_a = nb::none(),
          "Add a priority level at the bottom, or as level number `level` (pushing the levels from there "
          "down); returns its number. Levels are numbered from 1 (level 1 = highest priority).")
-      .def("set_damping", &Controller::set_damping, "level"_a, "damping"_a)
-      .def("damping", &Controller::damping, "level"_a)
+      .def("set_damping", &Controller::set_damping, "level"_a, "damping"_a,
+           "Set the damping λ >= 0 of a level (numbered from 1).")
+      .def("damping", &Controller::damping, "level"_a, "Damping λ of a level (numbered from 1).")
       .def("add_task",
            [](Controller& c, std::shared_ptr<Task> task, int level, const Gain* gain, const std::string& policy,
               std::optional<double> start, std::optional<double> end, const std::string& shape, double duration,
@@ -114,13 +122,13 @@ void bind_controller(nb::module_& m) {
         c.swap(a, b, t, duration, parse_shape(shape));
       }, "a"_a, "b"_a, "t"_a, "duration"_a = 0.0, "shape"_a = "cosine",
          "Swap the priorities of two tasks over `duration` [s] (the higher one moves just below the other).")
-      .def("has_task", &Controller::has_task, "name"_a)
-      .def_prop_ro("task_names", &Controller::task_names)
+      .def("has_task", &Controller::has_task, "name"_a, "Whether a task of that name is in the stack.")
+      .def_prop_ro("task_names", &Controller::task_names, "Names of the tasks, in priority order.")
       .def("set_limits", [](Controller& c, const RobotLimits& l, std::optional<int> robot) {
         c.set_limits(robot ? *robot : -1, l);
       }, "limits"_a, "robot"_a = nb::none(),
          "Limits of one robot (index) or of every robot (None), on top of the hierarchy: no task overrides them.")
-      .def("limits", &Controller::limits, "robot"_a)
+      .def("limits", &Controller::limits, "robot"_a, "Limits of a robot (index).")
       .def("set_robot_model", [](Controller& c, const RobotParams& p, std::optional<int> robot) {
         c.set_robot_model(robot ? *robot : -1, p);
       }, "params"_a, "robot"_a = nb::none(),
@@ -155,7 +163,7 @@ void bind_controller(nb::module_& m) {
       }, "t"_a, "positions"_a.none(), "headings"_a = nb::none(),
          "One control step: measured positions (N, 2) [m] at time t [s] -> commanded velocities (N, 2) [m/s]. "
          "headings (N,) [rad]: the unicycles' θ, for their wheel-limit rows.")
-      .def_prop_ro("diagnostics", &Controller::diagnostics, nb::rv_policy::copy)
+      .def_prop_ro("diagnostics", &Controller::diagnostics, nb::rv_policy::copy, "What the last step did (a copy).")
       .def("status", &Controller::status, "Per-task state at the last step, in priority order.")
       .def("error", &Controller::error, "name"_a, "Error vector of a task at the last step.")
       .def("reset", &Controller::reset, "Restart activations and triggers as before the first step.");

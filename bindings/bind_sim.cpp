@@ -11,7 +11,9 @@ void bind_sim(nb::module_& m) {
   // ------------------------------------------------------------ robots and simulation
   nb::class_<RobotParams>(m, "RobotParams",
                           "Robot model: 'single_integrator' or 'unicycle' (differential drive driven at the "
-                          "point B at `lookahead` b ahead of the axle).")
+                          "point B at `lookahead` b ahead of the axle).\n\n"
+                          "axle_length, wheel_diameter [m] and max_wheel_speed [m/s] (default: the first preset's), "
+                          "wheel_time_constant [s] (first-order wheel lag; 0: none), radius [m] (body).")
       .def("__init__", [](RobotParams* self, const std::string& model, double lookahead, double axle_length,
                           double wheel_diameter, std::optional<double> max_wheel_speed, double tau,
                           double radius) {
@@ -33,12 +35,14 @@ void bind_sim(nb::module_& m) {
                    "Radius [m] of the disc about the controlled point that contains the body.")
       .def_prop_ro("max_point_speed", &RobotParams::max_point_speed,
                    "Largest speed [m/s] of the controlled point within the wheel limit.")
-      .def_prop_ro("model", [](const RobotParams& p) { return robot_model_name(p.model); })
-      .def_rw("lookahead", &RobotParams::lookahead)
-      .def_rw("axle_length", &RobotParams::axle_length)
-      .def_rw("wheel_diameter", &RobotParams::wheel_diameter)
-      .def_rw("max_wheel_speed", &RobotParams::max_wheel_speed)
-      .def_rw("wheel_time_constant", &RobotParams::wheel_time_constant);
+      .def_prop_ro("model", [](const RobotParams& p) { return robot_model_name(p.model); },
+                   "'single_integrator' or 'unicycle'.")
+      .def_rw("lookahead", &RobotParams::lookahead, "Distance b of the controlled point ahead of the axle [m].")
+      .def_rw("axle_length", &RobotParams::axle_length, "Distance between the wheels [m].")
+      .def_rw("wheel_diameter", &RobotParams::wheel_diameter, "Wheel diameter [m].")
+      .def_rw("max_wheel_speed", &RobotParams::max_wheel_speed, "Largest wheel rim speed [m/s].")
+      .def_rw("wheel_time_constant", &RobotParams::wheel_time_constant,
+              "Time constant of the wheels' first-order lag [s] (0: none).");
   m.def("wheel_speeds", [](const RobotParams& p, double theta, nb::handle u) {
     return wheel_speeds(p, theta, as_point(u, "u"), nullptr);
   }, "params"_a, "theta"_a, "u"_a.none(), "Saturated wheel speeds (v_R, v_L) [m/s] for a velocity u of B.");
@@ -57,11 +61,12 @@ void bind_sim(nb::module_& m) {
         self->validate();
       }, "max_speed"_a = nb::none(), "max_acceleration"_a = nb::none(), "shape"_a = "inscribed", "sides"_a = 8,
          "wheels"_a = true)
-      .def_ro("max_speed", &RobotLimits::max_speed)
-      .def_ro("max_acceleration", &RobotLimits::max_acceleration)
-      .def_prop_ro("shape", [](const RobotLimits& l) { return limit_shape_name(l.shape); })
-      .def_ro("sides", &RobotLimits::sides)
-      .def_ro("wheels", &RobotLimits::wheels);
+      .def_ro("max_speed", &RobotLimits::max_speed, "Largest speed of the controlled point [m/s] (inf: none).")
+      .def_ro("max_acceleration", &RobotLimits::max_acceleration, "Largest acceleration [m/s²] (inf: none).")
+      .def_prop_ro("shape", [](const RobotLimits& l) { return limit_shape_name(l.shape); },
+                   "Polygon of the speed and acceleration rows: 'inscribed', 'circumscribed' or 'box'.")
+      .def_ro("sides", &RobotLimits::sides, "Sides of the polygon.")
+      .def_ro("wheels", &RobotLimits::wheels, "Whether a unicycle's wheel-speed rows are added.");
   m.def("limit_rows", [](const RobotLimits& l, std::optional<RobotParams> model, double theta, nb::handle u_prev,
                          double dt) {
     const int cap = max_limit_rows(l);

@@ -33,9 +33,9 @@ void bind_solver(nb::module_& m) {
            },
            "jacobian"_a.none(), "rate"_a.none() = nb::none(), "damping"_a = 0.0, nb::kw_only(),
            "lower"_a.none() = nb::none(), "upper"_a.none() = nb::none())
-      .def_ro("jacobian", &Level::jacobian)
+      .def_ro("jacobian", &Level::jacobian, "The level's Jacobian, shape (m, n).")
       .def_ro("rate", &Level::rate, "Equality targets (empty for a level given by bounds).")
-      .def_ro("damping", &Level::damping)
+      .def_ro("damping", &Level::damping, "Damping λ >= 0.")
       .def_prop_ro("lower", [](const Level& L) {
         Eigen::VectorXd v(L.jacobian.rows());
         for (Eigen::Index i = 0; i < v.size(); ++i) v[i] = L.lo(static_cast<int>(i));
@@ -52,7 +52,7 @@ void bind_solver(nb::module_& m) {
                ", damping=" + std::to_string(L.damping) + (L.bounded() ? ", bounded" : "") + ")";
       });
   nb::class_<LevelReport>(m, "LevelReport", "Per-level outcome of a hierarchy solve.")
-      .def_ro("rows", &LevelReport::rows)
+      .def_ro("rows", &LevelReport::rows, "Rows of the level.")
       .def_ro("rank", &LevelReport::rank,
               "Directions the level fixes for the levels below (rank of J_k Q_{k−1} for an equality level).")
       .def_ro("residual", &LevelReport::residual, "‖violation‖ at the final q̇ (‖J_k q̇ − ė*_k‖ for equality rows).")
@@ -69,8 +69,8 @@ void bind_solver(nb::module_& m) {
         return s.str();
       });
   nb::class_<HierarchyResult>(m, "HierarchyResult", "Solution of a hierarchy: .qdot (n,) and .levels.")
-      .def_ro("qdot", &HierarchyResult::qdot)
-      .def_ro("levels", &HierarchyResult::levels);
+      .def_ro("qdot", &HierarchyResult::qdot, "The solution q̇, shape (n,).")
+      .def_ro("levels", &HierarchyResult::levels, "One LevelReport per level, in priority order.");
   auto make_options = [](double rank_tolerance, double absolute_tolerance, int max_iterations, double slack_tolerance) {
     SolverOptions o;
     o.rank_tolerance = rank_tolerance;
@@ -91,7 +91,7 @@ void bind_solver(nb::module_& m) {
         "levels with bounds are solved lexicographically (docs/design.md#inequalities).");
   nb::class_<HierarchySolver>(m, "HierarchySolver",
                               "A reusable solver: keeps its workspace and, for levels with bounds, the active sets of\n"
-                              "its last solve, from which the next solve starts (warm start).")
+                              "its last solve, from which the next solve starts (warm start). The options are those of solve_hierarchy.")
       .def("__init__",
            [make_options](HierarchySolver* self, double rank_tolerance, double absolute_tolerance, int max_iterations,
                           double slack_tolerance) {
@@ -99,8 +99,9 @@ void bind_solver(nb::module_& m) {
            },
            "rank_tolerance"_a = defaults::rank_tolerance, "absolute_tolerance"_a = defaults::absolute_tolerance,
            "max_iterations"_a = 0, "slack_tolerance"_a = SolverOptions{}.slack_tolerance)
-      .def("solve", [](HierarchySolver& s, const std::vector<Level>& levels) { return s.solve(levels); }, "levels"_a)
-      .def("reset_warm_start", &HierarchySolver::reset_warm_start);
+      .def("solve", [](HierarchySolver& s, const std::vector<Level>& levels) { return s.solve(levels); }, "levels"_a,
+           "Solve the hierarchy (as solve_hierarchy), starting from the last solve's active sets.")
+      .def("reset_warm_start", &HierarchySolver::reset_warm_start, "Forget the active sets of the last solve.");
 }
 
 }  // namespace teamstack_py

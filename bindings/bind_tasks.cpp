@@ -29,7 +29,7 @@ void bind_tasks(nb::module_& m) {
         return out;
       }, "t"_a, "Positions at the times t (K,) [m], shape (K, 2).")
       .def("velocity", &Path::velocity, "t"_a, "Velocity at time t [m/s], shape (2,).")
-      .def_prop_ro("is_static", &Path::is_static);
+      .def_prop_ro("is_static", &Path::is_static, "Whether the point never moves.");
 
   // ------------------------------------------------------------ tasks
   nb::class_<Task>(m, "Task",
@@ -45,7 +45,7 @@ void bind_tasks(nb::module_& m) {
         if (t.acts_on_all()) return nb::none();
         return nb::cast(t.robots());
       }, "Robot indices the task acts on (None: all robots of the team).")
-      .def_prop_rw("name", &Task::name, &Task::set_name)
+      .def_prop_rw("name", &Task::name, &Task::set_name, "Name of the task (diagnostics, controller edits).")
       .def("value", [](const Task& t, nb::handle q, double time) { return t.value(as_q(q), time); },
            "q"_a.none(), "t"_a = 0.0, "Error e(q, t), shape (m,). q: (N, 2) or (2N,) [m]; t [s].")
       .def("jacobian", [](const Task& t, nb::handle q, double time) { return t.jacobian(as_q(q), time); },
@@ -65,8 +65,8 @@ void bind_tasks(nb::module_& m) {
       .def("__init__", [](CircleTask* self, int robot, nb::handle center, double radius, std::string name) {
         new (self) CircleTask(robot, as_path(center, "center"), radius, std::move(name));
       }, "robot"_a, "center"_a.none(), "radius"_a, "name"_a = "")
-      .def_prop_ro("radius", &CircleTask::radius)
-      .def_prop_ro("center", &CircleTask::center);
+      .def_prop_ro("radius", &CircleTask::radius, "Radius r [m].")
+      .def_prop_ro("center", &CircleTask::center, "Centre x_c (a Path).");
   nb::class_<ObstacleTask, Task>(m, "Obstacle",
                                  "Keep a robot's footprint (radius r about its controlled point) at distance d_s "
                                  "from a point, eq. (11): e = ‖q_i − x_o(t)‖ − r − d_s [m].")
@@ -74,15 +74,15 @@ void bind_tasks(nb::module_& m) {
                           double radius) {
         new (self) ObstacleTask(robot, as_path(obstacle, "obstacle"), ds, std::move(name), radius);
       }, "robot"_a, "obstacle"_a.none(), "safety_distance"_a, "name"_a = "", "radius"_a = 0.0)
-      .def_prop_ro("radius", &ObstacleTask::radius)
-      .def_prop_ro("obstacle", &ObstacleTask::obstacle);
+      .def_prop_ro("radius", &ObstacleTask::radius, "Footprint radius r of the robot [m].")
+      .def_prop_ro("obstacle", &ObstacleTask::obstacle, "The obstacle x_o (a Path).");
   nb::class_<PairAvoidanceTask, Task>(m, "PairAvoidance",
                                       "Keep two robots apart, footprint to footprint (radii r_i, r_j about the "
                                       "controlled points): e = ‖q_i − q_j‖ − r_i − r_j − d_s [m].")
       .def(nb::init<int, int, double, std::string, double, double>(), "robot_i"_a, "robot_j"_a,
            "safety_distance"_a, "name"_a = "", "radius_i"_a = 0.0, "radius_j"_a = 0.0)
-      .def_prop_ro("radius_i", &PairAvoidanceTask::radius_i)
-      .def_prop_ro("radius_j", &PairAvoidanceTask::radius_j);
+      .def_prop_ro("radius_i", &PairAvoidanceTask::radius_i, "Footprint radius of robot i [m].")
+      .def_prop_ro("radius_j", &PairAvoidanceTask::radius_j, "Footprint radius of robot j [m].");
   nb::class_<PairAvoidanceSetTask, Task>(m, "PairAvoidanceSet",
                                          "Keep every pair of a set of robots apart (one task for all its pairs), "
                                          "footprint to footprint; value: the smallest pair error "
@@ -92,12 +92,12 @@ void bind_tasks(nb::module_& m) {
                           std::vector<double> radii, std::string name) {
         new (self) PairAvoidanceSetTask(as_robots(robots), safety_distance, std::move(radii), std::move(name));
       }, "robots"_a = nb::none(), "safety_distance"_a = 0.0, "radii"_a = std::vector<double>{}, "name"_a = "")
-      .def_prop_ro("radii", &PairAvoidanceSetTask::radii);
+      .def_prop_ro("radii", &PairAvoidanceSetTask::radii, "Footprint radius of each robot of the set [m].");
   nb::class_<GoalTask, Task>(m, "Goal", "Reach a target, eq. (12): e = q_i − x_d(t) [m].")
       .def("__init__", [](GoalTask* self, int robot, nb::handle target, std::string name) {
         new (self) GoalTask(robot, as_path(target, "target"), std::move(name));
       }, "robot"_a, "target"_a.none(), "name"_a = "")
-      .def_prop_ro("target", &GoalTask::target);
+      .def_prop_ro("target", &GoalTask::target, "Target x_d (a Path).");
   nb::class_<MeanTask, Task>(m, "Mean", "Centroid of the robots, eqs. (13)-(14): e = (1/N)Σq_i − x_m^d [m].")
       .def("__init__", [](MeanTask* self, nb::handle target, std::optional<std::vector<int>> robots, std::string name) {
         new (self) MeanTask(as_path(target, "target"), as_robots(robots), std::move(name));
@@ -106,13 +106,13 @@ void bind_tasks(nb::module_& m) {
       .def("__init__", [](VarianceTask* self, nb::handle target, std::optional<std::vector<int>> robots, std::string name) {
         new (self) VarianceTask(as_point(target, "target"), as_robots(robots), std::move(name));
       }, "target"_a.none(), "robots"_a = nb::none(), "name"_a = "")
-      .def_prop_ro("target", &VarianceTask::target);
+      .def_prop_ro("target", &VarianceTask::target, "Target variances (σ_x², σ_y²) [m²].");
   nb::class_<AdjacentDistanceTask, Task>(m, "AdjacentDistance",
                                          "Sum of squared cyclic neighbour distances, eqs. (17)-(18) [m²].")
       .def("__init__", [](AdjacentDistanceTask* self, double target, std::optional<std::vector<int>> robots, std::string name) {
         new (self) AdjacentDistanceTask(target, as_robots(robots), std::move(name));
       }, "target"_a.none(), "robots"_a = nb::none(), "name"_a = "")
-      .def_prop_ro("target", &AdjacentDistanceTask::target);
+      .def_prop_ro("target", &AdjacentDistanceTask::target, "Target sum of squared neighbour distances [m²].");
   nb::class_<PyCallbackTask, Task>(m, "CallbackTask", nb::type_slots(callback_slots),
                                    "A task computed by user callables (see teamstack.tasks.Custom).")
       .def("__init__", [](PyCallbackTask* self, int dim, nb::object value, nb::object jac, nb::object dt,

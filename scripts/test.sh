@@ -21,6 +21,10 @@ ASAN_OPTIONS=halt_on_error=1:detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=halt_
 echo "sanitizers (build + run): $(( $(date +%s) - start )) s"
 python3 -m ruff check src tests bench examples   # lint (pyproject.toml [tool.ruff])
 python3 -m pytest -q -p no:cacheprovider
+# The API reference from the docstrings (docs/api), warnings as errors.
+start=$(date +%s)
+python3 -m sphinx -E -W --keep-going -q -b html docs/api build/docs
+echo "API reference (build/docs/index.html): $(( $(date +%s) - start )) s"
 # Coverage-guided fuzzing of the scenario loader for a fixed budget (docs/reliability.md#fuzzing-the-scenario-loader).
 start=$(date +%s)
 python3 fuzz/fuzz_scenario.py -max_total_time=20 -print_final_stats=1

@@ -85,3 +85,63 @@ def test_every_exception_class_lives_in_errors_and_is_exported():
             continue
         public_error = r"^class [A-Za-z]\w*\((?:\w+Error|\w+Warning|Exception|UserWarning)"
         assert not re.search(public_error, f.read_text(), re.M), f
+
+
+def _public_objects():
+    """{dotted name: object} of the public API: ``teamstack.__all__`` and the
+    ``__all__`` of the public modules it lists (tasks, gains, errors)."""
+    import inspect
+
+    out = {}
+    for mod in (ts, ts.tasks, ts.gains, ts.errors):
+        for name in mod.__all__:
+            obj = getattr(mod, name)
+            if not inspect.ismodule(obj):
+                out[f"{mod.__name__}.{name}"] = obj
+    return out
+
+
+def _doc_text(obj) -> str:
+    """A docstring without the signature lines nanobind puts first."""
+    doc = (getattr(obj, "__doc__", None) or "").strip()
+    if type(obj).__name__ in ("nb_func", "nb_method", "property"):
+        doc = "\n".join(ln for ln in doc.splitlines() if not re.match(r"^\w*\(.*\)( -> .*)?$", ln.strip()))
+    return doc.strip()
+
+
+def test_api_reference_lists_the_public_api():
+    """Every public name has an autodoc entry in docs/api (so the reference cannot drift)."""
+    pages = "\n".join(p.read_text() for p in (ROOT / "docs" / "api").glob("*.rst"))
+    current = {}
+    for m in re.finditer(r"^\.\. (currentmodule|auto\w+):: (\S+)", pages, re.M):
+        if m.group(1) == "currentmodule":
+            current["mod"] = m.group(2)
+        elif m.group(1) != "automodule":
+            current.setdefault("names", set()).add(f"{current['mod']}.{m.group(2)}")
+    import importlib
+
+    documented = set()
+    for dotted in current["names"]:
+        module, _, attr = dotted.rpartition(".")
+        documented.add(id(getattr(importlib.import_module(module), attr)))
+    # a name re-exported at the top (ts.ShapeError is ts.errors.ShapeError) is documented once
+    missing = sorted(n for n, obj in _public_objects().items() if id(obj) not in documented)
+    assert not missing, missing
+
+
+def test_public_classes_and_functions_have_docstrings():
+    """The public API, the classes bound from C++ included, documents every public member
+    (constructors are described by their class's docstring)."""
+    import inspect
+
+    missing = []
+    for name, obj in _public_objects().items():
+        if not _doc_text(obj) and not (inspect.isclass(obj) and (obj.__doc__ or "").strip()):
+            missing.append(name)
+        if inspect.isclass(obj) and not issubclass(obj, BaseException):
+            for member, value in vars(obj).items():
+                if member.startswith("_"):
+                    continue
+                if not _doc_text(value):
+                    missing.append(f"{name}.{member}")
+    assert not missing, missing

@@ -77,6 +77,8 @@ class Custom(CallbackTask):
     name : str
         Name shown in diagnostics.
 
+    Notes
+    -----
     The callables run inside :meth:`Controller.step`. They must not edit
     the controller that is stepping: ``insert``, ``remove``, ``swap``,
     ``add_task``, ``add_level``, ``set_damping``, ``reset`` and ``step``

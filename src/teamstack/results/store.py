@@ -419,10 +419,12 @@ class SimulationResult:
 
     @property
     def n_robots(self) -> int:
+        """Number of robots N."""
         return len(self.robot_names)
 
     @property
     def n_tasks(self) -> int:
+        """Number of tasks (expanded: one per robot for per-robot kinds)."""
         return len(self.task_names)
 
     @property
