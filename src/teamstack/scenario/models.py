@@ -9,7 +9,7 @@ after a registration).
 
 To add a key to a section, add one annotated field to its class here (type
 from :mod:`~teamstack.scenario.schema`, with its unit and description) and
-read it where the section is turned into its spec (``loader.py``); the
+read it where the section is turned into its spec (``validate.py``); the
 validator, the JSON Schema and the key reference of ``docs/scenarios.md``
 follow. A key of one task kind goes in that kind's model.
 """

@@ -30,7 +30,7 @@ from . import facts
 from .yamltree import did_you_mean
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .loader import ObstacleSpec, TaskSpec
+    from .spec import ObstacleSpec, TaskSpec
 
 __all__ = ["Entry", "TaskKind", "Registry", "TASK_KINDS", "GAINS", "MOTIONS", "ROBOT_MODELS", "PRESETS",
            "POLICIES", "SHAPES", "INTEGRATORS", "register_task_kind", "registry_version", "Resolved",
