@@ -72,12 +72,19 @@ def test_exp1_claims(runs):
     res, summary = load(runs["exp1"])
     names = res.robot_names
     r = {n: i for i, n in enumerate(names)}
-    # on the formation circle (each robot's lane) at 20 s
+    # on the formation circle (each robot's lane) at its t_f = 20 s: the circle error
+    # e = ½(ρ² − r²) is within 2x its δ-residual there (as for every TBG task above), so
+    # |ρ − r| = 2|e|/(ρ + r) <= 4 residual/(ρ + r), the residual e(0) e^{−α0 T} δ/(1 + δ)
     k20 = int(np.argmin(abs(res.t - 20.0)))
-    lanes = {"R1": 0.8, "R2": 1.0, "R3": 0.9}
-    for robot, radius in lanes.items():
-        # within the δ-residual of the TBG circle task: ½|ρ² − r²| ≈ r|ρ − r| ≤ 1 % of e(0)
-        assert abs(np.linalg.norm(res.q[k20, r[robot]]) - radius) < 0.015, robot
+    circles = [t for t in ts.load_scenario("exp1").tasks if t.kind == "circle"]
+    assert {t.robots[0] for t in circles} == {"R1", "R2", "R3"}
+    for task in circles:
+        robot, radius, g = task.robots[0], task.params["radius"], task.gain
+        assert g.tf == 20.0
+        e0 = abs(res.task_error[task.name][0]).max()
+        residual = e0 * np.exp(-g.alpha0 * (g.tf - g.t0)) * g.delta / (1 + g.delta)
+        rho = np.linalg.norm(res.q[k20, r[robot]])
+        assert abs(rho - radius) <= 4.0 * residual / (rho + radius), robot
     # targets reached at 46 s (R1, R2) and 40 s (R3)
     targets = {t["robot"]: np.array(t["position"]) for t in summary["meta"]["geometry"]["targets"]}
     for robot, tf in (("R1", 46.0), ("R2", 46.0), ("R3", 40.0)):
