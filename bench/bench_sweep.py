@@ -9,7 +9,9 @@ two so that load from other processes on the machine affects both alike. The
 cluster's start-up is timed apart from the sweep itself, and both speed-ups
 are given (with and without it). The load average is printed before each
 measurement, since the numbers only mean something next to each other on the
-same machine at the same time. The two result tables are compared (every
+same machine at the same time, and the CPU time per run of the serial loop, of
+the workers (summed) and of this process while the cluster runs (client,
+scheduler, part files): on a loaded machine the CPU times still compare. The two result tables are compared (every
 column except the wall-time ones must be identical).
 """
 
@@ -77,16 +79,18 @@ def main() -> int:
             client = distributed.Client(cluster)
             startup = time.perf_counter() - t0
             cpu0 = sum(client.run(time.process_time).values())
+            m0 = time.process_time()
             t1 = time.perf_counter()
             ts.sweep(study, Path(tmp) / f"dask{r}", client=client, progress=False)
             work = time.perf_counter() - t1
+            main_cpu = time.process_time() - m0  # this process: the client, the scheduler, part files
             worker_cpu = sum(client.run(time.process_time).values()) - cpu0
             t2 = time.perf_counter()
             client.close()
             cluster.close()
             shutdown = time.perf_counter() - t2
             tables["dask"] = Path(tmp) / f"dask{r}"
-            rows.append((r, load, serial, serial_cpu, load2, startup, work, shutdown, worker_cpu))
+            rows.append((r, load, serial, serial_cpu, load2, startup, work, shutdown, worker_cpu, main_cpu))
             print(f"round {r}: serial {serial:.1f} s (load {load}); cluster start {startup:.1f} s, "
                   f"sweep {work:.1f} s, stop {shutdown:.1f} s (load {load2})", flush=True)
 
@@ -101,13 +105,15 @@ def main() -> int:
 
     n = args.runs
     out = ["", "| round | load (1/5/15 min) | serial loop | per run | local cluster, start + sweep + stop | "
-           "per run | speed-up (sweep only) | speed-up (with start/stop) | CPU per run, serial / workers |",
+           "per run | speed-up (sweep only) | speed-up (with start/stop) | CPU per run, serial / workers / "
+           "client+scheduler |",
            "|---:|---|---:|---:|---:|---:|---:|---:|---:|"]
-    for r, load, serial, cpu, load2, startup, work, shutdown, wcpu in rows:
+    for r, load, serial, cpu, load2, startup, work, shutdown, wcpu, mcpu in rows:
         total = startup + work + shutdown
         out.append(f"| {r} | {load} / {load2} | {serial:.1f} s (CPU {cpu:.1f} s) | {1e3 * serial / n:.1f} ms | "
                    f"{startup:.1f} + {work:.1f} + {shutdown:.1f} = {total:.1f} s | {1e3 * work / n:.1f} ms | "
-                   f"{serial / work:.2f}x | {serial / total:.2f}x | {1e3 * cpu / n:.1f} / {1e3 * wcpu / n:.1f} ms |")
+                   f"{serial / work:.2f}x | {serial / total:.2f}x | {1e3 * cpu / n:.1f} / {1e3 * wcpu / n:.1f} / "
+                   f"{1e3 * mcpu / n:.1f} ms |")
     out += ["", f"median wall time of one run inside the serial loop: {1e3 * median_run:.1f} ms",
             f"results of the serial loop and the cluster identical (all columns but wall times): "
             f"{'yes' if identical else 'NO'}"]

@@ -406,3 +406,33 @@ def test_report_table_and_figures(tmp_path, reference_small):
         assert (d / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     missing = _cli("sweep-report", str(tmp_path / "nope"))
     assert missing.returncode == 2 and "no such directory" in missing.stderr
+
+
+def test_guided_batches_cover_every_run_once_and_shrink():
+    from teamstack.sweep.run import MAX_BATCH, _batches
+
+    for n, workers in ((1000, 2), (1000, 1), (37, 2), (5, 4), (1, 3)):
+        todo = list(range(n))
+        batches = _batches(todo, workers, None)
+        assert [r for b in batches for r in b] == todo
+        sizes = [len(b) for b in batches[:-1]]
+        assert all(1 <= s <= MAX_BATCH for s in sizes) and sizes == sorted(sizes, reverse=True)
+    # 1,000 runs on 2 workers: full batches first, then shrinking ones, the last ones small
+    sizes = [len(b) for b in _batches(list(range(1000)), 2, None)]
+    assert sizes[0] == MAX_BATCH and max(sizes[-4:]) <= 20
+    assert [len(b) for b in _batches(list(range(10)), 2, 4)] == [4, 4, 2]
+
+
+def test_local_cluster_workers_run_without_the_dask_profiler():
+    distributed = pytest.importorskip("distributed")
+    from teamstack.sweep.run import local_cluster
+
+    with local_cluster(1) as cluster, distributed.Client(cluster) as client:
+        import dask
+
+        (enabled,) = client.run(lambda: dask.config.get("distributed.worker.profile.enabled")).values()
+        (callbacks,) = client.run(lambda dask_worker: sorted(dask_worker.periodic_callbacks)).values()
+        # the rest of the user's dask configuration reaches the workers too
+        (tick,) = client.run(lambda: dask.config.get("distributed.admin.tick.interval")).values()
+    assert enabled is False and "profile-cycle" not in callbacks
+    assert tick == dask.config.get("distributed.admin.tick.interval")

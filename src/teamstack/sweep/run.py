@@ -43,7 +43,16 @@ PARTS_DIR = "parts"
 TRAJECTORIES_DIR = "trajectories"
 LEADING = ("run", "seed", "status", "error")
 MAX_BATCH = 50
-"""At most this many runs per task; batches are smaller when there are few runs per worker."""
+"""At most this many runs per task (so that a part file is written at least every MAX_BATCH runs)."""
+BATCHES_PER_WORKER = 4
+"""Guided batch sizes: each batch takes about 1/(BATCHES_PER_WORKER * workers) of the runs still to
+plan, at most MAX_BATCH and at least 1/(8 * BATCHES_PER_WORKER * workers) of all of them, so the
+batches shrink towards the end and the workers finish together."""
+WORKER_CONFIG = {"distributed": {"worker": {"profile": {"enabled": False}}}}
+"""Dask configuration of the embedded cluster's workers. Dask's statistical profiler samples the
+task thread's stack every 10 ms; on a study of short runs it took about a fifth of each worker's
+CPU time (bench/README.md), so it is off. Give the same setting to the workers of an external
+cluster: ``DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False dask worker ...`` (docs/sweeps.md)."""
 
 
 class SweepOutcome:
@@ -334,9 +343,23 @@ def read_runs(directory: Union[str, os.PathLike]):
 
 
 def _batches(todo: List[RunSpec], n_workers: int, batch_size: Optional[int]) -> List[List[RunSpec]]:
-    if batch_size is None:
-        batch_size = max(1, min(MAX_BATCH, math.ceil(len(todo) / (4 * max(n_workers, 1)))))
-    return [todo[i:i + batch_size] for i in range(0, len(todo), batch_size)]
+    """``todo`` cut into tasks: ``batch_size`` runs each, or guided sizes (see BATCHES_PER_WORKER).
+
+    Dask starts the tasks in the order they are submitted, so the large ones run
+    first and the small ones fill in at the end: a worker that finishes early
+    takes the next small batch instead of waiting for the other's last large one.
+    """
+    if batch_size is not None:
+        return [todo[i:i + batch_size] for i in range(0, len(todo), batch_size)]
+    out: List[List[RunSpec]] = []
+    start = 0
+    share = BATCHES_PER_WORKER * max(n_workers, 1)
+    smallest = min(MAX_BATCH, math.ceil(len(todo) / (8 * share)))
+    while start < len(todo):
+        size = max(smallest, min(MAX_BATCH, math.ceil((len(todo) - start) / share)))
+        out.append(todo[start:start + size])
+        start += size
+    return out
 
 
 def _cores() -> int:
@@ -426,13 +449,16 @@ def local_cluster(workers: Optional[int] = None, *, dashboard: bool = False):
     127.0.0.1:8787) only when asked."""
     import logging
 
+    import dask.config
     import distributed
 
     return distributed.LocalCluster(
         n_workers=workers or _cores(), threads_per_worker=1, processes=True, host="127.0.0.1",
         dashboard_address="127.0.0.1:8787" if dashboard else None, silence_logs=logging.ERROR,
         # without the dashboard the scheduler's small HTTP server takes any free port
-        scheduler_kwargs=None if dashboard else {"dashboard_address": "127.0.0.1:0"})
+        scheduler_kwargs=None if dashboard else {"dashboard_address": "127.0.0.1:0"},
+        # each worker's nanny gives its worker this configuration (it replaces top-level keys: a full copy)
+        config=dask.config.merge(dask.config.config, WORKER_CONFIG))
 
 
 def _run_dask(study: Study, todo: List[RunSpec], success: Dict[str, float], save_trajectories: bool, record,
