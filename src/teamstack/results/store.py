@@ -21,7 +21,11 @@ field                  shape       meaning
 =====================  ==========  ==============================================
 
 plus per-task metadata (name, level, kind, robots, TBG window and delta),
-the scenario description and the geometry used for drawing.
+the safety distances of the robot pairs that pair-avoidance tasks keep apart
+(``pair_safety``: ``{robots: [a, b], safety_distance, between}`` entries), the
+scenario description and the geometry used for drawing. Every clearance of the
+summary (obstacles, body contacts, robot pairs) is reduced by one function,
+:func:`clearance_record`.
 
 On disk a result is a directory with ``trajectory.npz`` (the arrays),
 ``summary.json`` (:attr:`SimulationResult.summary` plus a ``meta`` block) and,
@@ -37,7 +41,7 @@ import json
 import math
 import os
 from pathlib import Path
-from typing import Any, Dict, List, Mapping, Optional, Sequence
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -49,6 +53,7 @@ __all__ = [
     "SimulationResult",
     "load_result",
     "atomic_directory",
+    "clearance_record",
     "ResultNotFoundError",
     "RESULT_FORMAT",
     "RESULT_FORMAT_VERSION",
@@ -210,6 +215,54 @@ def _nearest_index(t: np.ndarray, time: float) -> int:
     return int(np.argmin(np.abs(t - time)))
 
 
+def clearance_record(c: np.ndarray) -> Optional[Dict[str, Any]]:
+    """The one definition of a clearance's summary: ``c`` (K,) or (K, M) clearances [m]
+    over time (negative: inside; NaN: unknown).
+
+    Returns None when no sample is finite, else ``min`` (smallest clearance), ``k``
+    and ``column`` (where it occurs), ``events`` (how many times a column goes from
+    >= 0 to < 0 between two samples), ``initial`` (columns < 0 at the first sample)
+    and ``samples`` (samples < 0, over all columns). Obstacles, body contacts and the
+    robot pairs' safety distances are all reported through it.
+    """
+    c2 = c.reshape(c.shape[0], -1)
+    if not np.any(np.isfinite(c2)):
+        return None
+    k, col = np.unravel_index(int(np.nanargmin(c2)), c2.shape)
+    inside = c2 < 0.0
+    return {"min": float(c2[k, col]), "k": int(k), "column": int(col),
+            "events": int(np.sum(inside[1:] & ~inside[:-1])), "initial": int(np.sum(inside[0])),
+            "samples": int(np.sum(inside))}
+
+
+def _pair_safety(value: Any, robot_names: Sequence[str]) -> Dict[Tuple[str, str], Dict[str, Any]]:
+    """Normalize ``pair_safety`` entries {robots: [a, b], safety_distance, between} (one per pair,
+    the largest safety distance when several tasks keep the same pair apart)."""
+    out: Dict[Tuple[str, str], Dict[str, Any]] = {}
+    for i, entry in enumerate(value or []):
+        where = f"pair_safety[{i}]"
+        try:
+            a, b = (str(r) for r in entry["robots"])
+            ds = float(entry["safety_distance"])
+            between = str(entry.get("between", "bodies"))
+        except (KeyError, TypeError, ValueError):
+            raise InvalidArgumentError(f"{where}: expected {{robots: [a, b], safety_distance: d, between: "
+                                       f"'bodies' | 'centres'}}, got {entry!r}") from None
+        for r in (a, b):
+            if r not in robot_names:
+                raise RobotIndexError(f"{where}.robots: unknown robot {r!r}; robots are {list(robot_names)}")
+        if a == b:
+            raise InvalidArgumentError(f"{where}.robots: expected two different robots, got {a!r} twice")
+        if not (math.isfinite(ds) and ds >= 0):
+            raise InvalidArgumentError(f"{where}.safety_distance: expected a finite distance >= 0 [m], got {ds}")
+        if between not in ("bodies", "centres"):
+            raise InvalidArgumentError(f"{where}.between: expected 'bodies' or 'centres', got {between!r}")
+        key = (a, b) if robot_names.index(a) < robot_names.index(b) else (b, a)
+        if key not in out or ds > out[key]["safety_distance"]:
+            out[key] = {"robots": list(key), "safety_distance": ds, "between": between}
+    return out
+
+
 # ----------------------------------------------------------------------------
 # the result
 # ----------------------------------------------------------------------------
@@ -260,6 +313,7 @@ class SimulationResult:
         saturated: Any = None,
         scenario: Optional[Mapping[str, Any]] = None,
         geometry: Optional[Mapping[str, Any]] = None,
+        pair_safety: Optional[Sequence[Mapping[str, Any]]] = None,
         extra: Optional[Mapping[str, Any]] = None,
         extra_summary: Optional[Mapping[str, Any]] = None,
     ) -> None:
@@ -397,6 +451,7 @@ class SimulationResult:
         # --- descriptions ----------------------------------------------------
         self.scenario = None if scenario is None else _jsonable(scenario, "scenario")
         self.geometry = _normalize_geometry(geometry, self.robot_names)
+        self.pair_safety = _pair_safety(pair_safety, self.robot_names)
         # --- extra per-sample arrays (e.g. a lab run's wheel speeds and latencies) ----------
         self.extra: Dict[str, np.ndarray] = {}
         for key, value in (extra_arrays or {}).items():
@@ -487,7 +542,14 @@ class SimulationResult:
         robot), ``obstacles`` (per obstacle: min distance and min clearance
         = distance − safety distance [m], robot and time), ``robot_pairs``
         (min distance per pair [m] and time; ``min_body_clearance``: body to
-        body, centre distance of the body discs minus their radii),
+        body, centre distance of the body discs minus their radii; pairs a
+        pair-avoidance task keeps apart (``pair_safety``) also carry its
+        ``safety_distance`` and ``between``, ``min_clearance`` — the
+        distance the task keeps (body to body for ``between: bodies``,
+        between the controlled points for ``centres``) minus the safety
+        distance — with ``min_clearance_time``, and
+        ``safety_contact_events`` / ``_initial`` / ``_samples``: that
+        clearance going negative, negative at the start, negative samples),
         ``body_contacts`` (over all pairs: ``events`` — a pair's bodies
         coming into contact —, ``initial`` — pairs in contact at the start —,
         ``samples`` in contact, the smallest clearance, its robots and time;
@@ -575,32 +637,44 @@ class SimulationResult:
                 else:
                     entry = {"min_distance": None, "time": None}
                 cc = c[:, jj]
-                if np.any(np.isfinite(cc)):
-                    kc = int(np.nanargmin(cc))
-                    entry["min_body_clearance"] = float(cc[kc])
+                rec = clearance_record(cc)
+                if rec is not None:
+                    kc = rec["k"]
+                    entry["min_body_clearance"] = rec["min"]
                     entry["min_body_clearance_time"] = float(t[kc])
-                    inside = cc < 0.0
-                    contacts["samples"] += int(np.sum(inside))
-                    contacts["initial"] += int(inside[0])
-                    contacts["events"] += int(np.sum(inside[1:] & ~inside[:-1]))
-                    if contacts["min_clearance"] is None or cc[kc] < contacts["min_clearance"]:
-                        contacts.update(min_clearance=float(cc[kc]), robots=[self.robot_names[i], other],
+                    contacts["samples"] += rec["samples"]
+                    contacts["initial"] += rec["initial"]
+                    contacts["events"] += rec["events"]
+                    if contacts["min_clearance"] is None or rec["min"] < contacts["min_clearance"]:
+                        contacts.update(min_clearance=rec["min"], robots=[self.robot_names[i], other],
                                         time=float(t[kc]))
                 else:
                     entry["min_body_clearance"] = None
                     entry["min_body_clearance_time"] = None
+                safety = self.pair_safety.get((self.robot_names[i], other))
+                if safety is not None:
+                    # the distance the pair-avoidance task keeps: body to body (the clearance
+                    # above) for 'between: bodies', between the controlled points for 'centres'
+                    ds = safety["safety_distance"]
+                    dist = cc if safety["between"] == "bodies" else d[:, jj]
+                    rec = clearance_record(dist - ds)
+                    entry.update(safety_distance=ds, between=safety["between"],
+                                 min_clearance=None if rec is None else rec["min"],
+                                 min_clearance_time=None if rec is None else float(t[rec["k"]]),
+                                 safety_contact_events=0 if rec is None else rec["events"],
+                                 safety_contact_initial=0 if rec is None else rec["initial"],
+                                 safety_contact_samples=0 if rec is None else rec["samples"])
                 pairs.append({"robots": [self.robot_names[i], other], **entry})
         # bodies against the obstacles' safety discs
         for o, name in enumerate(self.obstacle_names):
             c = (np.linalg.norm(body - self.obstacle_position[:, o, None, :], axis=2)
                  - self.radius[None, :] - float(self.obstacle_safety[o]))  # (K, N)
-            if np.any(np.isfinite(c)):
-                k, i = np.unravel_index(int(np.nanargmin(c)), c.shape)
-                obstacles[name].update(min_body_clearance=float(c[k, i]), body_robot=self.robot_names[i],
-                                       body_time=float(t[k]))
-                inside = c < 0.0
-                obstacles[name]["body_contact_events"] = int(np.sum(inside[1:] & ~inside[:-1]))
-                obstacles[name]["body_contact_initial"] = int(np.sum(inside[0]))
+            rec = clearance_record(c)
+            if rec is not None:
+                obstacles[name].update(min_body_clearance=rec["min"], body_robot=self.robot_names[rec["column"]],
+                                       body_time=float(t[rec["k"]]))
+                obstacles[name]["body_contact_events"] = rec["events"]
+                obstacles[name]["body_contact_initial"] = rec["initial"]
             else:
                 obstacles[name].update(min_body_clearance=None, body_robot=None, body_time=None,
                                        body_contact_events=0, body_contact_initial=0)
@@ -647,6 +721,7 @@ class SimulationResult:
             "delta": list(self.delta),
             "tbg_alpha0": list(self.tbg_alpha0),
             "obstacle_names": list(self.obstacle_names),
+            "pair_safety": [dict(v) for v in self.pair_safety.values()],
             "geometry": json.loads(json.dumps(self.geometry)),
             "scenario": json.loads(json.dumps(self.scenario)),
             "extra_summary_keys": sorted(k for k in self.extra_summary if k not in _SUMMARY_KEYS),
@@ -832,6 +907,7 @@ def _result_from_files(arr, meta: Dict[str, Any], task_names: List[str], optiona
         saturated=optional("saturated"),
         scenario=meta.get("scenario"),
         geometry=meta.get("geometry"),
+        pair_safety=meta.get("pair_safety"),
         extra={k[len(_EXTRA_PREFIX):]: arr(k) for k in extra_keys},
         extra_summary={k: summary[k] for k in meta.get("extra_summary_keys", []) if k in summary},
     )

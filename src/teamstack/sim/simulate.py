@@ -20,7 +20,7 @@ from ..results.store import SimulationResult
 from ..scenario.loader import EventSpec, ObstacleSpec, RobotSpec, Scenario, TaskSpec, load_scenario
 from ..scenario.registry import GAINS, ROBOT_MODELS, TASK_KINDS, geometry
 
-__all__ = ["simulate", "build_controller", "robot_params", "StepEditor"]
+__all__ = ["simulate", "build_controller", "robot_params", "pair_safety", "StepEditor"]
 
 
 def _obstacle_track(spec: ObstacleSpec, t: np.ndarray) -> np.ndarray:
@@ -100,6 +100,14 @@ def _geometry(scenario: Scenario) -> dict:
         if "formation" in g and mean_target is not None:
             formation.append({"center": mean_target, **g["formation"]})
     return {"circles": circles, "targets": targets, "mean_target": mean_target, "formation": formation}
+
+
+def pair_safety(tasks: Sequence[TaskSpec]) -> List[dict]:
+    """The robot pairs that pair-avoidance tasks keep apart, for the result's summary
+    (``SimulationResult(pair_safety=...)``): robots, safety distance and ``between``."""
+    return [{"robots": list(tk.robots), "safety_distance": float(tk.params["safety_distance"]),
+             "between": tk.params.get("between", "bodies")}
+            for tk in tasks if tk.kind == "pair_avoidance"]
 
 
 def _meta(scenario: Scenario) -> dict:
@@ -274,4 +282,5 @@ def simulate(scenario, *, progress: Optional[Callable[[float], object]] = None,
         saturated=log["saturated"].astype(int),
         scenario=_meta(scenario),
         geometry=_geometry(scenario),
+        pair_safety=pair_safety(list(scenario.tasks) + inserted),
     )

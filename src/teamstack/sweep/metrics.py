@@ -17,6 +17,12 @@ column                              summary entry
                                     the same entries of ``obstacles[name]``
 ``pair.<Ri>.<Rj>.min_distance``     ``robot_pairs[..].min_distance`` [m]
 ``pair.<Ri>.<Rj>.min_body_clearance`` ``robot_pairs[..].min_body_clearance`` [m]
+``pair.<Ri>.<Rj>.min_clearance``    ``robot_pairs[..].min_clearance`` [m] (pairs a
+                                    pair-avoidance task keeps apart: the distance
+                                    it keeps minus its safety distance)
+``pair.<Ri>.<Rj>.safety_distance``  ``robot_pairs[..].safety_distance`` [m]
+``pair.<Ri>.<Rj>.safety_contact_events``  ``robot_pairs[..].safety_contact_events``
+``pair.<Ri>.<Rj>.safety_contact``   ``robot_pairs[..].safety_contact_samples > 0``
 ``step_time_us.median`` / ``.max``  ``step_wall_time_us``
 ==================================  ===========================================
 
@@ -27,7 +33,8 @@ changes here.
 
 Success flags: ``success.arrived`` (every TBG task whose t_f lies in the run
 ends within ``residual_ratio_max`` δ-residuals), ``success.clear`` (every
-obstacle clearance >= ``min_clearance``), ``success`` (both).
+obstacle clearance and every kept robot pair's clearance >= ``min_clearance``),
+``success`` (both).
 """
 
 from __future__ import annotations
@@ -92,6 +99,13 @@ def metrics_row(summary: Dict[str, Any], *, residual_ratio_max: float, min_clear
         row[f"pair.{a}.{b}.min_distance"] = _num(pair.get("min_distance"))
         if "min_body_clearance" in pair:
             row[f"pair.{a}.{b}.min_body_clearance"] = _num(pair.get("min_body_clearance"))
+        if "safety_distance" in pair:  # a pair-avoidance task keeps these two apart
+            c = _num(pair.get("min_clearance"))
+            row[f"pair.{a}.{b}.safety_distance"] = _num(pair.get("safety_distance"))
+            row[f"pair.{a}.{b}.min_clearance"] = c
+            row[f"pair.{a}.{b}.safety_contact_events"] = _num(pair.get("safety_contact_events"))
+            row[f"pair.{a}.{b}.safety_contact"] = bool(pair.get("safety_contact_samples"))
+            clear = clear and c is not None and c >= min_clearance
     timing = summary.get("step_wall_time_us") or {}
     row["step_time_us.median"] = _num(timing.get("median"))
     row["step_time_us.max"] = _num(timing.get("max"))

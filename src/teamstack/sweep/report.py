@@ -4,8 +4,9 @@ Figures (PNG, written into DIR):
 
 - ``distributions.png``: a histogram of each metric over the runs (ratios of
   the TBG tasks' errors at t_f to their δ-residuals, largest velocity jump,
-  obstacle clearances, robot-pair distances, step time), with the success
-  threshold drawn where it applies;
+  obstacle clearances, robot-pair distances and clearances to their safety
+  distances, safety-distance contacts, step time), with the success threshold
+  drawn where it applies;
 - ``success_vs_parameters.png``: the success rates (all, arrived, clear)
   against each swept parameter column, per value for a few distinct values,
   else per decile bin.
@@ -39,7 +40,8 @@ def metric_columns(table, params: Sequence[str]) -> List[str]:
     out = []
     for field in table.schema:
         name = field.name
-        if name in ("run", "seed") or name in params or name.startswith("success") or name.endswith("error_end"):
+        if (name in ("run", "seed") or name in params or name.startswith("success") or name.endswith("error_end")
+                or name.endswith(".safety_distance")):  # (a property of the pair's task, not a measurement)
             continue
         if pa.types.is_floating(field.type) or pa.types.is_integer(field.type):
             out.append(name)
@@ -72,8 +74,16 @@ def format_table(table, doc: Dict[str, Any]) -> str:
             meaning = {"success": "arrived and clear",
                        "success.arrived": f"every TBG task within {success.get('residual_ratio_max')} x its "
                                           "delta-residual at t_f",
-                       "success.clear": f"every obstacle clearance >= {success.get('min_clearance')} m"}[flag]
+                       "success.clear": f"every obstacle and robot-pair clearance >= "
+                                        f"{success.get('min_clearance')} m"}[flag]
             lines.append(f"  {flag:<16} {good}/{ok} ok runs ({100.0 * good / ok if ok else 0.0:.1f} %): {meaning}")
+    contacts = [c for c in table.column_names if c.endswith(".safety_contact")]
+    for c in contacts:  # robot pairs inside their safety distance at some sample
+        v = table.column(c).to_pylist()
+        inside = sum(bool(x) for x in v if x is not None)
+        pair = c[len("pair."):-len(".safety_contact")].replace(".", "-")
+        lines.append(f"  {pair} closer than its safety distance in {inside}/{ok} ok runs "
+                     f"({100.0 * inside / ok if ok else 0.0:.1f} %)")
     metrics = metric_columns(table, params)
     if metrics:
         width = max(len(m) for m in metrics)
