@@ -543,7 +543,7 @@ def _stop_all(names: Sequence[str], links: Sequence[RobotLink], opened: Sequence
 
 def _result(scenario, names, task_names, rec, events, status, reason, dry_run, safety, start_unix_ns):
     from ..results import SimulationResult
-    from ..sim.simulate import _geometry, _obstacle_track
+    from ..sim.simulate import _geometry, _obstacle_track, pair_safety
 
     t = np.asarray(rec["t"], float)
     K, _N = len(t), len(names)
@@ -604,5 +604,6 @@ def _result(scenario, names, task_names, rec, events, status, reason, dry_run, s
         radius=np.array([r.radius for r in scenario.robots], dtype=float),
         saturated=np.asarray(rec["saturated"], np.int64),
         scenario=scenario.to_dict(), geometry=_geometry(scenario),
+        pair_safety=pair_safety([specs[n] for n in task_names]),
         extra=extra, extra_summary={"lab": lab},
     )
