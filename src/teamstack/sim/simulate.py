@@ -107,7 +107,7 @@ def pair_safety(tasks: Sequence[TaskSpec]) -> List[dict]:
     (``SimulationResult(pair_safety=...)``): robots, safety distance and ``between``."""
     return [{"robots": list(tk.robots), "safety_distance": float(tk.params["safety_distance"]),
              "between": tk.params.get("between", "bodies")}
-            for tk in tasks if tk.kind == "pair_avoidance"]
+            for tk in tasks if tk.kind == "pair_avoidance" and len(tk.robots) == 2]
 
 
 def _meta(scenario: Scenario) -> dict:
