@@ -162,6 +162,34 @@ def test_tbg_wide_and_narrow_windows_are_finite():
     assert narrow.peak_alpha * 1e-300 == pytest.approx(TBG(0.0, 1.0, 0.0, 0.01).peak_alpha, rel=1e-12)
 
 
+def test_tbg_alpha_near_tf_with_a_tiny_delta():
+    # 1 - zeta near tf is as small as delta: computed as 1 - zeta(t) it cancelled to round-off
+    # (alpha wrong by orders of magnitude, peak_alpha too). Reference: exact rational arithmetic.
+    from fractions import Fraction
+
+    delta = 1e-30
+    g = TBG(0.0, 1.0, 0.0, delta)
+    for t in (1.0 - 1e-6, 1.0 - 1e-9, 1.0 - 1e-12, 0.5):
+        s = Fraction(t)
+        zeta = 10 * s**3 - 15 * s**4 + 6 * s**5
+        want = float(30 * s**2 * (1 - s) ** 2 / (1 - zeta + Fraction(delta)))
+        assert g.alpha(t) == pytest.approx(want, rel=1e-9)
+        assert g.error_ratio(t) == pytest.approx(float((1 - zeta + Fraction(delta)) / (1 + Fraction(delta))),
+                                                 rel=1e-9)
+    # the small-delta limit of the peak, 10 * 5^(-2/3) / (T delta^(1/3)) (docs/design.md#gains)
+    assert g.peak_alpha == pytest.approx(10 * 5 ** (-2 / 3) / delta ** (1 / 3), rel=1e-6)
+
+
+def test_controller_refuses_a_task_whose_error_overflows():
+    # finite positions and parameters, but |p - c|^2 - r^2 = -1e400: the task is named
+    c = ts.Controller(1)
+    c.add_level()
+    c.add_task(T.Circle(0, (0.0, 0.0), 1e200, name="huge_circle"), 1)
+    with pytest.raises(E.NumericalError) as info:
+        c.step(0.0, np.zeros((1, 2)))
+    assert "huge_circle" in str(info.value) and "overflow" in str(info.value)
+
+
 def test_gain_functions_refuse_nan_times():
     g = TBG(0.0, 1.0)
     refused(lambda: g.alpha(NAN), "t", "nan")
@@ -199,12 +227,12 @@ def test_solver_residuals_do_not_overflow(a):
     J = np.array([[1.0, 0.0], [1.0, 0.0]])
     r = ts.solve_hierarchy([ts.Level(J, np.array([a, -a]))])
     assert np.all(np.isfinite(r.qdot)) and abs(r.qdot[0]) <= 1e-15 * a
-    assert r.levels[0].residual == pytest.approx(math.sqrt(2.0) * a, rel=1e-14)
+    assert r.levels[0].residual == pytest.approx(math.sqrt(2.0) * a, rel=1e-14, abs=0.0)
     # the same as bounds x >= a, x <= -a (active-set path): residual and slack norm
     b = ts.solve_hierarchy([ts.Level(J, lower=[a, -INF], upper=[INF, -a])])
     assert np.all(np.isfinite(b.qdot))
-    assert b.levels[0].residual == pytest.approx(math.sqrt(2.0) * a, rel=1e-12)
-    assert b.levels[0].slack_norm == pytest.approx(math.sqrt(2.0) * a, rel=1e-12)
+    assert b.levels[0].residual == pytest.approx(math.sqrt(2.0) * a, rel=1e-12, abs=0.0)
+    assert b.levels[0].slack_norm == pytest.approx(math.sqrt(2.0) * a, rel=1e-12, abs=0.0)
 
 
 def test_controller_residuals_and_error_norms_do_not_overflow():

@@ -186,6 +186,9 @@ def marked(name: str) -> int:
     ("waypoint_speed_tiny.yaml", ["obstacles[0].speed", "finite waypoint times"]),
     ("variant_null_misspelt_key.yaml", ["variants[0].obstacles.cart.veloity", "did you mean 'velocity'?"]),
     ("task_name_too_long.yaml", ["tasks[0].name", f"at most {facts.MAX_NAME_LENGTH} characters"]),
+    ("waypoint_times_subnormal.yaml", ["obstacles[0].times[0]", "finite velocity"]),
+    ("waypoint_speed_same_time.yaml", ["obstacles[0].speed", "finite velocity"]),
+    ("rejoin_time_tiny.yaml", ["tasks[1].rejoin_time", "control_period"]),
 ])
 def test_load_time_limits_exit_2_with_line(name: str, pieces: list[str], capsys) -> None:
     assert cli.main(["validate", str(BROKEN / name)]) == 2

@@ -143,8 +143,22 @@ void Controller::evaluate_tasks(double t, const double* q) {
     en.alpha = en.opt.gain.alpha(t);
     // equality: ė* = −α e − ∂e/∂t; barrier: the lower bound −γ e − ∂e/∂t of J q̇
     const double k = en.opt.barrier ? en.opt.gamma : en.alpha;
-    for (int i = 0; i < en.m; ++i)
+    bool finite = true;
+    for (int i = 0; i < en.m; ++i) {
       rate_[en.off_e + i] = -k * e_[en.off_e + i] - et_[en.off_e + i];
+      finite = finite && std::isfinite(rate_[en.off_e + i]);
+    }
+    const double* J = J_.data() + en.off_J;
+    for (size_t i = 0, nJ = static_cast<size_t>(en.m) * static_cast<size_t>(2 * en.k); i < nJ && finite; ++i)
+      finite = std::isfinite(J[i]);
+    if (!finite) {  // finite positions and parameters whose error overflows (e.g. |p − c|² near 1e308)
+      std::ostringstream s;
+      s << "step at t = " << t << ": task '" << en.name << "' (" << en.task->kind()
+        << ") has a non-finite error, Jacobian or desired rate at these positions (e = ";
+      for (int i = 0; i < en.m; ++i) s << (i ? ", " : "") << e_[en.off_e + i];
+      s << "); its values overflow: check its targets and parameters";
+      throw Error(ErrorKind::Numerical, s.str());
+    }
   }
 }
 

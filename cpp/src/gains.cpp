@@ -68,6 +68,14 @@ double Gain::zeta(double t) const {
   return quintic((t - t0_) / (tf_ - t0_));
 }
 
+// 1 − ζ(t) = ζ evaluated on the time left, (tf − t)/T (the quintic is symmetric:
+// q(1 − s) = 1 − q(s)): no cancellation near tf, where 1 − ζ is as small as δ, so α and
+// the error ratio stay accurate (and positive) for any δ > 0.
+double Gain::remaining(double t) const {
+  if (kind_ != Kind::TBG) return 1.0;
+  return quintic((tf_ - t) / (tf_ - t0_));
+}
+
 double Gain::zeta_dot(double t) const {
   if (kind_ != Kind::TBG) return 0.0;
   const double T = tf_ - t0_;
@@ -76,14 +84,14 @@ double Gain::zeta_dot(double t) const {
 
 double Gain::alpha(double t) const {
   if (kind_ != Kind::TBG) return alpha0_;
-  return alpha0_ + zeta_dot(t) / (1.0 - zeta(t) + delta_);
+  return alpha0_ + zeta_dot(t) / (remaining(t) + delta_);
 }
 
 double Gain::error_ratio(double t) const {
   if (kind_ != Kind::TBG) return std::exp(-alpha0_ * std::max(t, 0.0));
   // α0 = 0: no exponential part (also when t − t0 overflows, where 0·∞ would be NaN)
   const double decay = alpha0_ == 0.0 ? 1.0 : std::exp(-alpha0_ * (t - t0_));
-  return decay * (1.0 - zeta(t) + delta_) / (1.0 + delta_);
+  return decay * (remaining(t) + delta_) / (1.0 + delta_);
 }
 
 double Gain::residual_ratio() const {
@@ -96,7 +104,7 @@ double Gain::peak_alpha() const {
   // α(t) = α0 + φ(s)/T with φ(s) = ζ'(s)/(1 − ζ(s) + δ) on the normalized time s, which is
   // unimodal on [0, 1]: golden-section search on φ (free of T and t0, so neither a tiny
   // window nor a far-away one degrades it), then one division by T.
-  auto phi = [&](double s) { return quintic_derivative(s) / (1.0 - quintic(s) + delta_); };
+  auto phi = [&](double s) { return quintic_derivative(s) / (quintic(1.0 - s) + delta_); };
   double a = 0.0, b = 1.0;
   const double r = 0.5 * (std::sqrt(5.0) - 1.0);
   double c = b - r * (b - a), d = a + r * (b - a);

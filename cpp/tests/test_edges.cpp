@@ -179,6 +179,16 @@ static void test_gain_windows() {
   // e(t)/e(t0) at a t where t − t0 overflows: α0 = 0 has no exponential part (was 0·inf = NaN)
   const double r = wide.error_ratio(1e308);
   CHECK(std::abs(r - 0.01 / 1.01) <= 1e-15, msg("error_ratio(1e308) = δ/(1+δ), got %g", r));
+  // δ = 1e-30: 1 − ζ near tf is ~δ; computed as 1 − ζ(t) it cancelled to round-off. The peak
+  // tends to 10·5^(−2/3)/(T δ^(1/3)) as δ → 0 (relative correction ~δ^(1/3) = 1e-10).
+  const Gain sharp = Gain::tbg(0.0, 1.0, 0.0, 1e-30);
+  const double limit = 10.0 * std::pow(5.0, -2.0 / 3.0) / std::cbrt(1e-30);
+  CHECK(std::abs(sharp.peak_alpha() - limit) <= 1e-6 * limit, msg("δ = 1e-30: peak_alpha, got %g", sharp.peak_alpha()));
+  {  // near tf: α(1 − u) = 30 s²u² / (q(u) + δ), q(u) = 10u³ − 15u⁴ + 6u⁵ (1 − q(s) = q(u))
+    const double u = 1e-9, su = 1.0 - u;
+    const double want = 30.0 * su * su * u * u / (u * u * u * (10.0 - 15.0 * u + 6.0 * u * u) + 1e-30);
+    CHECK(std::abs(sharp.alpha(1.0 - u) - want) <= 1e-6 * want, msg("δ = 1e-30: α(1 − 1e-9), got %g", sharp.alpha(1.0 - u)));
+  }
   const Gain tiny = Gain::tbg(0.0, 1e-300);
   CHECK(std::isfinite(tiny.peak_alpha()) && tiny.peak_alpha() > 1e300, "TBG(0, 1e-300): finite, huge peak");
 }
@@ -270,7 +280,22 @@ static void test_controller_residuals() {
     CHECK(std::abs(s.error_norm - a) <= 1e-15 * a, "controller: error_norm 1e300 (not inf)");
 }
 
+static void test_overflowing_task_named() {
+  // finite positions and parameters whose error overflows: |p − c|² − r² = −1e400
+  Controller c(1);
+  c.add_level();
+  c.add_task(std::make_shared<CircleTask>(0, Path::fixed({0.0, 0.0}), 1e200, "huge_circle"), 1, {});
+  bool named = false;
+  try {
+    c.step(0.0, Eigen::Vector2d(0.0, 0.0));
+  } catch (const Error& e) {
+    named = e.kind() == ErrorKind::Numerical && std::string(e.what()).find("huge_circle") != std::string::npos;
+  }
+  CHECK(named, "a task whose error overflows is named in a NumericalError");
+}
+
 int main() {
+  test_overflowing_task_named();
   test_optional_options();
   test_whole_team_minimum();
   test_gain_windows();

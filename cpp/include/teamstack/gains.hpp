@@ -46,6 +46,7 @@ class Gain {
   Gain shifted(double dt) const;
 
  private:
+  double remaining(double t) const;  ///< 1 − ζ(t), computed without cancellation
   Kind kind_ = Kind::Constant;
   double t0_ = 0.0, tf_ = 0.0, alpha0_ = 1.0, delta_ = 0.0;
 };
