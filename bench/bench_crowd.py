@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -66,7 +67,7 @@ def run_teamstack(n, max_speed=None, control_period=None):
     if max_speed is not None:  # slower: more time to arrive
         spec = spec.with_overrides({"simulation.duration": math.ceil(2 * ring_radius(n) / (0.7 * max_speed) + 25)})
     if control_period is not None:
-        spec = spec.with_overrides({"simulation.control_period": control_period})
+        spec = spec.with_overrides({"simulation.control_period": control_period, "simulation.dt": control_period / 33})
     r = ts.simulate(spec)
     goals = np.array([tk.params["target"] for tk in spec.tasks if tk.kind == "goal"])
     m = crowd_metrics(r.t, r.q, r.pose[:, :, :2], goals, r.qdot, spec.robots[0].radius)
@@ -158,22 +159,26 @@ def step_timing(n, steps):
         c = _crowd_controller(n, q0, goals)
         q = q0.copy()
         th = np.arctan2(goals[:, 1] - q[:, 1], goals[:, 0] - q[:, 0])
-        per, kept, dropped, groups, fallbacks = [], [], [], [], 0
+        per, cpu, kept, dropped, groups, fallbacks, reasons = [], [], [], [], [], 0, set()
         for k in range(steps):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             u = c.step(0.033 * k, q, headings=th)
             per.append(time.perf_counter() - t0)
+            cpu.append(time.thread_time() - c0)
             d = c.diagnostics
             kept.append(d.barrier_rows)
             dropped.append(d.dropped_barrier_rows)
             groups.append(d.groups)
             fallbacks += d.fast_fallbacks
+            if d.fast_fallbacks:
+                reasons.add(d.fast_fallback_reason)
             u = u.reshape(-1, 2)
             q = q + 0.033 * u
             moving = np.linalg.norm(u, axis=1) > 1e-3
             th = np.where(moving, np.arctan2(u[:, 1], u[:, 0]), th)
-        out[label] = dict(median=float(np.median(per)), max=float(np.max(per)), kept=float(np.mean(kept)),
-                          dropped=float(np.mean(dropped)), groups=float(np.mean(groups)), fallbacks=fallbacks)
+        out[label] = dict(median=float(np.median(per)), max=float(np.max(per)), cpu_median=float(np.median(cpu)),
+                          cpu_max=float(np.max(cpu)), kept=float(np.mean(kept)), dropped=float(np.mean(dropped)),
+                          groups=float(np.mean(groups)), fallbacks=fallbacks, reasons=", ".join(sorted(reasons)))
     return out
 
 
@@ -262,9 +267,11 @@ def main() -> None:
     ap.add_argument("--full", action="store_true", help="also N = 64")
     ap.add_argument("--sizes", type=int, nargs="*", help="crowd sizes (default 8 16 32, with --full 64)")
     ap.add_argument("--save", action="store_true", help="write the report and figures to bench/results/")
+    ap.add_argument("--rps-max-n", type=int, default=64, help="run rps only on crowds up to this size")
     args = ap.parse_args()
     sizes = args.sizes or ([8, 16, 32, 64] if args.full else [8, 16, 32])
-    lines = machine_info() + ["", "## Antipodal crowd (Create 2, footprint r + b = 0.2695 m, 30 Hz)", "",
+    lines = machine_info() + [f"load average at start: {os.getloadavg()[0]:.1f}"]
+    lines += ["", "## Antipodal crowd (Create 2, footprint r + b = 0.2695 m, 30 Hz)", "",
                               "| method | N | contacts | min body clearance [m] | robots arrived | arrival [s] | "
                               "largest Δcommand [m/s] | at Δt/2 [m/s] | wheel saturations | step median [ms] | "
                               "step max [ms] |",
@@ -275,7 +282,8 @@ def main() -> None:
     except ImportError as exc:
         have_rps = False
         lines.insert(0, f"rps not importable: {exc}")
-    jobs = [(n, m) for n in sizes for m in ("teamstack", "teamstack 0.2 m/s") + (("rps",) if have_rps else ())]
+    jobs = [(n, m) for n in sizes
+            for m in ("teamstack", "teamstack 0.2 m/s") + (("rps",) if have_rps and n <= args.rps_max_n else ())]
     for n, method in tqdm(jobs, desc="crowd runs"):
         half = ""
         if method == "teamstack":
@@ -293,13 +301,16 @@ def main() -> None:
                      f"{np.median(steps) * 1e3:.3f} | {np.max(steps) * 1e3:.3f} |")
     lines += ["", "## Controller step of the crowd (one PairAvoidanceSet in barrier form, a goal per robot, "
               "Create wheel and acceleration limits), closed loop, from Python", "",
-              "| N | start | steps | step median [ms] | step max [ms] | rows kept / dropped (mean) | groups (mean) | "
-              "fallbacks |", "|---|---|---|---|---|---|---|---|"]
+              "| N | start | steps | step median [ms] | step max [ms] | CPU median [ms] | CPU max [ms] | "
+              "rows kept / dropped (mean) | groups (mean) | fallbacks (why) |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
     for n in tqdm((100, 1000), desc="step timing"):
         steps = 300 if n == 100 else 150
         for label, r in step_timing(n, steps).items():
+            why = f" ({r['reasons']})" if r["fallbacks"] else ""
             lines.append(f"| {n} | {label} | {steps} | {r['median'] * 1e3:.3f} | {r['max'] * 1e3:.3f} | "
-                         f"{r['kept']:.0f} / {r['dropped']:.0f} | {r['groups']:.1f} | {r['fallbacks']} |")
+                         f"{r['cpu_median'] * 1e3:.3f} | {r['cpu_max'] * 1e3:.3f} | "
+                         f"{r['kept']:.0f} / {r['dropped']:.0f} | {r['groups']:.1f} | {r['fallbacks']}{why} |")
     if have_rps:
         med, mx = rps_step_timing(100, 30)
         lines.append(f"\nrps `create_single_integrator_barrier_certificate` on the N = 100 ring start (30 steps): "

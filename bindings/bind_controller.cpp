@@ -25,7 +25,9 @@ void bind_controller(nb::module_& m) {
       .def_ro("fast_groups", &StepDiagnostics::fast_groups,
               "Groups solved as one strictly convex QP (limits, barriers, one full-rank equality level).")
       .def_ro("fast_fallbacks", &StepDiagnostics::fast_fallbacks,
-              "Groups of that form that fell back to the lexicographic solver.");
+              "Groups of that form that fell back to the lexicographic solver.")
+      .def_ro("fast_fallback_reason", &StepDiagnostics::fast_fallback_reason,
+              "Why the last fallback of the step happened ('' if none).");
   nb::class_<EntryStatus>(m, "TaskStatus", "State of one task of the stack at the last step.")
       .def_ro("name", &EntryStatus::name, "Name of the task.")
       .def_ro("kind", &EntryStatus::kind, "Kind of the task ('circle', 'obstacle', ...).")

@@ -47,3 +47,14 @@ def test_crowd_swaps_without_contact_within_limits(n):
     err = np.stack([np.linalg.norm(r.task_error[name], axis=1) for name in r.task_names if name.startswith("swap")])
     assert err.shape[0] == n
     assert np.all(err[:, -1] < 0.05)
+
+
+def test_crowd_command_change_halves_with_the_control_period():
+    spec = ts.load_scenario("crowd8")
+    jumps = {}
+    for cp in (0.033, 0.0165):
+        r = ts.simulate(spec.with_overrides({"simulation.control_period": cp, "simulation.dt": cp / 33}))
+        assert r.summary["body_contacts"]["events"] == 0
+        jumps[cp] = np.linalg.norm(np.diff(r.qdot, axis=0), axis=2).max()
+    assert jumps[0.033] <= 1.0 * 0.033 * (1 + 1e-9)      # a_max Δt
+    assert jumps[0.0165] <= 0.55 * jumps[0.033]          # O(Δt): halves with the period

@@ -99,11 +99,12 @@ bool BlockQPSolver::solve(const BlockQP& p, double* x, int max_iterations) {
   const int nr = p.robots, m = p.rows();
   const auto mu = static_cast<size_t>(m);
   iterations_ = 0;
+  failure_ = "";
   Hinv_.resize(3 * static_cast<size_t>(nr));
   for (int r = 0; r < nr; ++r) {
     const double* h = p.H.data() + 3 * r;
     const double det = h[0] * h[2] - h[1] * h[1];
-    if (!(det > 1e-14 * (h[0] + h[2]) * (h[0] + h[2]))) return false;
+    if (!(det > 1e-14 * (h[0] + h[2]) * (h[0] + h[2]))) { failure_ = "a robot the equality level does not fix"; return false; }
     double* hi = Hinv_.data() + 3 * r;
     hi[0] = h[2] / det;
     hi[1] = -h[1] / det;
@@ -166,7 +167,7 @@ bool BlockQPSolver::solve(const BlockQP& p, double* x, int max_iterations) {
   // warm start: the previous active rows, less those whose multiplier comes out negative,
   // until every multiplier is positive (λ ≥ 0 is a feasible dual point to start from)
   while (warm && !P_.empty()) {
-    if (++iterations_ > max_iterations) return false;
+    if (++iterations_ > max_iterations) { failure_ = "iteration cap"; return false; }
     if (!factor_solve(p)) {
       for (int i : P_) inP_[static_cast<size_t>(i)] = 0;
       P_.clear();
@@ -195,7 +196,7 @@ bool BlockQPSolver::solve(const BlockQP& p, double* x, int max_iterations) {
     // Lawson-Hanson inner loop: from λ ≥ 0 (supported on P) towards the subproblem optimum
     int fresh_kept = 0;
     while (!P.empty()) {
-      if (++iterations_ > max_iterations) return false;
+      if (++iterations_ > max_iterations) { failure_ = "iteration cap"; return false; }
       if (!factor_solve(p)) {
         if (!multi && fresh_row >= 0) {
           // the new row j is dependent on P's rows: the dual direction δ = e_j − μ (M_PP μ = M_Pj)
@@ -204,7 +205,7 @@ bool BlockQPSolver::solve(const BlockQP& p, double* x, int max_iterations) {
           const auto j = static_cast<size_t>(fresh_row);
           P.pop_back();
           inP_[j] = 0;
-          if (!factor_solve(p, false)) return false;
+          if (!factor_solve(p, false)) { failure_ = "singular exchange"; return false; }
           const int np = static_cast<int>(P.size());
           rhs_.resize(np);
           for (int k = 0; k < np; ++k) rhs_[k] = cross(p, static_cast<size_t>(P[static_cast<size_t>(k)]), j);
@@ -214,7 +215,7 @@ bool BlockQPSolver::solve(const BlockQP& p, double* x, int max_iterations) {
             const double muk = sol_[k];
             if (muk > 1e-12) t = std::min(t, lam_[static_cast<size_t>(P[static_cast<size_t>(k)])] / muk);
           }
-          if (!std::isfinite(t)) return false;  // a ray of the dual: the rows cannot all hold
+          if (!std::isfinite(t)) { failure_ = "the rows cannot all hold (dual ray)"; return false; }  // a ray of the dual: the rows cannot all hold
           for (int k = 0; k < np; ++k) {
             const auto iu = static_cast<size_t>(P[static_cast<size_t>(k)]);
             lam_[iu] -= t * sol_[k];
@@ -249,7 +250,7 @@ bool BlockQPSolver::solve(const BlockQP& p, double* x, int max_iterations) {
           warm = false;
           break;
         }
-        if (!multi || added == 0) return false;
+        if (!multi || added == 0) { failure_ = "dependent active rows"; return false; }
         // the batch made the active rows dependent: undo it, add only its most violated row
         multi = false;
         size_t w = 0;
@@ -340,7 +341,7 @@ bool BlockQPSolver::solve(const BlockQP& p, double* x, int max_iterations) {
       fresh_row = worst->second;
       retry_multi = true;
     }
-    if (iterations_ > max_iterations) return false;
+    if (iterations_ > max_iterations) { failure_ = "iteration cap"; return false; }
   }
   warm_.clear();
   for (int i : P) warm_.push_back(p.key[static_cast<size_t>(i)]);

@@ -39,6 +39,8 @@ class BlockQPSolver {
   bool solve(const BlockQP& p, double* x, int max_iterations);
   void reset_warm_start() { warm_.clear(); }
   int iterations() const { return iterations_; }
+  /// Why the last solve returned false ("" after a success).
+  const char* failure() const { return failure_; }
   /// Rows at their bound (positive multiplier) in the last solve.
   int active() const { return static_cast<int>(P_.size()); }
   /// Multiplier of row i after a successful solve (0 when inactive).
@@ -57,6 +59,7 @@ class BlockQPSolver {
   Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> ldlt_;
   Eigen::VectorXd rhs_, sol_;
   int iterations_ = 0;
+  const char* failure_ = "";
 };
 
 }  // namespace detail

@@ -205,6 +205,7 @@ void Controller::step(double t, const double* q, double* qdot, const double* hea
   diag_.capped_levels = 0;
   diag_.fast_groups = 0;
   diag_.fast_fallbacks = 0;
+  diag_.fast_fallback_reason.clear();
   int u_total = 0;
   level_norm_.assign(p, ScaledNorm{});
   std::fill(qdot, qdot + n, 0.0);

@@ -145,6 +145,7 @@ bool Controller::solve_fast(Group& g, int gi, double* out) {
   const int cap = options_.solver.max_iterations > 0 ? options_.solver.max_iterations : 50 + 4 * p.rows();
   if (!F.solver.solve(p, out, cap)) {
     ++diag_.fast_fallbacks;
+    diag_.fast_fallback_reason = F.solver.failure();
     return false;
   }
   ++diag_.fast_groups;

@@ -128,6 +128,7 @@ struct StepDiagnostics {
   /// lexicographic solver (dependent active rows, infeasible limits or barriers, cap).
   int fast_groups = 0;
   int fast_fallbacks = 0;
+  std::string fast_fallback_reason;  ///< why the last fallback of this step happened ("" if none)
 };
 
 class Controller {
