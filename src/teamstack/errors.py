@@ -9,6 +9,8 @@ catches both.
 
 from __future__ import annotations
 
+from typing import Any, Optional
+
 __all__ = [
     "TeamstackError",
     "InvalidArgumentError",
@@ -61,8 +63,32 @@ class ResultNotFoundError(TeamstackError, FileNotFoundError):
     """A result directory, or one of its files, does not exist."""
 
 
+def _located(message: str, path: Any, line: Any, key: Any) -> str:
+    """``path:line: key: message`` (the parts that are known)."""
+    where = ""
+    if path is not None:
+        where = str(path) + (f":{line}" if line is not None else "") + ": "
+    if key:
+        where += f"{key}: "
+    return where + message
+
+
 class ScenarioWarning(UserWarning):
-    """A scenario is valid but a setting is likely to misbehave."""
+    """A scenario is valid but a setting is likely to misbehave.
+
+    Carries the location of the key as :class:`ScenarioError` does
+    (``path``, ``line``, ``key``, ``message``); its text is
+    ``path:line: key: message``. The command-line tool prints it as
+    ``path:line: warning: key: message``.
+    """
+
+    def __init__(self, message: str = "", *, path: Any = None, line: Optional[int] = None,
+                 key: Optional[str] = None) -> None:
+        self.path = None if path is None else str(path)
+        self.line = line
+        self.key = key or None
+        super().__init__(_located(message, self.path, line, self.key))
+        self.message = message
 
 
 class ScenarioError(TeamstackError):
@@ -82,15 +108,7 @@ class ScenarioError(TeamstackError):
         self.path = None if path is None else str(path)
         self.line = line
         self.key = key
-        where = ""
-        if self.path is not None:
-            where = self.path
-            if line is not None:
-                where += f":{line}"
-            where += ": "
-        if key is not None:
-            where += f"{key}: "
-        super().__init__(where + message)
+        super().__init__(_located(message, self.path, line, key))
         self.message = message
 
 

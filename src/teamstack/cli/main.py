@@ -35,6 +35,7 @@ import contextlib
 import os
 import sys
 import time
+import warnings
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Callable, List, Optional, Sequence
 
@@ -43,7 +44,7 @@ from ..errors import TeamstackError
 if TYPE_CHECKING:  # the package is imported lazily (_import_core), to report a missing core
     from ..scenario import Scenario
 
-__all__ = ["main", "build_parser", "format_summary"]
+__all__ = ["main", "build_parser", "format_summary", "warning_text"]
 
 PROG = "teamstack"
 EXIT_OK = 0
@@ -72,7 +73,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", help="result directory (default: results/<scenario name>)")
     p.add_argument("--variant", nargs="+", action="extend", metavar="NAME",
                    help="run only these variants of the scenario (the base always runs; default: all)")
-    p.add_argument("--csv", action="store_true", help="also write trajectory.csv")
+    p.add_argument("--csv", action="store_true",
+                   help="also write trajectory.csv: positions, velocities, wheel speeds, task errors "
+                        "(signed for distance tasks), activations and gains, units in the header")
     p.add_argument("--no-plot", action="store_true", help="do not write the figures")
     _add_formats(p)
     p.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
@@ -150,7 +153,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         parser.print_help(sys.stderr)
         return EXIT_BAD_INPUT
     try:
-        return int(args.func(args) or 0)
+        with _warnings_as_diagnostics():
+            return int(args.func(args) or 0)
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
@@ -171,6 +175,34 @@ class _Unusable(Exception):
 
 def _error(message: str) -> None:
     print(f"{PROG}: error: {message}", file=sys.stderr)
+
+
+def warning_text(message: Warning | str, category: type = UserWarning) -> str:
+    """How the tool prints a warning: a scenario warning as
+    ``file:line: warning: key: message`` (the location of the scenario key, as
+    errors name it), any other as ``teamstack: warning: message``."""
+    from ..errors import ScenarioWarning
+
+    if isinstance(message, ScenarioWarning) and message.path is not None:
+        where = message.path + (f":{message.line}" if message.line is not None else "")
+        return f"{where}: warning: " + (f"{message.key}: " if message.key else "") + message.message
+    text = str(message)
+    if category is not UserWarning and not issubclass(category, ScenarioWarning):
+        text = f"{category.__name__}: {text}"  # e.g. a RuntimeWarning of numpy
+    return f"{PROG}: warning: {text}"
+
+
+@contextlib.contextmanager
+def _warnings_as_diagnostics():
+    """Print the warnings raised while a command runs in the tool's format
+    (:func:`warning_text`), not Python's (which names the source line of
+    teamstack that emitted it)."""
+    def show(message, category, filename, lineno, file=None, line=None) -> None:
+        print(warning_text(message, category), file=sys.stderr if file is None else file)
+
+    with warnings.catch_warnings():
+        warnings.showwarning = show
+        yield
 
 
 def _os_message(exc: OSError) -> str:

@@ -105,8 +105,7 @@ def _bundled_names() -> list[str]:
 
 def _emit(warn: list[tuple[int | None, str, str]], label: str) -> None:
     for line, key, message in warn:
-        where = label + (f":{line}" if line is not None else "")
-        warnings.warn(f"{where}: {key}: {message}", ScenarioWarning, stacklevel=4)
+        warnings.warn(ScenarioWarning(message, path=label, line=line, key=key), stacklevel=4)
 
 
 def parse_scenario(text: str, *, source: str | None = None, name: str | None = None) -> Scenario:
