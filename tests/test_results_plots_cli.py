@@ -302,9 +302,11 @@ def test_save_load_round_trip(tmp_path):
     assert doc["meta"]["scenario"]["name"] == "simple"
     assert doc["max_velocity_jump"]["robot"] == "R1"
     lines = (d / "trajectory.csv").read_text().splitlines()
-    assert lines[0] == "t,R1_x,R1_y,R1_vx,R1_vy,R2_x,R2_y,R2_vx,R2_vy"
+    # the positions and velocities first (the other columns: tests/test_cli_output.py)
+    head = "t [s],R1_x [m],R1_y [m],R1_vx [m/s],R1_vy [m/s],R2_x [m],R2_y [m],R2_vx [m/s],R2_vy [m/s],"
+    assert lines[0].startswith(head)
     assert len(lines) == 1 + r.n_samples
-    row = [float(v) for v in lines[-1].split(",")]
+    row = [float(v) for v in lines[-1].split(",")[:9]]
     assert row == pytest.approx([T_END, 2.5, 2.5, 0.0, 0.5, 0.0, 2.0, 0.0, 0.0])
 
 

@@ -29,7 +29,8 @@ summary (obstacles, body contacts, robot pairs) is reduced by one function,
 
 On disk a result is a directory with ``trajectory.npz`` (the arrays),
 ``summary.json`` (:attr:`SimulationResult.summary` plus a ``meta`` block) and,
-optionally, ``trajectory.csv``. :meth:`SimulationResult.save` writes the
+optionally, ``trajectory.csv`` (positions, velocities, wheel speeds, task
+errors, activations and gains; columns in :mod:`teamstack.results.table`). :meth:`SimulationResult.save` writes the
 directory atomically (through :mod:`teamstack.results.output`, which never
 touches a file teamstack did not write) and :func:`load_result` reads it
 back exactly.
@@ -769,16 +770,11 @@ class SimulationResult:
             json.dump(doc, fh, indent=2, allow_nan=False)
             fh.write("\n")
         paths.append(summary_path)
-        if csv:
+        if csv:  # the columns: teamstack.results.table
+            from .table import write_csv
+
             csv_path = directory / CSV_FILE
-            columns = ["t"]
-            for r in self.robot_names:
-                columns += [f"{r}_x", f"{r}_y", f"{r}_vx", f"{r}_vy"]
-            K, N = self.n_samples, self.n_robots
-            table = np.empty((K, 1 + 4 * N))
-            table[:, 0] = self.t
-            table[:, 1:] = np.concatenate([self.q, self.qdot], axis=2).reshape(K, 4 * N)
-            np.savetxt(csv_path, table, delimiter=",", header=",".join(columns), comments="", fmt="%.10g")
+            write_csv(self, csv_path)
             paths.append(csv_path)
         return paths
 

@@ -11,9 +11,10 @@ import numpy as np
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle
 
+from ..results.table import wheel_speed_series  # noqa: F401  (the figures' wheel speeds: one definition)
 from ..scenario.registry import is_distance_task
 from .style import (_OBSTACLE_COLOR, _PATH_COLOR, _has_mean_task, _is_signed, _kind_unit, _legend_outside,
-    _line, _moving, _rejoin_handle, _residual_handle, _robot_spec, _scenario_task, _task_ls, _tf_handle,
+    _line, _moving, _rejoin_handle, _residual_handle, _scenario_task, _task_ls, _tf_handle,
     map_extent, rejoin_windows, robot_linestyles, switch_indices, task_colors, time_base)
 
 
@@ -355,33 +356,6 @@ def draw_gains(axes, result) -> None:
     if any_rejoin:
         handles.append(_rejoin_handle())
     _legend_outside(ax_z, handles)
-
-
-def wheel_speed_series(result) -> Dict[str, Dict[str, np.ndarray]]:
-    """Per differential-drive robot: ``right``/``left`` wheel speeds [m/s]
-    as driven (saturated) and as demanded (``right_demand``/``left_demand``),
-    and ``limit`` (None without one), from the commanded velocity of the
-    controlled point and the heading (the core's input-output linearization)."""
-    from .._core import RobotParams, wheel_speeds
-
-    out: Dict[str, Dict[str, np.ndarray]] = {}
-    for j, name in enumerate(result.robot_names):
-        spec = _robot_spec(result, name)
-        if spec.get("model") != "unicycle":
-            continue
-        kw = dict(lookahead=float(spec.get("lookahead", 0.1)),
-                  axle_length=float(spec.get("axle_length") or 0.258),
-                  wheel_diameter=float(spec.get("wheel_diameter") or 0.078))
-        limit = spec.get("max_wheel_speed")
-        sat = RobotParams("unicycle", max_wheel_speed=limit, **kw)
-        free = RobotParams("unicycle", **kw)
-        theta = result.pose[:, j, 2]
-        u = result.qdot[:, j, :]
-        ws = np.array([wheel_speeds(sat, float(th), uu) for th, uu in zip(theta, u)])
-        wd = np.array([wheel_speeds(free, float(th), uu) for th, uu in zip(theta, u)])
-        out[name] = {"right": ws[:, 0], "left": ws[:, 1], "right_demand": wd[:, 0], "left_demand": wd[:, 1],
-                     "limit": None if limit is None else float(limit)}
-    return out
 
 
 def draw_wheels(ax, result, name: str, series: Dict[str, np.ndarray], *, legend: bool = True) -> None:

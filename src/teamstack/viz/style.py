@@ -15,6 +15,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
 from ..errors import InvalidArgumentError
+from ..results.table import robot_spec as _robot_spec  # noqa: F401  (re-exported for the panels)
 from ..scenario.registry import error_unit, is_distance_task, kind_flag
 from .decimate import decimate
 
@@ -147,14 +148,6 @@ def _scenario_task(result, name: str) -> Dict[str, Any]:
     for t in sc.get("tasks", []) or []:
         if isinstance(t, dict) and t.get("name") == name:
             return t
-    return {}
-
-
-def _robot_spec(result, name: str) -> Dict[str, Any]:
-    sc = result.scenario if isinstance(result.scenario, dict) else {}
-    for r in sc.get("robots", []) or []:
-        if isinstance(r, dict) and r.get("name") == name:
-            return r
     return {}
 
 
