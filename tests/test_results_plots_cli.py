@@ -421,7 +421,7 @@ def test_gif_written(tmp_path):
     out = animate_result(team_result(), tmp_path / "a.gif", fps=10, max_frames=25)
     with Image.open(out) as im:
         assert im.n_frames == 25
-        assert im.size == (640, 640)
+        assert im.size == (960, 640)  # the map and the legend beside it
     # real time when possible: 10 s at 20 fps = 201 frames, capped at 300
     t = np.arange(0, 10.0001, 0.01)
     idx = frame_indices(t, 20, 300)

@@ -1,9 +1,11 @@
 """Animation of a simulation result (GIF via pillow, MP4 via imageio-ffmpeg).
 
 Each frame shows the robots (oriented triangles at the axle centre when the
-heading is known, dots otherwise), the trail of each controlled point,
-obstacles at their current positions with their safety circles, the static
-geometry (formation circles, targets, mean target) and a time stamp.
+heading is known, dots otherwise) with their names, the trail of each
+controlled point, obstacles at their current positions with their safety
+circles, what each task acts on while it is switched on (targets, circles,
+avoidance links, centroid; in the task's colour, the figures' colours), a
+legend beside the map and the time (:class:`_Renderer`).
 """
 
 from __future__ import annotations
@@ -11,16 +13,18 @@ from __future__ import annotations
 import math
 import os
 from pathlib import Path
-from typing import Any, List, Union
+from typing import Any, Dict, List, Union
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Polygon
 
 from ..errors import InvalidArgumentError, TeamstackError
 from ..results.output import check_output_file, output_file
-from .plots import _as_result, map_extent, robot_colors
+from ..scenario.registry import kind_flag
+from .plots import _OBSTACLE_COLOR, _PATH_COLOR, _as_result, _scenario_task, map_extent, robot_linestyles, task_colors
 
 __all__ = ["animate_result", "frame_indices", "VIDEO_EXTRA"]
 
@@ -28,7 +32,8 @@ __all__ = ["animate_result", "frame_indices", "VIDEO_EXTRA"]
 #: imageio-ffmpeg, which ships an ffmpeg binary)
 VIDEO_EXTRA = "teamstack[video]"
 
-_SIZE_IN = 6.4  # inches; at 100 dpi -> 640x640 px (a multiple of 16, as video codecs like)
+_SIZE_IN = 6.4  # inches; at 100 dpi -> 960x640 px (multiples of 16, as video codecs like)
+_WIDTH_IN = 9.6  # the map (square) and the legend beside it
 _DPI = 100
 
 
@@ -135,18 +140,44 @@ def _write_mp4(frames: "_Renderer", indices: np.ndarray, path: Path, fps: float)
             writer.append_data(frames.render(int(k)))
 
 
+_ON = 1e-9  # an activation above this: the task is switched on (shown)
+
+
+def _task_param(result: Any, i: int, key: str) -> Any:
+    """A parameter of task i from the scenario the result stores (None if absent)."""
+    spec = _scenario_task(result, result.task_names[i])
+    if key in spec:
+        return spec[key]
+    return (spec.get("params") or {}).get(key)
+
+
 class _Renderer:
-    """One figure, updated in place for each frame."""
+    """One figure, updated in place for each frame.
+
+    The map (left) shows the robots with their names, their trails, the
+    obstacles with their safety circles and, for every task, what it acts on
+    — drawn only while the task is switched on (activation > 0), with an
+    opacity that follows the activation through its smooth insertion and
+    removal: goal targets, formation circles, the robot–obstacle link of an
+    avoidance task, the link of a pair task, the centroid and its target of a
+    mean task, the rms spread about the centroid of a variance task, the
+    members' polygon of other team tasks. The legend (right)
+    names the robots and the tasks in their colours (the figures' colours);
+    the entry of a task that is off is greyed out. The time and the number
+    of active tasks are in the corner.
+
+    ``task_artists[name]`` holds the artists of a task (for tests and tools).
+    """
 
     def __init__(self, result) -> None:
         self.r = result
-        fig = Figure(figsize=(_SIZE_IN, _SIZE_IN), dpi=_DPI)
+        fig = Figure(figsize=(_WIDTH_IN, _SIZE_IN), dpi=_DPI)
         self.canvas = FigureCanvasAgg(fig)
         self.fig = fig
-        ax = fig.add_axes((0.11, 0.09, 0.85, 0.84))
+        ax = fig.add_axes((0.075, 0.09, 0.6, 0.84))
         self.ax = ax
         xmin, xmax, ymin, ymax = map_extent(result)
-        # square window (equal aspect in a square figure)
+        # square window (equal aspect in a square axes box)
         cx, cy = (xmin + xmax) / 2, (ymin + ymax) / 2
         half = max(xmax - xmin, ymax - ymin) / 2
         ax.set_xlim(cx - half, cx + half)
@@ -158,45 +189,142 @@ class _Renderer:
         name = result.scenario.get("name") if isinstance(result.scenario, dict) else None
         ax.set_title(name or "teamstack simulation", fontsize=11)
         self.size = 0.028 * 2 * half
-
-        colors = robot_colors(result.n_robots)
-        self.colors = colors
-        g = result.geometry
-        for c in g.get("circles", []):
-            ax.add_patch(Circle(c["center"], c["radius"], fill=False, color="0.45", lw=1.0))
-        for f in g.get("formation", []):
-            ax.add_patch(Circle(f["center"], f["radius"], fill=False, color="0.6", lw=0.8, ls=":"))
-        by_robot = dict(zip(result.robot_names, colors))
-        for tg in g.get("targets", []):
-            p = tg["position"]
-            ax.plot(p[0], p[1], "o", ms=11, mfc="none", mec=by_robot[tg["robot"]], mew=1.8)
-        if g.get("mean_target") is not None:
-            m = g["mean_target"]
-            ax.plot(m[0], m[1], "^", ms=10, color="red", mec="k")
+        colors = task_colors(result)
+        styles = robot_linestyles(result)
+        robot_handles: List[Any] = []
+        task_handles: List[Any] = []
 
         self.obstacles = []
-        for o in range(len(result.obstacle_names)):
+        for o, oname in enumerate(result.obstacle_names):
             p = result.obstacle_position[0, o]
-            dot = Circle(p, 0.25 * self.size, color="0.3", zorder=3)
-            ring = Circle(p, float(result.obstacle_safety[o]), fill=False, ls="--", color="0.3", lw=1.2, zorder=3)
+            dot = Circle(p, 0.25 * self.size, color=_OBSTACLE_COLOR, zorder=3)
+            ring = Circle(p, float(result.obstacle_safety[o]), fill=False, ls="--", color=_OBSTACLE_COLOR, lw=1.2,
+                          zorder=3)
             ax.add_patch(dot)
             ax.add_patch(ring)
-            self.obstacles.append((dot, ring))
+            label = ax.annotate(oname, p, xytext=(5, 5), textcoords="offset points", fontsize=8,
+                                color=_OBSTACLE_COLOR, zorder=3)
+            self.obstacles.append((dot, ring, label))
+        if result.obstacle_names:
+            robot_handles.append(Line2D([], [], ls="none", marker="o", ms=5, color=_OBSTACLE_COLOR, label="obstacle"))
+            robot_handles.append(Line2D([], [], ls="--", color=_OBSTACLE_COLOR, label="safety distance d_s"))
 
         self.trails = []
         self.bodies = []
         self.points = []
-        for i in range(result.n_robots):
-            (trail,) = ax.plot([], [], color=colors[i], lw=1.4, zorder=4)
-            body = Polygon(np.zeros((3, 2)), closed=True, color=colors[i], ec="k", lw=0.6, zorder=6)
+        self.labels = []
+        for rname in result.robot_names:
+            (trail,) = ax.plot([], [], color=_PATH_COLOR, ls=styles[rname], lw=1.3, zorder=4)
+            body = Polygon(np.zeros((3, 2)), closed=True, fc="0.8", ec="k", lw=0.8, zorder=6)
             ax.add_patch(body)
-            (point,) = ax.plot([], [], "o", ms=6, color=colors[i], mec="k", mew=0.6, zorder=7)
+            (point,) = ax.plot([], [], "o", ms=6, color=_PATH_COLOR, mec="w", mew=0.6, zorder=7)
+            label = ax.annotate(rname, (0.0, 0.0), xytext=(6, 6), textcoords="offset points", fontsize=9,
+                                fontweight="bold", color="k", zorder=11)
             self.trails.append(trail)
             self.bodies.append(body)
             self.points.append(point)
+            self.labels.append(label)
+            robot_handles.append(Line2D([], [], color=_PATH_COLOR, ls=styles[rname], lw=1.3,
+                                        label=f"{rname} (trail)"))
+
+        # the tasks: artists shown while the task is on
+        self.task_artists: Dict[str, List[Any]] = {}
+        self._links: List[Any] = []  # (task index, line, robot indices or (robot, obstacle))
+        for i, tname in enumerate(result.task_names):
+            kind, c = result.task_kinds[i], colors[tname]
+            members = [result.robot_names.index(rn) for rn in result.task_robots[i]]
+            artists: List[Any] = []
+            if kind == "goal" and _task_param(result, i, "target") is not None:
+                p = _task_param(result, i, "target")
+                (m,) = ax.plot([p[0]], [p[1]], "o", ms=12, mfc="none", mec=c, mew=2.2, zorder=5)
+                artists.append(m)
+                handle = Line2D([], [], ls="none", marker="o", ms=9, mfc="none", mec=c, mew=2.0,
+                                label=f"{tname}: target")
+            elif kind == "circle" and _task_param(result, i, "radius") is not None:
+                cen, rad = _task_param(result, i, "center") or (0.0, 0.0), float(_task_param(result, i, "radius"))
+                patch = Circle(cen, rad, fill=False, color=c, lw=1.4, zorder=2)
+                ax.add_patch(patch)
+                artists.append(patch)
+                handle = Line2D([], [], color=c, lw=1.4, label=f"{tname}: circle r = {rad:g} m")
+            elif kind_flag(kind, "centroid"):
+                target = _task_param(result, i, "target")
+                if target is not None:
+                    (m,) = ax.plot([target[0]], [target[1]], "^", ms=12, color=c, mec="k", zorder=8)
+                    artists.append(m)
+                (cm,) = ax.plot([], [], "^", ms=8, mfc="none", mec=c, mew=1.8, zorder=8)
+                artists.append(cm)
+                self._links.append((i, cm, "centroid", members))
+                handle = Line2D([], [], ls="none", marker="^", ms=9, color=c, mec="k",
+                                label=f"{tname}: centroid (open) and target")
+            elif kind == "variance" and len(members) > 1:
+                patch = Circle((0.0, 0.0), 0.0, fill=False, color=c, lw=1.4, ls="--", zorder=5)
+                ax.add_patch(patch)
+                artists.append(patch)
+                self._links.append((i, patch, "spread", members))
+                handle = Line2D([], [], color=c, lw=1.4, ls="--", label=f"{tname}: rms spread about the centroid")
+            else:
+                obstacle = _task_param(result, i, "obstacle")
+                (line,) = ax.plot([], [], color=c, lw=1.6, ls="-", zorder=5, solid_capstyle="round")
+                artists.append(line)
+                if obstacle is not None and obstacle in result.obstacle_names and members:
+                    self._links.append((i, line, "obstacle", (members[0], result.obstacle_names.index(obstacle))))
+                    what = f"{result.task_robots[i][0]}–{obstacle} link"
+                elif len(members) == 2:
+                    self._links.append((i, line, "pair", members))
+                    what = "link of the pair"
+                elif len(members) > 2:
+                    self._links.append((i, line, "polygon", members))
+                    what = f"{kind} of {len(members)} robots"
+                else:
+                    self._links.append((i, line, "none", members))
+                    what = kind
+                handle = Line2D([], [], color=c, lw=1.6, label=f"{tname}: {what}")
+            for a in artists:
+                a.set_visible(False)
+            self.task_artists[tname] = artists
+            task_handles.append(handle)
+
+        legend = ax.legend(handles=robot_handles + task_handles, loc="upper left", bbox_to_anchor=(1.03, 1.0),
+                           fontsize=8, frameon=False, borderaxespad=0.0, alignment="left",
+                           title="robots, tasks (shown while on)", title_fontsize=8.5)
+        self._n_fixed = len(robot_handles)
+        self.legend = legend
         self.stamp = ax.text(0.02, 0.97, "", transform=ax.transAxes, va="top", ha="left", fontsize=10,
                              family="monospace", bbox=dict(boxstyle="round", fc="white", ec="0.7", alpha=0.85),
-                             zorder=10)
+                             zorder=12)
+
+    def _update_tasks(self, k: int) -> int:
+        r = self.r
+        a = np.clip(np.nan_to_num(r.activation[k], nan=0.0), 0.0, 1.0)
+        for _i, line, how, ref in self._links:
+            if how == "obstacle":
+                j, o = ref
+                p, c = r.q[k, j], r.obstacle_position[k, o]
+                line.set_data([p[0], c[0]], [p[1], c[1]])
+            elif how == "pair":
+                line.set_data(r.q[k, ref, 0], r.q[k, ref, 1])
+            elif how == "polygon":
+                idx = list(ref) + [ref[0]]
+                line.set_data(r.q[k, idx, 0], r.q[k, idx, 1])
+            elif how == "centroid":
+                cen = r.q[k, ref, :].mean(axis=0)
+                line.set_data([cen[0]], [cen[1]])
+            elif how == "spread":  # the circle of radius sqrt(var_x + var_y) about the centroid
+                pts = r.q[k, ref, :]
+                line.center = tuple(pts.mean(axis=0))
+                line.set_radius(float(np.sqrt(np.sum(pts.var(axis=0)))))
+        texts = self.legend.get_texts()[self._n_fixed:]
+        handles = self.legend.legend_handles[self._n_fixed:]
+        for i, tname in enumerate(r.task_names):
+            on = bool(a[i] > _ON)
+            alpha = 0.25 + 0.75 * float(a[i])  # fades in and out with the smooth transition
+            for art in self.task_artists[tname]:
+                art.set_visible(on)
+                art.set_alpha(alpha)
+            texts[i].set_alpha(1.0 if on else 0.35)
+            if handles[i] is not None:
+                handles[i].set_alpha(1.0 if on else 0.25)
+        return int(np.count_nonzero(a > _ON))
 
     def render(self, k: int) -> np.ndarray:
         r = self.r
@@ -214,11 +342,14 @@ class _Renderer:
                 self.bodies[i].set_visible(False)
                 self.points[i].set_markersize(8)
             self.points[i].set_data([qx], [qy])
-        for o, (dot, ring) in enumerate(self.obstacles):
+            self.labels[i].xy = (qx, qy)
+        for o, (dot, ring, label) in enumerate(self.obstacles):
             p = r.obstacle_position[k, o]
             dot.center = p
             ring.center = p
-        self.stamp.set_text(f"t = {r.t[k]:7.2f} s")
+            label.xy = (p[0], p[1])
+        n_on = self._update_tasks(k)
+        self.stamp.set_text(f"t = {r.t[k]:7.2f} s\n{n_on}/{r.n_tasks} tasks on")
         self.canvas.draw()
         buf = np.asarray(self.canvas.buffer_rgba())
         return np.ascontiguousarray(buf[:, :, :3])
