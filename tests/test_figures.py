@@ -263,3 +263,31 @@ def test_mp4_hint_is_the_video_extra_and_following_it_writes_an_mp4(tmp_path):
     out = animate_result(d, tmp_path / "fig1.mp4", fps=10, max_frames=12)
     head = out.read_bytes()[:12]
     assert head[4:8] == b"ftyp" and out.stat().st_size > 2000
+
+
+def test_birdseye_draws_each_circle_and_target_in_its_tasks_colour():
+    from matplotlib.colors import to_rgba
+    from matplotlib.patches import Circle
+
+    text = """\
+robots:
+  - {name: A, model: single_integrator, pose: [1.0, 0.0]}
+  - {name: B, model: single_integrator, pose: [0.0, -1.5]}
+tasks:
+  - {name: ring_A, kind: circle, robots: A, center: [0, 0], radius: 0.7, level: 1, gain: {type: constant, alpha: 1}}
+  - {name: ring_B, kind: circle, robots: B, center: [0, 0], radius: 1.3, level: 1, gain: {type: constant, alpha: 1}}
+  - {name: goal_A, kind: goal, robots: A, target: [0.0, 0.7], level: 2, gain: {type: constant, alpha: 1}}
+simulation: {duration: 1.0, control_period: 0.05}
+"""
+    r = ts.simulate(ts.scenario.parse_scenario(text, source="rings.yaml"))
+    colours = plots.task_colors(r)
+    assert len(set(colours.values())) == 3
+    ax = plots.fig_birdseye(r).axes[0]
+    for task, radius in (("ring_A", 0.7), ("ring_B", 1.3)):
+        circles = [p for p in ax.patches if isinstance(p, Circle) and abs(p.get_radius() - radius) < 1e-12]
+        assert len(circles) == 1, task
+        assert circles[0].get_edgecolor() == pytest.approx(to_rgba(colours[task]))
+    entries = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert any("ring_A" in e for e in entries) and any("ring_B" in e for e in entries)
+    targets = [ln for ln in ax.get_lines() if np.allclose(np.column_stack(ln.get_data()), [[0.0, 0.7]])]
+    assert targets and to_rgba(targets[0].get_markeredgecolor()) == pytest.approx(to_rgba(colours["goal_A"]))
