@@ -107,11 +107,35 @@ def test_names_legend_and_time(run):
     n_on = int(np.count_nonzero(result.activation[k] > 1e-9))
     assert f"{n_on}/{result.n_tasks} tasks on" in renderer.stamp.get_text()
     # a task that is off is greyed out in the legend
-    texts = renderer.legend.get_texts()
-    n_fixed = len(texts) - result.n_tasks
+    entry = {t.get_text().split(":")[0]: t for t in renderer.legend.get_texts()}
     renderer.render(0)
-    assert texts[n_fixed + result.task_names.index("goal_U1")].get_alpha() < 0.5
-    assert texts[n_fixed + result.task_names.index("goal_S1")].get_alpha() == 1.0
+    assert entry["goal_U1"].get_alpha() < 0.5 and entry["avoid"].get_alpha() < 0.5
+    assert entry["goal_S1"].get_alpha() == 1.0
+    renderer.render(_index(result, 3.0))
+    assert entry["goal_U1"].get_alpha() == 1.0
+
+
+def test_a_circle_shared_by_several_tasks_is_shown_while_any_of_them_is_on():
+    text = """\
+robots:
+  - {name: A, model: single_integrator, pose: [1.0, 0.0]}
+  - {name: B, model: single_integrator, pose: [-1.0, 0.0]}
+tasks:
+  - {name: ring_A, kind: circle, robots: A, center: [0, 0], radius: 1.0, level: 1, gain: {type: constant, alpha: 1},
+     active: {start: 1.0}}
+  - {name: ring_B, kind: circle, robots: B, center: [0, 0], radius: 1.0, level: 1, gain: {type: constant, alpha: 1},
+     active: {start: 2.0}}
+simulation: {duration: 3.0, control_period: 0.05}
+"""
+    result = ts.simulate(ts.scenario.parse_scenario(text, source="shared.yaml"))
+    renderer = _Renderer(result)
+    (circle,) = renderer.task_artists["ring_A"]
+    assert renderer.task_artists["ring_B"] == [circle]  # drawn once, for both
+    for time, visible in ((0.5, False), (1.5, True), (2.5, True)):
+        renderer.render(_index(result, time))
+        assert circle.get_visible() is visible, time
+    entries = [t.get_text() for t in renderer.legend.get_texts()]
+    assert "ring_A, ring_B: circle r = 1 m" in entries
 
 
 def test_gif_frames_have_the_legend_beside_the_map(run, tmp_path):

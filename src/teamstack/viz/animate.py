@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 import os
 from pathlib import Path
-from typing import Any, Dict, List, Union
+from typing import Any, Dict, List, Tuple, Union
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -143,14 +143,6 @@ def _write_mp4(frames: "_Renderer", indices: np.ndarray, path: Path, fps: float)
 _ON = 1e-9  # an activation above this: the task is switched on (shown)
 
 
-def _task_param(result: Any, i: int, key: str) -> Any:
-    """A parameter of task i from the scenario the result stores (None if absent)."""
-    spec = _scenario_task(result, result.task_names[i])
-    if key in spec:
-        return spec[key]
-    return (spec.get("params") or {}).get(key)
-
-
 class _Renderer:
     """One figure, updated in place for each frame.
 
@@ -192,7 +184,6 @@ class _Renderer:
         colors = task_colors(result)
         styles = robot_linestyles(result)
         robot_handles: List[Any] = []
-        task_handles: List[Any] = []
 
         self.obstacles = []
         for o, oname in enumerate(result.obstacle_names):
@@ -227,67 +218,86 @@ class _Renderer:
             robot_handles.append(Line2D([], [], color=_PATH_COLOR, ls=styles[rname], lw=1.3,
                                         label=f"{rname} (trail)"))
 
-        # the tasks: artists shown while the task is on
-        self.task_artists: Dict[str, List[Any]] = {}
-        self._links: List[Any] = []  # (task index, line, robot indices or (robot, obstacle))
+        # the tasks: artists shown while one of their tasks is on. Circles and
+        # targets come from the result's geometry (each with the tasks on it;
+        # a circle shared by several tasks is neutral, as in the figures).
+        self.task_artists: Dict[str, List[Any]] = {n: [] for n in result.task_names}
+        self._shown: List[Tuple[Any, List[int]]] = []  # (artist, indices of the tasks it belongs to)
+        self._moving: List[Tuple[Any, str, Any]] = []  # (artist, how it follows the robots, what it follows)
+        entries: List[Tuple[Any, List[int]]] = []  # (legend handle, its tasks)
+        index = {n: i for i, n in enumerate(result.task_names)}
+
+        def show(artist: Any, owners: List[int]) -> None:
+            artist.set_visible(False)
+            self._shown.append((artist, owners))
+            for i in owners:
+                self.task_artists[result.task_names[i]].append(artist)
+
+        g = result.geometry
+        for circle in g.get("circles", []):
+            owners = [index[n] for n in circle.get("tasks", []) if n in index]
+            c = colors[result.task_names[owners[0]]] if len(owners) == 1 else "0.35"
+            rad = float(circle["radius"])
+            patch = Circle(circle["center"], rad, fill=False, color=c, lw=1.4, zorder=2)
+            ax.add_patch(patch)
+            show(patch, owners)
+            names = ", ".join(result.task_names[i] for i in owners)
+            entries.append((Line2D([], [], color=c, lw=1.4, label=f"{names or 'formation'}: circle r = {rad:g} m"),
+                            owners))
+        for tg in g.get("targets", []):
+            owners = [index[tg["task"]]] if tg.get("task") in index else []
+            c = colors[tg["task"]] if owners else "0.35"
+            p = tg["position"]
+            (m,) = ax.plot([p[0]], [p[1]], "o", ms=12, mfc="none", mec=c, mew=2.2, zorder=5)
+            show(m, owners)
+            entries.append((Line2D([], [], ls="none", marker="o", ms=9, mfc="none", mec=c, mew=2.0,
+                                   label=f"{tg.get('task') or tg['robot']}: target"), owners))
+        drawn = {i for _, owners in entries for i in owners}
         for i, tname in enumerate(result.task_names):
+            if i in drawn:
+                continue
             kind, c = result.task_kinds[i], colors[tname]
             members = [result.robot_names.index(rn) for rn in result.task_robots[i]]
-            artists: List[Any] = []
-            if kind == "goal" and _task_param(result, i, "target") is not None:
-                p = _task_param(result, i, "target")
-                (m,) = ax.plot([p[0]], [p[1]], "o", ms=12, mfc="none", mec=c, mew=2.2, zorder=5)
-                artists.append(m)
-                handle = Line2D([], [], ls="none", marker="o", ms=9, mfc="none", mec=c, mew=2.0,
-                                label=f"{tname}: target")
-            elif kind == "circle" and _task_param(result, i, "radius") is not None:
-                cen, rad = _task_param(result, i, "center") or (0.0, 0.0), float(_task_param(result, i, "radius"))
-                patch = Circle(cen, rad, fill=False, color=c, lw=1.4, zorder=2)
-                ax.add_patch(patch)
-                artists.append(patch)
-                handle = Line2D([], [], color=c, lw=1.4, label=f"{tname}: circle r = {rad:g} m")
-            elif kind_flag(kind, "centroid"):
-                target = _task_param(result, i, "target")
-                if target is not None:
-                    (m,) = ax.plot([target[0]], [target[1]], "^", ms=12, color=c, mec="k", zorder=8)
-                    artists.append(m)
+            if kind_flag(kind, "centroid"):
+                if g.get("mean_target") is not None:
+                    m = g["mean_target"]
+                    (mt,) = ax.plot([m[0]], [m[1]], "^", ms=12, color=c, mec="k", zorder=8)
+                    show(mt, [i])
                 (cm,) = ax.plot([], [], "^", ms=8, mfc="none", mec=c, mew=1.8, zorder=8)
-                artists.append(cm)
-                self._links.append((i, cm, "centroid", members))
+                show(cm, [i])
+                self._moving.append((cm, "centroid", members))
                 handle = Line2D([], [], ls="none", marker="^", ms=9, color=c, mec="k",
                                 label=f"{tname}: centroid (open) and target")
             elif kind == "variance" and len(members) > 1:
                 patch = Circle((0.0, 0.0), 0.0, fill=False, color=c, lw=1.4, ls="--", zorder=5)
                 ax.add_patch(patch)
-                artists.append(patch)
-                self._links.append((i, patch, "spread", members))
+                show(patch, [i])
+                self._moving.append((patch, "spread", members))
                 handle = Line2D([], [], color=c, lw=1.4, ls="--", label=f"{tname}: rms spread about the centroid")
             else:
-                obstacle = _task_param(result, i, "obstacle")
+                obstacle = _scenario_task(result, tname).get("obstacle")
                 (line,) = ax.plot([], [], color=c, lw=1.6, ls="-", zorder=5, solid_capstyle="round")
-                artists.append(line)
-                if obstacle is not None and obstacle in result.obstacle_names and members:
-                    self._links.append((i, line, "obstacle", (members[0], result.obstacle_names.index(obstacle))))
+                show(line, [i])
+                if obstacle in result.obstacle_names and members:
+                    self._moving.append((line, "obstacle", (members[0], result.obstacle_names.index(obstacle))))
                     what = f"{result.task_robots[i][0]}–{obstacle} link"
                 elif len(members) == 2:
-                    self._links.append((i, line, "pair", members))
+                    self._moving.append((line, "pair", members))
                     what = "link of the pair"
                 elif len(members) > 2:
-                    self._links.append((i, line, "polygon", members))
+                    self._moving.append((line, "polygon", members))
                     what = f"{kind} of {len(members)} robots"
                 else:
-                    self._links.append((i, line, "none", members))
-                    what = kind
+                    what = kind  # nothing to draw on the map: the legend entry only
                 handle = Line2D([], [], color=c, lw=1.6, label=f"{tname}: {what}")
-            for a in artists:
-                a.set_visible(False)
-            self.task_artists[tname] = artists
-            task_handles.append(handle)
+            entries.append((handle, [i]))
 
-        legend = ax.legend(handles=robot_handles + task_handles, loc="upper left", bbox_to_anchor=(1.03, 1.0),
-                           fontsize=8, frameon=False, borderaxespad=0.0, alignment="left",
-                           title="robots, tasks (shown while on)", title_fontsize=8.5)
-        self._n_fixed = len(robot_handles)
+        legend = ax.legend(handles=robot_handles + [h for h, _ in entries], loc="upper left",
+                           bbox_to_anchor=(1.03, 1.0), fontsize=8, frameon=False, borderaxespad=0.0,
+                           alignment="left", title="robots, tasks (shown while on)", title_fontsize=8.5)
+        n = len(robot_handles)
+        self._entries = [(text, handle, owners) for text, handle, (_, owners)
+                         in zip(legend.get_texts()[n:], legend.legend_handles[n:], entries)]
         self.legend = legend
         self.stamp = ax.text(0.02, 0.97, "", transform=ax.transAxes, va="top", ha="left", fontsize=10,
                              family="monospace", bbox=dict(boxstyle="round", fc="white", ec="0.7", alpha=0.85),
@@ -296,34 +306,36 @@ class _Renderer:
     def _update_tasks(self, k: int) -> int:
         r = self.r
         a = np.clip(np.nan_to_num(r.activation[k], nan=0.0), 0.0, 1.0)
-        for _i, line, how, ref in self._links:
+        for artist, how, ref in self._moving:
             if how == "obstacle":
                 j, o = ref
                 p, c = r.q[k, j], r.obstacle_position[k, o]
-                line.set_data([p[0], c[0]], [p[1], c[1]])
+                artist.set_data([p[0], c[0]], [p[1], c[1]])
             elif how == "pair":
-                line.set_data(r.q[k, ref, 0], r.q[k, ref, 1])
+                artist.set_data(r.q[k, ref, 0], r.q[k, ref, 1])
             elif how == "polygon":
                 idx = list(ref) + [ref[0]]
-                line.set_data(r.q[k, idx, 0], r.q[k, idx, 1])
+                artist.set_data(r.q[k, idx, 0], r.q[k, idx, 1])
             elif how == "centroid":
                 cen = r.q[k, ref, :].mean(axis=0)
-                line.set_data([cen[0]], [cen[1]])
+                artist.set_data([cen[0]], [cen[1]])
             elif how == "spread":  # the circle of radius sqrt(var_x + var_y) about the centroid
                 pts = r.q[k, ref, :]
-                line.center = tuple(pts.mean(axis=0))
-                line.set_radius(float(np.sqrt(np.sum(pts.var(axis=0)))))
-        texts = self.legend.get_texts()[self._n_fixed:]
-        handles = self.legend.legend_handles[self._n_fixed:]
-        for i, tname in enumerate(r.task_names):
-            on = bool(a[i] > _ON)
-            alpha = 0.25 + 0.75 * float(a[i])  # fades in and out with the smooth transition
-            for art in self.task_artists[tname]:
-                art.set_visible(on)
-                art.set_alpha(alpha)
-            texts[i].set_alpha(1.0 if on else 0.35)
-            if handles[i] is not None:
-                handles[i].set_alpha(1.0 if on else 0.25)
+                artist.center = tuple(pts.mean(axis=0))
+                artist.set_radius(float(np.sqrt(np.sum(pts.var(axis=0)))))
+
+        def level(owners: List[int]) -> float:  # the largest activation of the artist's tasks
+            return float(max((a[i] for i in owners), default=1.0))
+
+        for artist, owners in self._shown:
+            v = level(owners)
+            artist.set_visible(v > _ON)
+            artist.set_alpha(0.25 + 0.75 * v)  # fades in and out with the smooth transition
+        for text, handle, owners in self._entries:
+            on = level(owners) > _ON
+            text.set_alpha(1.0 if on else 0.35)
+            if handle is not None:
+                handle.set_alpha(1.0 if on else 0.25)
         return int(np.count_nonzero(a > _ON))
 
     def render(self, k: int) -> np.ndarray:
