@@ -171,3 +171,11 @@ def test_csv_wheel_speeds_are_the_linearization_within_the_limit(csv_run):
     np.testing.assert_allclose(col["U1_wheel_left"], vl * scale, atol=1e-8)
     assert np.all(np.maximum(np.abs(col["U1_wheel_right"]), np.abs(col["U1_wheel_left"])) <= limit + 1e-9)
     assert np.any(peak > 1.05 * limit)  # the limit acted in this run (the scaling is tested)
+
+
+def test_help_points_to_the_video_extra(capsys):
+    from teamstack.viz.animate import VIDEO_EXTRA
+
+    assert cli.main(["--help"]) == 0
+    out = " ".join(capsys.readouterr().out.split())
+    assert f"pip install '{VIDEO_EXTRA}'" in out

@@ -93,7 +93,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also write into a non-empty OUTDIR teamstack did not write (its files are never replaced)")
     p.set_defaults(func=_cmd_plot)
 
-    p = sub.add_parser("animate", help="write an animation (GIF, or MP4 with imageio-ffmpeg) of a saved result")
+    p = sub.add_parser("animate", help="write an animation of a saved result: GIF, or MP4 with the video extra "
+                                       "(pip install 'teamstack[video]')")
     p.add_argument("directory", metavar="DIR", help="result directory written by 'teamstack run'")
     p.add_argument("--out", metavar="FILE", help="output .gif or .mp4 (default: DIR/animation.gif)")
     p.add_argument("--fps", type=float, default=20.0, metavar="N", help="frames per second (default: 20)")
