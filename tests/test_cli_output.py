@@ -179,3 +179,25 @@ def test_help_points_to_the_video_extra(capsys):
     assert cli.main(["--help"]) == 0
     out = " ".join(capsys.readouterr().out.split())
     assert f"pip install '{VIDEO_EXTRA}'" in out
+
+
+def test_csv_of_a_result_with_unmeasured_samples_leaves_those_fields_empty(tmp_path):
+    """A lab run's missing detections (NaN pose, NaN command) give empty fields, not an error."""
+    from teamstack.results import load_result
+    from teamstack.results.table import write_csv
+
+    d = tmp_path / "run"
+    teamstack.simulate(teamstack.scenario.parse_scenario(DIFF_DRIVE, source="s.yaml")).save(d)
+    z = dict(np.load(d / "trajectory.npz"))
+    z["pose"][3, 0, :] = np.nan
+    z["qdot"][5, 0, :] = np.nan
+    np.savez(d / "trajectory.npz", **z)
+    write_csv(load_result(d), tmp_path / "t.csv")
+    with open(tmp_path / "t.csv", newline="", encoding="utf-8") as fh:
+        rows = list(csv.reader(fh))
+    assert len(rows) == 1 + len(z["t"])
+    for name in ("U1_wheel_right [m/s]", "U1_theta [rad]"):
+        col = rows[0].index(name)
+        assert rows[1 + 3][col] == "" and rows[1 + 4][col] != ""
+    col = rows[0].index("U1_wheel_left [m/s]")
+    assert rows[1 + 5][col] == "" and float(rows[1 + 6][col]) == float(rows[1 + 6][col])

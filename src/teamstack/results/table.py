@@ -76,8 +76,11 @@ def wheel_speed_series(result: Any) -> Dict[str, Dict[str, Any]]:
         free = RobotParams("unicycle", **kw)
         theta = result.pose[:, j, 2]
         u = result.qdot[:, j, :]
-        ws = np.array([wheel_speeds(sat, float(th), uu) for th, uu in zip(theta, u)]).reshape(-1, 2)
-        wd = np.array([wheel_speeds(free, float(th), uu) for th, uu in zip(theta, u)]).reshape(-1, 2)
+        ws = np.full((len(theta), 2), np.nan)  # undefined where the pose or the command is (a lab run's gap)
+        wd = ws.copy()
+        for k in np.nonzero(np.isfinite(theta) & np.all(np.isfinite(u), axis=1))[0]:
+            ws[k] = wheel_speeds(sat, float(theta[k]), u[k])
+            wd[k] = wheel_speeds(free, float(theta[k]), u[k])
         out[name] = {"right": ws[:, 0], "left": ws[:, 1], "right_demand": wd[:, 0], "left_demand": wd[:, 1],
                      "limit": None if limit is None else float(limit)}
     return out
