@@ -142,6 +142,13 @@ def test_gif_frames_have_the_legend_beside_the_map(run, tmp_path):
     from PIL import Image
 
     result, _ = run
-    out = animate_result(result, tmp_path / "a.gif", fps=5, max_frames=8)
+    done: list = []
+    out = animate_result(result, tmp_path / "a.gif", fps=5, max_frames=8, progress=done.append)
     with Image.open(out) as im:
         assert im.size == (960, 640) and im.n_frames == 8
+        # the shared palette holds the colours of tasks that are off in the last frame
+        palette = np.array(im.getpalette()[: 3 * 256]).reshape(-1, 3)
+    assert result.activation[-1, result.task_names.index("avoid")] == 0.0
+    avoid = np.array(to_rgb(task_colors(result)["avoid"])) * 255
+    assert np.min(np.max(np.abs(palette - avoid), axis=1)) < 12
+    assert done == sorted(done) and done[-1] == 1.0 and len(done) == 8

@@ -459,7 +459,11 @@ def _cmd_animate(args: argparse.Namespace) -> int:
     from ..viz.animate import animate_result
 
     out = Path(args.out) if args.out else directory / "animation.gif"
-    animate_result(directory, out, fps=args.fps, max_frames=args.max_frames)
+    progress, close = _progress_bar(f"{out.name}: frames")
+    try:
+        animate_result(directory, out, fps=args.fps, max_frames=args.max_frames, progress=progress)
+    finally:
+        close()
     print(f"wrote {out}")
     return EXIT_OK
 

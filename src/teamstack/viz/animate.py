@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 import os
 from pathlib import Path
-from typing import Any, Dict, List, Tuple, Union
+from typing import Any, Callable, Dict, List, Optional, Tuple, Union
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -67,6 +67,7 @@ def animate_result(
     out_path: Union[str, os.PathLike],
     fps: float = 20,
     max_frames: int = 300,
+    progress: Optional[Callable[[float], Any]] = None,
 ) -> Path:
     """Write an animation of a result and return its path.
 
@@ -74,6 +75,7 @@ def animate_result(
     writes an H.264 video, which needs ``imageio`` and ``imageio-ffmpeg``.
     Playback is real time at ``fps`` unless that would need more than
     ``max_frames`` frames, in which case the run is sped up.
+    ``progress``, if given, is called with the fraction of frames drawn.
     The file is written to a temporary sibling and renamed when complete
     (:func:`teamstack.results.output.output_file`): ``out_path`` may be new
     or an animation teamstack wrote, never a file of the user's.
@@ -108,36 +110,47 @@ def animate_result(
     indices = frame_indices(result.t, fps, int(max_frames))
     with output_file(out) as tmp:
         if suffix == ".gif":
-            _write_gif(frames, indices, tmp, fps)
+            _write_gif(frames, indices, tmp, fps, progress)
         else:
-            _write_mp4(frames, indices, tmp, fps)
+            _write_mp4(frames, indices, tmp, fps, progress)
     return out
 
 
-def _write_gif(frames: "_Renderer", indices: np.ndarray, path: Path, fps: float) -> None:
+def _write_gif(frames: "_Renderer", indices: np.ndarray, path: Path, fps: float, progress: Any) -> None:
     from PIL import Image
 
-    # One palette for every frame (from the last one, which holds all trails):
-    # no colour flicker between frames.
+    # One palette for every frame (no colour flicker between frames), from the
+    # last frame (all trails), a few spread over the run and the frame where
+    # each task is most active (its artists at full colour).
     mediancut = getattr(Image, "Quantize", Image).MEDIANCUT  # enum since Pillow 9.1
     no_dither = getattr(Image, "Dither", Image).NONE
-    ref = Image.fromarray(frames.render(int(indices[-1]))).quantize(colors=255, method=mediancut)
+    picks = [int(indices[-1])] + [int(indices[j]) for j in np.linspace(0, len(indices) - 1, 4).round().astype(int)]
+    act = frames.r.activation
+    if act.size:
+        picks += [int(indices[np.argmin(np.abs(indices - int(np.argmax(act[:, i]))))]) for i in range(act.shape[1])]
+    picks = list(dict.fromkeys(picks))[:12]
+    sample = np.concatenate([frames.render(k) for k in picks], axis=0)
+    ref = Image.fromarray(sample).quantize(colors=255, method=mediancut)
     images: List[Any] = []
-    for k in indices:
+    for n, k in enumerate(indices, 1):
         img = Image.fromarray(frames.render(int(k)))
         images.append(img.quantize(palette=ref, dither=no_dither))
+        if progress is not None:
+            progress(n / len(indices))
     duration = max(int(round(1000.0 / fps)), 20)
     images[0].save(path, format="GIF", save_all=True, append_images=images[1:], duration=duration, loop=0,
                    optimize=False)
 
 
-def _write_mp4(frames: "_Renderer", indices: np.ndarray, path: Path, fps: float) -> None:
+def _write_mp4(frames: "_Renderer", indices: np.ndarray, path: Path, fps: float, progress: Any) -> None:
     import imageio.v2 as imageio
 
     with imageio.get_writer(path, format="FFMPEG", fps=fps, codec="libx264", quality=8,
                             pixelformat="yuv420p") as writer:
-        for k in indices:
+        for n, k in enumerate(indices, 1):
             writer.append_data(frames.render(int(k)))
+            if progress is not None:
+                progress(n / len(indices))
 
 
 _ON = 1e-9  # an activation above this: the task is switched on (shown)
