@@ -99,6 +99,31 @@ def test_window_edge_nan_refused(key):
 # ---------------------------------------------------------------------------
 
 
+def test_pair_avoidance_set_over_all_robots_of_one_robot_refused():
+    # no pair among one robot: it was accepted, and evaluating it wrote past its Jacobian
+    # (heap corruption); run in a subprocess so that a crash is a failure, not a lost run
+    import subprocess
+    import sys
+
+    code = ("import numpy as np, teamstack as ts\n"
+            "from teamstack import _core, errors\n"
+            "c = ts.Controller(1); c.add_level()\n"
+            "for f in (lambda: c.add_task(_core.PairAvoidanceSet(None, 0.3), 1, barrier=2.0),\n"
+            "          lambda: _core.PairAvoidanceSet(None, 0.3).value(np.zeros((1, 2)))):\n"
+            "    try:\n"
+            "        f(); print('accepted')\n"
+            "    except errors.InvalidArgumentError as e:\n"
+            "        print('refused', 'at least 2' in str(e))\n")
+    import os
+    from pathlib import Path
+
+    src = Path(ts.__file__).resolve().parent.parent  # the teamstack under test (checkout or site-packages)
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(src), os.environ.get("PYTHONPATH", "")]))
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, env=env)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["refused", "True", "refused", "True"], out.stdout
+
+
 @pytest.mark.parametrize("make", [lambda: T.Variance((1.0, 1.0)), lambda: T.AdjacentDistance(1.0)],
                          ids=["variance", "adjacent_distance"])
 def test_all_robots_task_on_a_one_robot_team_refused(make):

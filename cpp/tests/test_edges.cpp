@@ -146,6 +146,12 @@ static void test_whole_team_minimum() {
         "variance over all robots of two accepted");
   CHECK(accepted([&] { add(2, std::make_shared<AdjacentDistanceTask>(1.0)); }),
         "adjacent_distance over all robots of two accepted");
+  // a pair set over all robots of one robot has no pair (it wrote past its Jacobian)
+  CHECK(refused([&] { add(1, std::make_shared<PairAvoidanceSetTask>(std::vector<int>{}, 0.3)); },
+                {"robots", "at least 2", "team of 1"}),
+        "pair-avoidance set over all robots of a one-robot team refused");
+  CHECK(refused([] { (void)PairAvoidanceSetTask({}, 0.3).value(Eigen::Vector2d(0.0, 0.0), 0.0); }, {"at least 2"}),
+        "pair-avoidance set evaluated on one robot refused");
   CHECK(accepted([&] { add(1, std::make_shared<MeanTask>(Path::fixed({1.0, 0.0}))); }),
         "mean over all robots of a one-robot team accepted");
   // the same check where a task is evaluated on its own

@@ -73,6 +73,7 @@ class PairAvoidanceSetTask : public Task {
   PairAvoidanceSetTask(std::vector<int> robots, double safety_distance, std::vector<double> radii = {},
                        std::string name = "");
   std::string kind() const override { return "pair_avoidance"; }
+  int min_robots() const override { return 2; }  // a set over all robots needs a pair
   void evaluate(const double* q, int n, double t, double* e, double* J, double* e_t) const override;
   bool is_distance() const override { return true; }
   double safety_distance() const override { return safety_distance_; }
