@@ -4,6 +4,8 @@ like a built-in kind: validated by the schema, expanded, built and simulated
 
 from __future__ import annotations
 
+from typing import Annotated
+
 import numpy as np
 import pytest
 
@@ -15,7 +17,7 @@ from teamstack.tasks import Custom
 
 
 class HoldYParams(schema.Section):
-    y: schema.number("height to hold", unit="m")
+    y: Annotated[float, schema.number("height to hold", unit="m")]
 
 
 def build(spec, scenario, idx):

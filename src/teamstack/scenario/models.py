@@ -18,7 +18,7 @@ follow. A key of one task kind goes in that kind's model.
 
 import math
 from functools import lru_cache
-from typing import Annotated, Any, Literal, Union
+from typing import Annotated, Any, Literal, Optional, Union
 
 from pydantic import BeforeValidator, Field, WithJsonSchema, create_model, model_validator
 
@@ -27,7 +27,7 @@ from . import facts
 from .registry import (GAINS, INTEGRATORS, POLICIES, PRESETS, ROBOT_MODELS, SHAPES, TASK_KINDS, Entry, Resolved,
                        TaskContext, TaskKind, register_task_kind, registry_version)
 from .schema import name as Name
-from .schema import (Section, a, choice, error, fmt, integer, mapping_of, number, one_or_list, point,
+from .schema import (Omittable, Section, a, choice, error, fmt, integer, mapping_of, number, one_or_list, point,
                      sequence, text, vector)
 from .yamltree import describe, did_you_mean
 from ..sweep.spec import SweepSpec  # the sweep: block's model (its paths are checked by teamstack.sweep)
@@ -66,7 +66,7 @@ class ConstantGain(_Gain):
 
     what = "a constant gain"
     type: Literal["constant"]
-    alpha: number("convergence rate", gt=0.0, unit="1/s") = facts.DEFAULT_ALPHA
+    alpha: Annotated[float, number("convergence rate", gt=0.0, unit="1/s")] = facts.DEFAULT_ALPHA
 
 
 class TbgGain(_Gain):
@@ -74,10 +74,10 @@ class TbgGain(_Gain):
 
     what = "a tbg gain"
     type: Literal["tbg"]
-    t0: number("start of the convergence window", unit="s") = 0.0
-    tf: number("convergence time", unit="s")
-    alpha0: number("constant part of the gain", ge=0.0, unit="1/s") = facts.DEFAULT_ALPHA0
-    delta: number("residual parameter: e(tf) = delta/(1+delta) e(t0)", gt=0.0) = facts.DEFAULT_DELTA
+    t0: Annotated[float, number("start of the convergence window", unit="s")] = 0.0
+    tf: Annotated[float, number("convergence time", unit="s")]
+    alpha0: Annotated[float, number("constant part of the gain", ge=0.0, unit="1/s")] = facts.DEFAULT_ALPHA0
+    delta: Annotated[float, number("residual parameter: e(tf) = delta/(1+delta) e(t0)", gt=0.0)] = facts.DEFAULT_DELTA
 
     @model_validator(mode="after")
     def _window(self) -> "TbgGain":
@@ -119,8 +119,8 @@ class Window(Section):
 
     what = "an activation window"
     expect = "an activation window {start, end}"
-    start: number("switch-on time", ge=0.0, unit="s", nullable=True) = None
-    end: number("switch-off time", ge=0.0, unit="s", nullable=True) = None
+    start: Annotated[Optional[float], number("switch-on time", ge=0.0, unit="s", nullable=True)] = None
+    end: Annotated[Optional[float], number("switch-off time", ge=0.0, unit="s", nullable=True)] = None
 
     @model_validator(mode="after")
     def _bounds(self) -> "Window":
@@ -136,18 +136,18 @@ class Trigger(Section):
 
     what = "a trigger"
     expect = "a trigger {policy, activation_distance}"
-    policy: choice(POLICIES.names, "activation policy", "when the task switches on") = "early"
-    activation_distance: number("distance at which the task switches on (default: safety distance + "
-                                f"{facts.EARLY_MARGIN:g} m for early, the safety distance for paper)",
-                                gt=0.0, unit="m") = None
+    policy: Annotated[str, choice(POLICIES.names, "activation policy", "when the task switches on")] = "early"
+    activation_distance: Annotated[Omittable[float], number(
+        "distance at which the task switches on (default: safety distance + "
+        f"{facts.EARLY_MARGIN:g} m for early, the safety distance for paper)", gt=0.0, unit="m")] = None
 
 
 class Transition(Section):
     """Shape and duration of a task's activation ramps."""
 
     what = "a transition"
-    shape: choice(SHAPES.names, "transition shape", "ramp shape") = "cosine"
-    duration: number("ramp duration (0: abrupt)", ge=0.0, unit="s") = 0.0
+    shape: Annotated[str, choice(SHAPES.names, "transition shape", "ramp shape")] = "cosine"
+    duration: Annotated[float, number("ramp duration (0: abrupt)", ge=0.0, unit="s")] = 0.0
 
     @model_validator(mode="after")
     def _abrupt(self) -> "Transition":
@@ -168,7 +168,7 @@ def _robot_name(v: Any) -> Any:
     return v
 
 
-RobotName = Annotated[Name("robot", "robot name (not 'all')"), BeforeValidator(_robot_name)]
+RobotName = Annotated[str, Name("robot", "robot name (not 'all')"), BeforeValidator(_robot_name)]
 
 
 def _flag(v: Any) -> Any:
@@ -186,13 +186,15 @@ class Limits(Section):
 
     what = "limits"
     expect = "limits {max_speed, max_acceleration, shape, sides, wheels}"
-    max_speed: number("speed limit of the controlled point (null: none)", gt=0.0, unit="m/s", nullable=True) = None
-    max_acceleration: number("|q̇ − q̇_prev| <= max_acceleration · control period (null: none)", gt=0.0,
-                             unit="m/s^2", nullable=True) = None
-    shape: choice(lambda: LIMIT_SHAPES, "limit shape", "polygon inscribed in the speed disc (never above "
-                  "max_speed; default), circumscribed about it, or the exact box |x|, |y| <= max_speed") = None
-    sides: integer("sides of the polygon (even; default " + str(int(_core.DEFAULT_LIMIT_SIDES)) + ")",
-                   ge=4, le=256) = None
+    max_speed: Annotated[Optional[float], number("speed limit of the controlled point (null: none)", gt=0.0,
+                                                 unit="m/s", nullable=True)] = None
+    max_acceleration: Annotated[Optional[float], number(
+        "|q̇ − q̇_prev| <= max_acceleration · control period (null: none)", gt=0.0, unit="m/s^2", nullable=True)] = None
+    shape: Annotated[Omittable[str], choice(
+        lambda: LIMIT_SHAPES, "limit shape", "polygon inscribed in the speed disc (never above "
+        "max_speed; default), circumscribed about it, or the exact box |x|, |y| <= max_speed")] = None
+    sides: Annotated[Omittable[int], integer(
+        "sides of the polygon (even; default " + str(int(_core.DEFAULT_LIMIT_SIDES)) + ")", ge=4, le=256)] = None
     wheels: Annotated[bool | None, BeforeValidator(_flag),
                       WithJsonSchema({"type": "boolean", "description": "exact wheel-speed rows of a unicycle "
                                       "from its max_wheel_speed (default true)"})] = None
@@ -209,8 +211,8 @@ class Barrier(Section):
 
     what = "a barrier"
     expect = "a barrier {gamma}"
-    gamma: number("barrier rate: the distance may shrink at most at rate gamma e", gt=0.0, unit="1/s") = \
-        float(_core.DEFAULT_BARRIER_GAMMA)
+    gamma: Annotated[float, number("barrier rate: the distance may shrink at most at rate gamma e", gt=0.0,
+                                   unit="1/s")] = float(_core.DEFAULT_BARRIER_GAMMA)
 
 
 class _Robot(Section):
@@ -218,8 +220,8 @@ class _Robot(Section):
     expect = "a robot"
 
 
-BodyRadius = number("the body is a disc of this radius about the axle centre (unicycle) or the robot "
-                    "(single integrator); default: the preset's, else 0", ge=0.0, unit="m")
+BodyRadius = Annotated[float, number("the body is a disc of this radius about the axle centre (unicycle) or the robot "
+                    "(single integrator); default: the preset's, else 0", ge=0.0, unit="m")]
 
 
 class SingleIntegratorRobot(_Robot):
@@ -227,7 +229,7 @@ class SingleIntegratorRobot(_Robot):
 
     name: RobotName
     model: Literal["single_integrator"]
-    pose: vector("pose", (2,), "position x, y", unit="m")
+    pose: Annotated[tuple[float, ...], vector("pose", (2,), "position x, y", unit="m")]
     radius: BodyRadius = None
     limits: Limits = None
 
@@ -242,16 +244,19 @@ class UnicycleRobot(_Robot):
 
     name: RobotName
     model: Literal["unicycle"]
-    pose: vector("pose", (2, 3), "x, y [m] and heading theta [rad] (default 0) of the axle centre")
+    pose: Annotated[tuple[float, ...], vector("pose", (2, 3),
+                                              "x, y [m] and heading theta [rad] (default 0) of the axle centre")]
     radius: BodyRadius = None
     limits: Limits = None
-    preset: choice(PRESETS.names, "robot preset", "wheel geometry and speed limit of a known robot") = None
-    lookahead: number("distance of the controlled point ahead of the axle", gt=0.0, unit="m") = \
+    preset: Annotated[Omittable[str], choice(PRESETS.names, "robot preset",
+                                             "wheel geometry and speed limit of a known robot")] = None
+    lookahead: Annotated[float, number("distance of the controlled point ahead of the axle", gt=0.0, unit="m")] = \
         facts.DEFAULT_LOOKAHEAD
-    axle_length: number("distance between the wheels", gt=0.0, unit="m") = None
-    wheel_diameter: number("wheel diameter", gt=0.0, unit="m") = None
-    max_wheel_speed: number("wheel speed limit (null: none)", gt=0.0, unit="m/s", nullable=True) = None
-    wheel_time_constant: number("first-order lag of the wheels (0: none)", ge=0.0, unit="s") = 0.0
+    axle_length: Annotated[Omittable[float], number("distance between the wheels", gt=0.0, unit="m")] = None
+    wheel_diameter: Annotated[Omittable[float], number("wheel diameter", gt=0.0, unit="m")] = None
+    max_wheel_speed: Annotated[Optional[float], number("wheel speed limit (null: none)", gt=0.0, unit="m/s",
+                                                       nullable=True)] = None
+    wheel_time_constant: Annotated[float, number("first-order lag of the wheels (0: none)", ge=0.0, unit="s")] = 0.0
 
     @model_validator(mode="after")
     def _axle(self) -> "UnicycleRobot":
@@ -265,14 +270,16 @@ class Obstacle(Section):
     """A point obstacle, fixed or moving (velocity, or waypoints with speed or times)."""
 
     what = "an obstacle"
-    name: Name("obstacle", "obstacle name")
-    position: point("position [x, y]", "position at t = 0")
-    safety_distance: number("distance robots keep from it", gt=0.0, unit="m")
-    velocity: point("velocity [vx, vy]", "constant velocity", unit="m/s") = None
-    waypoints: Annotated[list[point("a waypoint [x, y]")], BeforeValidator(sequence("waypoints [[x, y], ...]")),
+    name: Annotated[str, Name("obstacle", "obstacle name")]
+    position: Annotated[tuple[float, ...], point("position [x, y]", "position at t = 0")]
+    safety_distance: Annotated[float, number("distance robots keep from it", gt=0.0, unit="m")]
+    velocity: Annotated[Omittable[tuple[float, ...]], point("velocity [vx, vy]", "constant velocity",
+                                                            unit="m/s")] = None
+    waypoints: Annotated[list[Annotated[tuple[float, ...], point("a waypoint [x, y]")]],
+                         BeforeValidator(sequence("waypoints [[x, y], ...]")),
                          Field(description="points visited after `position`, piecewise linearly [m]")] = None
-    speed: number("speed along the waypoints", gt=0.0, unit="m/s") = None
-    times: Annotated[list[number(unit="s")], BeforeValidator(sequence("times [t1, t2, ...]")),
+    speed: Annotated[Omittable[float], number("speed along the waypoints", gt=0.0, unit="m/s")] = None
+    times: Annotated[list[Annotated[float, number(unit="s")]], BeforeValidator(sequence("times [t1, t2, ...]")),
                      Field(description="time of each waypoint [s]")] = None
 
     @model_validator(mode="after")
@@ -350,14 +357,14 @@ class Simulation(Section):
 
     what = "simulation"
     expect = "the simulation settings"
-    duration: number("simulated time", gt=0.0, unit="s")
-    dt: number("integration step", gt=0.0, unit="s") = facts.DEFAULT_DT
-    control_period: number("time between control ticks, a multiple of dt (default: dt)", gt=0.0,
-                           unit="s") = None
-    integrator: choice(INTEGRATORS.names, "integrator", "integration scheme") = "rk4"
-    seed: integer("random seed", ge=0) = 0
-    transition_cap: integer("most tasks in transition at once", ge=1, le=facts.MAX_TRANSITION_CAP,
-                            hint=" (the core's limit on tasks in transition at once)") = facts.DEFAULT_TRANSITION_CAP
+    duration: Annotated[float, number("simulated time", gt=0.0, unit="s")]
+    dt: Annotated[float, number("integration step", gt=0.0, unit="s")] = facts.DEFAULT_DT
+    control_period: Annotated[Omittable[float], number(
+        "time between control ticks, a multiple of dt (default: dt)", gt=0.0, unit="s")] = None
+    integrator: Annotated[str, choice(INTEGRATORS.names, "integrator", "integration scheme")] = "rk4"
+    seed: Annotated[int, integer("random seed", ge=0)] = 0
+    transition_cap: Annotated[int, integer("most tasks in transition at once", ge=1, le=facts.MAX_TRANSITION_CAP,
+                            hint=" (the core's limit on tasks in transition at once)")] = facts.DEFAULT_TRANSITION_CAP
 
     @model_validator(mode="after")
     def _periods(self) -> "Simulation":
@@ -391,7 +398,7 @@ class Level(Section):
     """Settings of one priority level."""
 
     what = "a level"
-    damping: number("damping factor lambda of the level's solve", ge=0.0) = 0.0
+    damping: Annotated[float, number("damping factor lambda of the level's solve", ge=0.0)] = 0.0
 
 
 def _levels(v: Any) -> Any:
@@ -434,7 +441,7 @@ RobotsRef = Annotated[Union[str, list[str]], BeforeValidator(_robots_ref), WithJ
     "description": "a robot name, a list of names, or 'all' (the whole team)",
     "anyOf": [{"type": "string"}, {"type": "array", "items": {"type": "string"}, "minItems": 1}]})]
 
-TaskName = Name("task", "task name (entries on several robots expand to <name>_<robot>)")
+TaskName = Annotated[str, Name("task", "task name (entries on several robots expand to <name>_<robot>)")]
 
 
 class TaskCommon(Section):
@@ -444,15 +451,18 @@ class TaskCommon(Section):
     name: TaskName
     kind: str
     robots: RobotsRef = None
-    level: integer("priority level (1 = highest)", ge=1, hint=" (levels are numbered from 1)")
+    level: Annotated[int, integer("priority level (1 = highest)", ge=1, hint=" (levels are numbered from 1)")]
     gain: Any = None
     active: Window = None
     trigger: Trigger = None
     transition: Transition = None
-    damping: number("damping factor lambda of the task's level (the level takes the largest)", ge=0.0) = 0.0
-    yield_to: one_or_list("a task name", "triggered tasks this task gives way to while they are on",
-                          empty="expected at least one task name, got an empty list") = ()
-    rejoin_time: number("after giving way, the task converges again within this time", gt=0.0, unit="s") = None
+    damping: Annotated[float, number("damping factor lambda of the task's level (the level takes the largest)",
+                                     ge=0.0)] = 0.0
+    yield_to: Annotated[tuple[str, ...], one_or_list(
+        "a task name", "triggered tasks this task gives way to while they are on",
+        empty="expected at least one task name, got an empty list")] = ()
+    rejoin_time: Annotated[Omittable[float], number(
+        "after giving way, the task converges again within this time", gt=0.0, unit="s")] = None
     barrier: Barrier = None
 
     @classmethod
@@ -520,31 +530,31 @@ def one_of(model: Any, first: str, second: str, what: str) -> None:
 
 
 class CircleParams(Section):
-    center: point("center [x, y]", "centre of the circle")
-    radius: number("radius of the circle", gt=0.0, unit="m")
+    center: Annotated[tuple[float, ...], point("center [x, y]", "centre of the circle")]
+    radius: Annotated[float, number("radius of the circle", gt=0.0, unit="m")]
 
 
 BETWEEN: tuple[str, ...] = ("bodies", "centres")
 """What avoidance distances measure: body to body (footprint discs; default) or
 centre to centre (the paper's convention)."""
 
-Between = choice(lambda: BETWEEN, "avoidance distance ('between')",
-                 "bodies: distances between the robots' footprint discs; centres: between controlled points")
+Between = Annotated[str, choice(lambda: BETWEEN, "avoidance distance ('between')",
+                 "bodies: distances between the robots' footprint discs; centres: between controlled points")]
 
 
 class ObstacleParams(Section):
-    obstacle: Name("obstacle", "name of the obstacle to avoid")
+    obstacle: Annotated[str, Name("obstacle", "name of the obstacle to avoid")]
     between: Between = "bodies"
 
 
 class PairParams(Section):
-    safety_distance: number("distance the two robots keep", gt=0.0, unit="m")
+    safety_distance: Annotated[float, number("distance the two robots keep", gt=0.0, unit="m")]
     between: Between = "bodies"
 
 
 class GoalParams(Section):
-    target: point("target [x, y]", "target of the robot") = None
-    targets: Annotated[dict[str, point("target [x, y]")],
+    target: Annotated[Omittable[tuple[float, ...]], point("target [x, y]", "target of the robot")] = None
+    targets: Annotated[dict[str, Annotated[tuple[float, ...], point("target [x, y]")]],
                        BeforeValidator(mapping_of("targets {robot: [x, y], ...} (a mapping of keys to values)",
                                                   empty="expected at least one robot target, got an empty mapping")),
                        Field(description="a target per robot {robot: [x, y]} [m]")] = None
@@ -556,12 +566,14 @@ class GoalParams(Section):
 
 
 class MeanParams(Section):
-    target: point("target [x, y]", "target of the robots' centroid")
+    target: Annotated[tuple[float, ...], point("target [x, y]", "target of the robots' centroid")]
 
 
 class VarianceParams(Section):
-    target: vector("target [vx, vy]", (2,), "target variance of x and y", ge=0.0, unit="m^2") = None
-    formation_radius: number("radius of the regular polygon the robots spread on", gt=0.0, unit="m") = None
+    target: Annotated[Omittable[tuple[float, ...]], vector("target [vx, vy]", (2,), "target variance of x and y",
+                                                           ge=0.0, unit="m^2")] = None
+    formation_radius: Annotated[Omittable[float], number("radius of the regular polygon the robots spread on",
+                                                         gt=0.0, unit="m")] = None
 
     @model_validator(mode="after")
     def _one(self) -> "VarianceParams":
@@ -570,8 +582,10 @@ class VarianceParams(Section):
 
 
 class AdjacentParams(Section):
-    target: number("target sum of squared distances between neighbours / 2", ge=0.0, unit="m^2") = None
-    formation_radius: number("radius of the regular polygon the robots spread on", gt=0.0, unit="m") = None
+    target: Annotated[Omittable[float], number("target sum of squared distances between neighbours / 2", ge=0.0,
+                                               unit="m^2")] = None
+    formation_radius: Annotated[Omittable[float], number("radius of the regular polygon the robots spread on",
+                                                         gt=0.0, unit="m")] = None
 
     @model_validator(mode="after")
     def _one(self) -> "AdjacentParams":
@@ -729,14 +743,14 @@ def task_model(kind: TaskKind, gain_union: Any) -> Any:
 class _EventBase(Section):
     what = "an event"
     expect = "an event {at, swap | remove | insert, duration}"
-    at: number("time of the edit", ge=0.0, unit="s")
+    at: Annotated[float, number("time of the edit", ge=0.0, unit="s")]
     swap: Annotated[tuple[str, ...], BeforeValidator(lambda v: _pair(v)),
                     WithJsonSchema({"type": "array", "items": {"type": "string"}, "minItems": 2, "maxItems": 2,
                                     "description": "two task names whose priorities are exchanged"})] = None
-    remove: Name("task", "name of the task to remove") = None
+    remove: Annotated[Omittable[str], Name("task", "name of the task to remove")] = None
     insert: Any = None
-    duration: number("transition duration (0: abrupt)", ge=0.0, unit="s") = 0.0
-    shape: choice(SHAPES.names, "transition shape", "ramp shape") = "cosine"
+    duration: Annotated[float, number("transition duration (0: abrupt)", ge=0.0, unit="s")] = 0.0
+    shape: Annotated[str, choice(SHAPES.names, "transition shape", "ramp shape")] = "cosine"
 
     @model_validator(mode="after")
     def _one_edit(self) -> "_EventBase":
@@ -776,8 +790,8 @@ class DocumentBase(Section):
     """A scenario file."""
 
     what = "a scenario"
-    name: Name("scenario", "scenario name (default: the file name)") = None
-    description: text("description", "one-line description") = ""
+    name: Annotated[Omittable[str], Name("scenario", "scenario name (default: the file name)")] = None
+    description: Annotated[str, text("description", "one-line description")] = ""
     robots: Any
     obstacles: Any = None
     tasks: Any
@@ -787,7 +801,7 @@ class DocumentBase(Section):
     events: Any = None
     notes: Annotated[Union[str, list[str]], BeforeValidator(lambda v: _notes(v)),
                      Field(description="free text, ignored")] = None
-    geometry_note: text("geometry note", "free text, ignored") = None
+    geometry_note: Annotated[Omittable[str], text("geometry note", "free text, ignored")] = None
     limits: Limits = None
     sweep: Annotated[SweepSpec, Field(description="a parameter sweep over this scenario, run by "
                                                   "'teamstack sweep' (docs/sweeps.md)")] = None
@@ -811,8 +825,8 @@ class Variant(Section):
     """One variant: changes applied to the scenario (schema only; checked by the loader)."""
 
     what = "a variant"
-    name: Name("variant", "variant name (a directory name of its results)")
-    description: text("description", "one-line description") = ""
+    name: Annotated[str, Name("variant", "variant name (a directory name of its results)")]
+    description: Annotated[str, text("description", "one-line description")] = ""
     remove_tasks: list[str] = Field(default=None, description="tasks to leave out (entry or expanded names)")
     tasks: dict[str, dict[str, Any]] = Field(default=None, description="changes per task entry (null removes a key)")
     simulation: dict[str, Any] = Field(default=None, description="changes to the simulation settings")

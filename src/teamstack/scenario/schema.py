@@ -1,8 +1,11 @@
 """Building blocks of the scenario schema (pydantic v2).
 
-Every value type of the format is an ``Annotated`` pydantic type made here:
-:func:`number` (range and unit), :func:`integer`, :func:`point`,
-:func:`name`, :func:`choice` (a name in a registry) and :func:`one_or_list`.
+Every value type of the format is an ``Annotated`` pydantic type whose
+metadata is made here: :func:`number` (range and unit), :func:`integer`,
+:func:`point`, :func:`name`, :func:`choice` (a name in a registry) and
+:func:`one_or_list`, written as ``Annotated[float, number("radius", gt=0.0,
+unit="m")]`` (the Python type first, so type checkers read the field). A key
+that may be omitted but not given as ``null`` is typed ``Omittable[float]``.
 Each carries its JSON Schema (type, bounds, unit in the description) and a
 validator that produces teamstack's messages ("expected a number > 0 [m], got
 -0.5") instead of pydantic's. :class:`Section` is the base of every mapping
@@ -17,18 +20,44 @@ being checked, that key), so the loader can put each one at its file line.
 from __future__ import annotations
 
 import math
-from typing import Annotated, Any, Callable, ClassVar, Iterable, Optional, Sequence
+from typing import TYPE_CHECKING, Any, Callable, ClassVar, Iterable, Iterator, Sequence, TypeVar, Union
 
+from annotated_types import GroupedMetadata
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, WithJsonSchema, model_validator
 from pydantic_core import PydanticCustomError
 
 from .facts import MAX_MAGNITUDE, MAX_NAME_LENGTH
 from .yamltree import REMOVED, describe, did_you_mean
 
-__all__ = ["error", "Section", "number", "integer", "point", "vector", "name", "text", "choice",
+__all__ = ["error", "Section", "Meta", "Omittable", "number", "integer", "point", "vector", "name", "text", "choice",
            "one_or_list", "a", "fmt", "ERROR_TYPE"]
 
 ERROR_TYPE = "teamstack"
+
+T = TypeVar("T")
+
+# A key that may be omitted (default None) but not written as null: Omittable[float] is Optional[float] to a
+# type checker and float to pydantic (its validator refuses null, the JSON Schema shows the value type only, and
+# an omitted key keeps its default None, which pydantic does not validate).
+if TYPE_CHECKING:
+    Omittable = Union[T, None]
+else:
+    class _Omittable:
+        def __getitem__(self, t: Any) -> Any:
+            return t
+
+    Omittable = _Omittable()
+
+
+class Meta(GroupedMetadata):
+    """The pydantic metadata of one value type (its ``Field``, validator and JSON Schema), used as
+    ``Annotated[<type>, meta]``."""
+
+    def __init__(self, *items: Any) -> None:
+        self.items = items
+
+    def __iter__(self) -> Iterator[Any]:
+        return iter(self.items)
 
 
 def error(message: str, *at: Any) -> PydanticCustomError:
@@ -93,10 +122,10 @@ def _doc(description: str, unit: str) -> str:
 
 
 def number(description: str = "", *, gt: float | None = None, ge: float | None = None, le: float | None = None,
-           unit: str = "", nullable: bool = False) -> Any:
+           unit: str = "", nullable: bool = False) -> Meta:
     """A finite number in range, with its unit (``[m]``) in messages and in the schema.
 
-    ``nullable``: ``null`` is accepted too (and means "none").
+    ``nullable``: ``null`` is accepted too (and means "none"); the field is then ``Optional[float]``.
     """
     extra = {"unit": unit} if unit else None
 
@@ -107,11 +136,11 @@ def number(description: str = "", *, gt: float | None = None, ge: float | None =
 
     if nullable:  # bounds apply to numbers only (JSON Schema keywords ignore null)
         bounds = {k: v for k, v in (("exclusiveMinimum", gt), ("minimum", ge), ("maximum", le)) if v is not None}
-        return Annotated[Optional[float], BeforeValidator(check),
-                         Field(description=_doc(description, unit) or None,
-                               json_schema_extra={**(extra or {}), **bounds} or None)]
-    return Annotated[float, Field(gt=gt, ge=ge, le=le, description=_doc(description, unit) or None,
-                                  json_schema_extra=extra), BeforeValidator(check)]
+        return Meta(BeforeValidator(check),
+                    Field(description=_doc(description, unit) or None,
+                          json_schema_extra={**(extra or {}), **bounds} or None))
+    return Meta(Field(gt=gt, ge=ge, le=le, description=_doc(description, unit) or None, json_schema_extra=extra),
+                BeforeValidator(check))
 
 
 def check_integer(v: Any, *, ge: int | None = None, le: int | None = None, hint: str = "") -> int:
@@ -124,10 +153,10 @@ def check_integer(v: Any, *, ge: int | None = None, le: int | None = None, hint:
     return int(v)
 
 
-def integer(description: str = "", *, ge: int | None = None, le: int | None = None, hint: str = "") -> Any:
-    """An integer (not a bool, not a float) in range."""
-    return Annotated[int, Field(ge=ge, le=le, description=description or None),
-                     BeforeValidator(lambda v: check_integer(v, ge=ge, le=le, hint=hint))]
+def integer(description: str = "", *, ge: int | None = None, le: int | None = None, hint: str = "") -> Meta:
+    """An integer (not a bool, not a float) in range (an ``int`` field)."""
+    return Meta(Field(ge=ge, le=le, description=description or None),
+                BeforeValidator(lambda v: check_integer(v, ge=ge, le=le, hint=hint)))
 
 
 def check_vector(v: Any, lengths: Sequence[int], what: str, *, ge: float | None = None,
@@ -146,8 +175,8 @@ def check_vector(v: Any, lengths: Sequence[int], what: str, *, ge: float | None 
 
 
 def vector(what: str, lengths: Sequence[int] = (2,), description: str = "", *, ge: float | None = None,
-           unit: str = "") -> Any:
-    """A list of numbers of one of the allowed lengths (a point, a pose)."""
+           unit: str = "") -> Meta:
+    """A list of numbers of one of the allowed lengths (a point, a pose): a ``tuple[float, ...]`` field."""
     item: dict[str, Any] = {"type": "number"}
     if ge is not None:
         item["minimum"] = ge
@@ -157,11 +186,10 @@ def vector(what: str, lengths: Sequence[int] = (2,), description: str = "", *, g
         schema["description"] = _doc(description, unit)
     if unit:
         schema["unit"] = unit
-    return Annotated[tuple[float, ...], BeforeValidator(lambda v: check_vector(v, lengths, what, ge=ge)),
-                     WithJsonSchema(schema)]
+    return Meta(BeforeValidator(lambda v: check_vector(v, lengths, what, ge=ge)), WithJsonSchema(schema))
 
 
-def point(what: str = "a point [x, y]", description: str = "", unit: str = "m") -> Any:
+def point(what: str = "a point [x, y]", description: str = "", unit: str = "m") -> Meta:
     """An (x, y) pair."""
     return vector(what, (2,), description, unit=unit)
 
@@ -175,10 +203,10 @@ def check_name(v: Any, what: str) -> str:
     return v
 
 
-def name(what: str, description: str = "") -> Any:
-    """A non-empty name of at most MAX_NAME_LENGTH characters."""
-    return Annotated[str, Field(min_length=1, max_length=MAX_NAME_LENGTH, description=description or None),
-                     BeforeValidator(lambda v: check_name(v, what))]
+def name(what: str, description: str = "") -> Meta:
+    """A non-empty name of at most MAX_NAME_LENGTH characters (a ``str`` field)."""
+    return Meta(Field(min_length=1, max_length=MAX_NAME_LENGTH, description=description or None),
+                BeforeValidator(lambda v: check_name(v, what)))
 
 
 def check_text(v: Any, what: str) -> str:
@@ -187,9 +215,9 @@ def check_text(v: Any, what: str) -> str:
     return v
 
 
-def text(what: str, description: str = "") -> Any:
-    """Free text."""
-    return Annotated[str, BeforeValidator(lambda v: check_text(v, what)), Field(description=description or None)]
+def text(what: str, description: str = "") -> Meta:
+    """Free text (a ``str`` field)."""
+    return Meta(BeforeValidator(lambda v: check_text(v, what)), Field(description=description or None))
 
 
 def check_choice(v: Any, choices: Callable[[], Sequence[str]], what: str) -> str:
@@ -201,12 +229,12 @@ def check_choice(v: Any, choices: Callable[[], Sequence[str]], what: str) -> str
     return v
 
 
-def choice(choices: Callable[[], Sequence[str]], what: str, description: str = "") -> Any:
-    """A name among ``choices()`` (read when the schema is built and at each check)."""
+def choice(choices: Callable[[], Sequence[str]], what: str, description: str = "") -> Meta:
+    """A name among ``choices()`` (read when the schema is built and at each check): a ``str`` field."""
     schema: dict[str, Any] = {"type": "string", "enum": list(choices())}
     if description:
         schema["description"] = description
-    return Annotated[str, BeforeValidator(lambda v: check_choice(v, choices, what)), WithJsonSchema(schema)]
+    return Meta(BeforeValidator(lambda v: check_choice(v, choices, what)), WithJsonSchema(schema))
 
 
 def check_names(v: Any, what: str, *, empty: str) -> tuple[str, ...]:
@@ -225,13 +253,13 @@ def check_names(v: Any, what: str, *, empty: str) -> tuple[str, ...]:
 
 
 def one_or_list(what: str, description: str = "", *, empty: str = "expected at least one name, got an empty list"
-                ) -> Any:
-    """One name or a list of names (as a tuple)."""
-    schema = {"anyOf": [{"type": "string"}, {"type": "array", "items": {"type": "string"}, "minItems": 1}]}
+                ) -> Meta:
+    """One name or a list of names (a ``tuple[str, ...]`` field)."""
+    schema: dict[str, Any] = {"anyOf": [{"type": "string"},
+                                        {"type": "array", "items": {"type": "string"}, "minItems": 1}]}
     if description:
         schema["description"] = description
-    return Annotated[tuple[str, ...], BeforeValidator(lambda v: check_names(v, what, empty=empty)),
-                     WithJsonSchema(schema)]
+    return Meta(BeforeValidator(lambda v: check_names(v, what, empty=empty)), WithJsonSchema(schema))
 
 
 def sequence(what: str, *, empty: str | None = None) -> Callable[[Any], Any]:

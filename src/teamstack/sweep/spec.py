@@ -244,10 +244,10 @@ class Success(Section):
     """When a run counts as a success (see ``docs/sweeps.md``)."""
 
     what = "the success criteria"
-    residual_ratio_max: number("a TBG task has arrived when |e(tf)| <= this many delta-residuals",
-                               gt=0.0) = DEFAULT_RESIDUAL_RATIO_MAX
-    min_clearance: number("an obstacle is cleared when the smallest distance minus d_s is >= this",
-                          unit="m") = 0.0
+    residual_ratio_max: Annotated[float, number("a TBG task has arrived when |e(tf)| <= this many delta-residuals",
+                               gt=0.0)] = DEFAULT_RESIDUAL_RATIO_MAX
+    min_clearance: Annotated[float, number("an obstacle is cleared when the smallest distance minus d_s is >= this",
+                          unit="m")] = 0.0
 
 
 def _parameters(v: Any) -> Any:
@@ -263,9 +263,10 @@ class SweepSpec(Section):
     """The validated ``sweep:`` block (docs/sweeps.md)."""
 
     what = "a sweep"
-    runs: Optional[integer("number of runs (default: the grid size or the longest sequence)",
-                           ge=1, le=10_000_000)] = None
-    seed: Optional[integer("base seed of the runs' random values (default: simulation.seed)", ge=0)] = None
+    runs: Optional[Annotated[int, integer("number of runs (default: the grid size or the longest sequence)",
+                                          ge=1, le=10_000_000)]] = None
+    seed: Optional[Annotated[int, integer("base seed of the runs' random values (default: simulation.seed)",
+                                          ge=0)]] = None
     parameters: Annotated[Dict[str, Sampler], BeforeValidator(_parameters),
                           Field(description="scenario path -> sampler, e.g. robots.R1.pose, "
                                             "tasks.goal_R1.gain.tf; * for every robot/obstacle/task")] = {}
