@@ -88,7 +88,11 @@ if(TEAMSTACK_BUILD_PYTHON)
     set_target_properties(teamstack_bench PROPERTIES LIBRARY_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
   endif()
   install(TARGETS _core LIBRARY DESTINATION teamstack)
-  nanobind_add_stub(_core_stub MODULE _core OUTPUT _core.pyi
-    PYTHON_PATH $<TARGET_FILE_DIR:_core> DEPENDS _core MARKER_FILE py.typed)
+  # The type stub of the module (read by mypy, scripts/test.sh): private members too (teamstack._core._simulate),
+  # the version string from bindings/stub_patterns.txt.
+  nanobind_add_stub(_core_stub MODULE _core OUTPUT _core.pyi INCLUDE_PRIVATE
+    PATTERN_FILE ${CMAKE_CURRENT_SOURCE_DIR}/bindings/stub_patterns.txt
+    PYTHON_PATH $<TARGET_FILE_DIR:_core> DEPENDS _core
+    MARKER_FILE py.typed)
   install(FILES ${CMAKE_CURRENT_BINARY_DIR}/_core.pyi ${CMAKE_CURRENT_BINARY_DIR}/py.typed DESTINATION teamstack)
 endif()
