@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 from functools import lru_cache
-from typing import Any
+from typing import Any, Optional
 
 from .. import _core
 
@@ -75,12 +75,13 @@ such numbers stay far from overflow in the core."""
 
 
 @lru_cache(maxsize=None)
-def preset(name: str) -> dict[str, float]:
+def preset(name: str) -> dict[str, Optional[float]]:
     """Wheel geometry, speed limit and body radius of a preset [m, m, m/s, m], from the core."""
     named = getattr(_core, "ROBOT_PRESETS", None)
     if named is not None:
-        d = {k: float(v) if v is not None else None for k, v in dict(named[name]).items()}
-        if d.get("max_wheel_speed") is not None and not math.isfinite(d["max_wheel_speed"]):
+        d: dict[str, Optional[float]] = {k: float(v) if v is not None else None for k, v in dict(named[name]).items()}
+        speed = d.get("max_wheel_speed")
+        if speed is not None and not math.isfinite(speed):
             d["max_wheel_speed"] = None
         return d
     p = _core.RobotParams.preset(name)

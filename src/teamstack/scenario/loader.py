@@ -160,10 +160,10 @@ def _from_plain(value: Any, key: str) -> Node:
     """A node tree (without lines) for plain data."""
     if isinstance(value, dict):
         children = {k: _from_plain(v, f"{key}.{k}" if key else str(k)) for k, v in value.items()}
-        return Node("map", children, None, key, {k: None for k in value})  # type: ignore[arg-type]
+        return Node("map", children, None, key, {k: None for k in value})
     if isinstance(value, (list, tuple)):
-        return Node("seq", [_from_plain(v, f"{key}[{i}]") for i, v in enumerate(value)], None, key)  # type: ignore[arg-type]
-    return Node("scalar", value, None, key)  # type: ignore[arg-type]
+        return Node("seq", [_from_plain(v, f"{key}[{i}]") for i, v in enumerate(value)], None, key)
+    return Node("scalar", value, None, key)
 
 
 def _read(path: Path) -> str:

@@ -86,7 +86,7 @@ def _merge_nodes(base: Node, patch: Node) -> Node | None:
     return Node("map", value, patch.line, patch.key, lines, removed)
 
 
-def _variant_name(node: Node, seen: dict[str, int]) -> str:
+def _variant_name(node: Node, seen: dict[str, int | None]) -> str:
     name = _string(node, "a non-empty string (variant name)")
     if not _VARIANT_NAME.match(name):
         fail(node, node.key, "expected a variant name usable as a directory name (letters, digits, '_', '-' "
@@ -108,7 +108,7 @@ def _parse_variants(node: Node, root: Node, base: Scenario, source: str | None,
     """Validate ``variants`` and build each variant's scenario."""
     items = _sequence(node, "the list of variants")
     base_warnings = set(warn)
-    seen: dict[str, int] = {}
+    seen: dict[str, int | None] = {}
     out = []
     for i, item in enumerate(items):
         out.append(_parse_variant(i, item, root, base, source, seen, base_warnings, warn))
@@ -116,7 +116,7 @@ def _parse_variants(node: Node, root: Node, base: Scenario, source: str | None,
 
 
 def _parse_variant(i: int, item: Node, root: Node, base: Scenario, source: str | None,
-                   seen: dict[str, int], base_warnings: set, warn: _Warnings) -> tuple[str, str, Scenario]:
+                   seen: dict[str, int | None], base_warnings: set, warn: _Warnings) -> tuple[str, str, Scenario]:
     _mapping(item, "a variant {name, description, remove_tasks, tasks, simulation, obstacles}")
     _check_keys(item, tuple(Variant.keys()), ("name",), what="a variant")
     vname = _variant_name(item.value["name"], seen)
@@ -139,14 +139,14 @@ def _variant_scenario(item: Node, vname: str, root: Node, base: Scenario, source
     entries: list[Node] = tasks_node.value
     written = [e.value["name"].value for e in entries]
     expanded = [t.name for t in base.tasks]
-    entry_of = {}  # expanded name -> written name of its entry, for messages
+    entry_of: dict[str, str] = {}  # expanded name -> written name of its entry, for messages
     for w in written:
         for t in expanded:
             if t == w or t.startswith(f"{w}_"):
                 entry_of.setdefault(t, w)
     known = list(dict.fromkeys(written + expanded))
 
-    def unknown_task(tname: Any, where: Node | int, key: str, pool: Sequence[str]) -> NoReturn:
+    def unknown_task(tname: Any, where: Node | int | None, key: str, pool: Sequence[str]) -> NoReturn:
         fail(where, key, f"unknown task {tname!r}{did_you_mean(tname, pool)} "
               f"(tasks: {', '.join(dict.fromkeys(pool))})")
 
@@ -173,8 +173,9 @@ def _variant_scenario(item: Node, vname: str, root: Node, base: Scenario, source
             kline, tkey = n.key_lines[tname], n.child_key(tname)
             if tname not in written:
                 if tname in expanded:
-                    entry = entry_of.get(tname)
-                    whole = f"change the entry {entry!r}" if entry else "change the entry as written in 'tasks'"
+                    written_as = entry_of.get(tname)
+                    whole = (f"change the entry {written_as!r}" if written_as
+                             else "change the entry as written in 'tasks'")
                     fail(kline, tkey, f"task {tname!r} comes from expanding a multi-robot entry; a variant "
                           f"changes whole entries: {whole} (or use remove_tasks: [{tname}] to drop only it)")
                 unknown_task(tname, kline, tkey, written)

@@ -46,7 +46,7 @@ class _Gain(Section):
     def elsewhere(cls) -> dict[str, str]:
         own = cls.keys()
         gtype = cls.gain_type()
-        out = {}
+        out: dict[str, str] = {}
         for entry in GAINS:
             if entry.name == gtype or entry.model is None:
                 continue
@@ -230,8 +230,8 @@ class SingleIntegratorRobot(_Robot):
     name: RobotName
     model: Literal["single_integrator"]
     pose: Annotated[tuple[float, ...], vector("pose", (2,), "position x, y", unit="m")]
-    radius: BodyRadius = None
-    limits: Limits = None
+    radius: Omittable[BodyRadius] = None
+    limits: Omittable[Limits] = None
 
     @classmethod
     def elsewhere(cls) -> dict[str, str]:
@@ -246,8 +246,8 @@ class UnicycleRobot(_Robot):
     model: Literal["unicycle"]
     pose: Annotated[tuple[float, ...], vector("pose", (2, 3),
                                               "x, y [m] and heading theta [rad] (default 0) of the axle centre")]
-    radius: BodyRadius = None
-    limits: Limits = None
+    radius: Omittable[BodyRadius] = None
+    limits: Omittable[Limits] = None
     preset: Annotated[Omittable[str], choice(PRESETS.names, "robot preset",
                                              "wheel geometry and speed limit of a known robot")] = None
     lookahead: Annotated[float, number("distance of the controlled point ahead of the axle", gt=0.0, unit="m")] = \
@@ -275,12 +275,13 @@ class Obstacle(Section):
     safety_distance: Annotated[float, number("distance robots keep from it", gt=0.0, unit="m")]
     velocity: Annotated[Omittable[tuple[float, ...]], point("velocity [vx, vy]", "constant velocity",
                                                             unit="m/s")] = None
-    waypoints: Annotated[list[Annotated[tuple[float, ...], point("a waypoint [x, y]")]],
+    waypoints: Omittable[Annotated[list[Annotated[tuple[float, ...], point("a waypoint [x, y]")]],
                          BeforeValidator(sequence("waypoints [[x, y], ...]")),
-                         Field(description="points visited after `position`, piecewise linearly [m]")] = None
+                         Field(description="points visited after `position`, piecewise linearly [m]")]] = None
     speed: Annotated[Omittable[float], number("speed along the waypoints", gt=0.0, unit="m/s")] = None
-    times: Annotated[list[Annotated[float, number(unit="s")]], BeforeValidator(sequence("times [t1, t2, ...]")),
-                     Field(description="time of each waypoint [s]")] = None
+    times: Omittable[Annotated[list[Annotated[float, number(unit="s")]],
+                               BeforeValidator(sequence("times [t1, t2, ...]")),
+                               Field(description="time of each waypoint [s]")]] = None
 
     @model_validator(mode="after")
     def _motion(self) -> "Obstacle":
@@ -301,7 +302,7 @@ class Obstacle(Section):
     def timing(self) -> tuple[tuple[tuple[float, float], ...], tuple[float, ...]]:
         """All waypoints (``position`` first) and their times, checked."""
         assert self.waypoints is not None
-        points = [tuple(p) for p in self.waypoints]
+        points = [(p[0], p[1]) for p in self.waypoints]
         if not points:
             raise error("expected at least one waypoint, got an empty list", "waypoints")
         if self.speed is not None and self.times is not None:
@@ -332,7 +333,7 @@ class Obstacle(Section):
                                 f"expected strictly increasing times (> {fmt(times[-1])}), got {fmt(t)}", "times", i)
                 times.append(t)
         # each segment's velocity must be finite (the core refuses it otherwise, without a line)
-        every = [tuple(self.position)] + points
+        every = [(self.position[0], self.position[1]), *points]
         for i in range(1, len(times)):
             dt = times[i] - times[i - 1]
             dx, dy = every[i][0] - every[i - 1][0], every[i][1] - every[i - 1][1]
@@ -342,7 +343,7 @@ class Obstacle(Section):
                             f"{fmt(times[i])} s for {fmt(math.hypot(dx, dy))} m (from "
                             f"{'position' if i == 1 else f'waypoint {i - 2}'} to waypoint {i - 1})",
                             *where)
-        return tuple(every), tuple(times)  # type: ignore[return-value]
+        return tuple(every), tuple(times)
 
 
 # --------------------------------------------------------------------------
@@ -450,12 +451,12 @@ class TaskCommon(Section):
     expect = "a task"
     name: TaskName
     kind: str
-    robots: RobotsRef = None
+    robots: Omittable[RobotsRef] = None
     level: Annotated[int, integer("priority level (1 = highest)", ge=1, hint=" (levels are numbered from 1)")]
     gain: Any = None
-    active: Window = None
-    trigger: Trigger = None
-    transition: Transition = None
+    active: Omittable[Window] = None
+    trigger: Omittable[Trigger] = None
+    transition: Omittable[Transition] = None
     damping: Annotated[float, number("damping factor lambda of the task's level (the level takes the largest)",
                                      ge=0.0)] = 0.0
     yield_to: Annotated[tuple[str, ...], one_or_list(
@@ -463,7 +464,7 @@ class TaskCommon(Section):
         empty="expected at least one task name, got an empty list")] = ()
     rejoin_time: Annotated[Omittable[float], number(
         "after giving way, the task converges again within this time", gt=0.0, unit="s")] = None
-    barrier: Barrier = None
+    barrier: Omittable[Barrier] = None
 
     @classmethod
     def entry(cls) -> TaskKind:
@@ -474,7 +475,7 @@ class TaskCommon(Section):
         kind = cls.entry()
         own = kind.model.keys() if kind.model is not None else []
         takes = ", ".join(own)
-        out = {}
+        out: dict[str, str] = {}
         for other in TASK_KINDS:
             for k in (other.model.keys() if other.model is not None else ()):
                 if k not in own and k not in cls.keys():
@@ -554,10 +555,10 @@ class PairParams(Section):
 
 class GoalParams(Section):
     target: Annotated[Omittable[tuple[float, ...]], point("target [x, y]", "target of the robot")] = None
-    targets: Annotated[dict[str, Annotated[tuple[float, ...], point("target [x, y]")]],
+    targets: Omittable[Annotated[dict[str, Annotated[tuple[float, ...], point("target [x, y]")]],
                        BeforeValidator(mapping_of("targets {robot: [x, y], ...} (a mapping of keys to values)",
                                                   empty="expected at least one robot target, got an empty mapping")),
-                       Field(description="a target per robot {robot: [x, y]} [m]")] = None
+                       Field(description="a target per robot {robot: [x, y]} [m]")]] = None
 
     @model_validator(mode="after")
     def _one(self) -> "GoalParams":
@@ -649,6 +650,7 @@ def _resolve_variance(p: VarianceParams, ctx: TaskContext) -> Resolved:
     _need_two(ctx, "a variance task")
     if p.target is not None:
         return Resolved({"target": tuple(p.target)})
+    assert p.formation_radius is not None  # one of the two (VarianceParams)
     v = _core.regular_polygon_variance(p.formation_radius)
     return Resolved({"target": (float(v[0]), float(v[1]))})
 
@@ -657,6 +659,7 @@ def _resolve_adjacent(p: AdjacentParams, ctx: TaskContext) -> Resolved:
     _need_two(ctx, "an adjacent_distance task")
     if p.target is not None:
         return Resolved({"target": p.target})
+    assert p.formation_radius is not None  # one of the two (AdjacentParams)
     return Resolved({"target": float(_core.regular_polygon_adjacent_distance(len(ctx.entry_robots),
                                                                           p.formation_radius))})
 
@@ -674,7 +677,7 @@ def builtin_task_kinds() -> list[TaskKind]:
         if spec.params.get("between", "bodies") != "bodies":
             return 0.0
         robot = scenario.robots[i]
-        return float(ROBOT_MODELS[robot.model].build(robot).footprint_radius)
+        return float(ROBOT_MODELS[robot.model].make(robot).footprint_radius)
 
     def obstacle(spec: Any, scenario: Any, idx: list[int]) -> Any:
         ob = scenario.obstacle(spec.params["obstacle"])
@@ -723,7 +726,7 @@ def builtin_task_kinds() -> list[TaskKind]:
 
 def task_model(kind: TaskKind, gain_union: Any) -> Any:
     """The model of one task kind: the common keys, then the kind's own."""
-    bases = (kind.model, TaskCommon) if kind.model is not None else (TaskCommon,)
+    bases: tuple[type[Section], ...] = (kind.model, TaskCommon) if kind.model is not None else (TaskCommon,)
     model = create_model(
         f"{''.join(w.title() for w in kind.name.split('_'))}Task", __base__=bases,
         __doc__=kind.description or None,
@@ -731,7 +734,8 @@ def task_model(kind: TaskKind, gain_union: Any) -> Any:
         gain=(gain_union, Field(default=None, description="gain of the task (default: constant, alpha "
                                                           f"{facts.DEFAULT_ALPHA:g} 1/s)")),
     )
-    model.what = f"{a(kind.name)} {kind.name} task"
+    # Section.what (a ClassVar): the pydantic plugin types a create_model() class without its bases' class variables
+    model.what = f"{a(kind.name)} {kind.name} task"  # type: ignore[attr-defined]
     return model
 
 
@@ -744,9 +748,9 @@ class _EventBase(Section):
     what = "an event"
     expect = "an event {at, swap | remove | insert, duration}"
     at: Annotated[float, number("time of the edit", ge=0.0, unit="s")]
-    swap: Annotated[tuple[str, ...], BeforeValidator(lambda v: _pair(v)),
+    swap: Omittable[Annotated[tuple[str, ...], BeforeValidator(lambda v: _pair(v)),
                     WithJsonSchema({"type": "array", "items": {"type": "string"}, "minItems": 2, "maxItems": 2,
-                                    "description": "two task names whose priorities are exchanged"})] = None
+                                    "description": "two task names whose priorities are exchanged"})]] = None
     remove: Annotated[Omittable[str], Name("task", "name of the task to remove")] = None
     insert: Any = None
     duration: Annotated[float, number("transition duration (0: abrupt)", ge=0.0, unit="s")] = 0.0
@@ -796,18 +800,18 @@ class DocumentBase(Section):
     obstacles: Any = None
     tasks: Any
     simulation: Simulation
-    levels: Annotated[dict[int, Level], BeforeValidator(_levels),
-                      Field(description="settings per priority level (1 = highest)")] = None
+    levels: Omittable[Annotated[dict[int, Level], BeforeValidator(_levels),
+                      Field(description="settings per priority level (1 = highest)")]] = None
     events: Any = None
-    notes: Annotated[Union[str, list[str]], BeforeValidator(lambda v: _notes(v)),
-                     Field(description="free text, ignored")] = None
+    notes: Omittable[Annotated[Union[str, list[str]], BeforeValidator(lambda v: _notes(v)),
+                     Field(description="free text, ignored")]] = None
     geometry_note: Annotated[Omittable[str], text("geometry note", "free text, ignored")] = None
-    limits: Limits = None
-    sweep: Annotated[SweepSpec, Field(description="a parameter sweep over this scenario, run by "
-                                                  "'teamstack sweep' (docs/sweeps.md)")] = None
-    variants: Annotated[list[Any], BeforeValidator(sequence("the list of variants")),
+    limits: Omittable[Limits] = None
+    sweep: Omittable[Annotated[SweepSpec, Field(description="a parameter sweep over this scenario, run by "
+                                                  "'teamstack sweep' (docs/sweeps.md)")]] = None
+    variants: Omittable[Annotated[list[Any], BeforeValidator(sequence("the list of variants")),
                         WithJsonSchema({"type": "array", "items": {"type": "object"},
-                                        "description": "other runs: changes deep-merged into this scenario"})] = None
+                                        "description": "other runs: changes deep-merged into this scenario"})]] = None
 
 
 def _notes(v: Any) -> Any:
@@ -827,10 +831,11 @@ class Variant(Section):
     what = "a variant"
     name: Annotated[str, Name("variant", "variant name (a directory name of its results)")]
     description: Annotated[str, text("description", "one-line description")] = ""
-    remove_tasks: list[str] = Field(default=None, description="tasks to leave out (entry or expanded names)")
-    tasks: dict[str, dict[str, Any]] = Field(default=None, description="changes per task entry (null removes a key)")
-    simulation: dict[str, Any] = Field(default=None, description="changes to the simulation settings")
-    obstacles: dict[str, dict[str, Any]] = Field(default=None, description="changes per obstacle")
+    remove_tasks: Omittable[list[str]] = Field(default=None, description="tasks to leave out (entry or expanded names)")
+    tasks: Omittable[dict[str, dict[str, Any]]] = Field(default=None,
+                                                       description="changes per task entry (null removes a key)")
+    simulation: Omittable[dict[str, Any]] = Field(default=None, description="changes to the simulation settings")
+    obstacles: Omittable[dict[str, dict[str, Any]]] = Field(default=None, description="changes per obstacle")
 
 
 @lru_cache(maxsize=4)
@@ -844,13 +849,14 @@ def _document(version: int) -> Any:
             raise error(f"expected a task (a mapping of keys to values), got {describe(v)}")
         return _task_tag(v)
 
-    task_type = Annotated[task_union, BeforeValidator(task_check)]
+    # the models below are built at run time from the registries: no static type to check them against
+    task_type = Annotated[task_union, BeforeValidator(task_check)]  # type: ignore[valid-type]
     robot = tagged(ROBOT_MODELS, "model", "a robot")
     event = create_model("Event", __base__=_EventBase,
                          insert=(task_type, Field(default=None, description="a task, as in `tasks`")))
     doc = create_model(
         "ScenarioFile", __base__=DocumentBase,
-        robots=(Annotated[list[robot], BeforeValidator(sequence(
+        robots=(Annotated[list[robot], BeforeValidator(sequence(  # type: ignore[valid-type]
             "the list of robots", empty="expected at least one robot, got an empty list"))],
             Field(description="the team, in order")),
         obstacles=(Annotated[list[Obstacle], BeforeValidator(sequence("the list of obstacles"))],

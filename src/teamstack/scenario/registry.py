@@ -30,6 +30,7 @@ from . import facts
 from .yamltree import did_you_mean
 
 if TYPE_CHECKING:  # pragma: no cover
+    from .schema import Section
     from .spec import ObstacleSpec, TaskSpec
 
 __all__ = ["Entry", "TaskKind", "Registry", "TASK_KINDS", "GAINS", "MOTIONS", "ROBOT_MODELS", "PRESETS",
@@ -55,9 +56,15 @@ class Entry:
 
     name: str
     description: str = ""
-    model: Optional[type] = None
+    model: Optional[type[Section]] = None
     build: Optional[Callable[..., Any]] = None
     meta: Mapping[str, Any] = field(default_factory=dict)
+
+    def make(self, *args: Any) -> Any:
+        """The entry's core object: ``build(*args)`` (an entry without a builder has none)."""
+        if self.build is None:
+            raise InvalidArgumentError(f"{self.name!r} has no build function")
+        return self.build(*args)
 
 
 E = TypeVar("E", bound=Entry)
@@ -196,7 +203,7 @@ def register_task_kind(kind: TaskKind, *, replace: bool = False) -> TaskKind:
 
 
 def _path(spec: "ObstacleSpec") -> _core.Path:
-    return MOTIONS[spec.motion].build(spec)
+    return MOTIONS[spec.motion].make(spec)
 
 
 def _install_builtins() -> None:

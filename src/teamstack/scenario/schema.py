@@ -20,7 +20,7 @@ being checked, that key), so the loader can put each one at its file line.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any, Callable, ClassVar, Iterable, Iterator, Sequence, TypeVar, Union
+from typing import TYPE_CHECKING, Any, Callable, ClassVar, Iterable, Iterator, Optional, Sequence, TypeVar, Union
 
 from annotated_types import GroupedMetadata
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, WithJsonSchema, model_validator
@@ -127,7 +127,7 @@ def number(description: str = "", *, gt: float | None = None, ge: float | None =
 
     ``nullable``: ``null`` is accepted too (and means "none"); the field is then ``Optional[float]``.
     """
-    extra = {"unit": unit} if unit else None
+    extra: Optional[dict[str, Any]] = {"unit": unit} if unit else None
 
     def check(v: Any) -> Any:
         if nullable and v is None:
@@ -135,10 +135,11 @@ def number(description: str = "", *, gt: float | None = None, ge: float | None =
         return check_number(v, gt=gt, ge=ge, le=le, unit=unit)
 
     if nullable:  # bounds apply to numbers only (JSON Schema keywords ignore null)
-        bounds = {k: v for k, v in (("exclusiveMinimum", gt), ("minimum", ge), ("maximum", le)) if v is not None}
+        nullable_extra: dict[str, Any] = dict(extra or {})
+        nullable_extra.update((k, v) for k, v in (("exclusiveMinimum", gt), ("minimum", ge), ("maximum", le))
+                              if v is not None)
         return Meta(BeforeValidator(check),
-                    Field(description=_doc(description, unit) or None,
-                          json_schema_extra={**(extra or {}), **bounds} or None))
+                    Field(description=_doc(description, unit) or None, json_schema_extra=nullable_extra or None))
     return Meta(Field(gt=gt, ge=ge, le=le, description=_doc(description, unit) or None, json_schema_extra=extra),
                 BeforeValidator(check))
 

@@ -27,6 +27,7 @@ def _task_dict(t: TaskSpec) -> dict[str, Any]:
     out.update(_plain(t.params))
     g = t.gain
     model = GAINS[g.type].model
+    assert model is not None  # every gain type has its keys
     out["gain"] = {k: getattr(g, k) for k in model.keys() if getattr(g, k, None) is not None}
     a = t.activation
     if a.mode == "window":
@@ -46,6 +47,7 @@ def _task_dict(t: TaskSpec) -> dict[str, Any]:
 
 def _robot_dict(r: RobotSpec) -> dict[str, Any]:
     model = ROBOT_MODELS[r.model].model
+    assert model is not None  # every robot model has its keys
     out: dict[str, Any] = {}
     for k in model.keys():
         if k == "pose":

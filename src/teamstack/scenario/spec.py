@@ -79,7 +79,7 @@ class ObstacleSpec:
 
     def path(self) -> Any:
         """The core's reference path of the obstacle (a :class:`teamstack.Path`), from its motion's entry."""
-        return MOTIONS[self.motion].build(self)
+        return MOTIONS[self.motion].make(self)
 
     def position_at(self, t: float) -> tuple[float, float]:
         """Reference position of the obstacle at time ``t`` [s] (evaluated by the core)."""

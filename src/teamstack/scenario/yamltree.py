@@ -17,7 +17,7 @@ from __future__ import annotations
 import difflib
 import re
 from dataclasses import dataclass, field
-from typing import Any, Iterable, NoReturn
+from typing import Any, Iterable, NoReturn, Optional
 
 import yaml
 
@@ -97,14 +97,15 @@ class Node:
     ``kind`` is ``'map'`` (``value``: dict key -> Node, ``key_lines``: key ->
     line of the key), ``'seq'`` (``value``: list of Node) or ``'scalar'``.
     ``line`` is the line of the key this value belongs to (for a mapping
-    value) or of the value itself (sequence items, the document root).
+    value) or of the value itself (sequence items, the document root); None for
+    a tree made from plain data (overrides).
     """
 
     kind: str
     value: Any
-    line: int
+    line: Optional[int]
     key: str
-    key_lines: dict[Any, int] = field(default_factory=dict)
+    key_lines: dict[Any, Optional[int]] = field(default_factory=dict)
     removed: dict[Any, int] = field(default_factory=dict)
     """Keys a variant set to null where nothing was set (key -> line)."""
 
@@ -179,8 +180,8 @@ class _Builder:
             if ynode.tag != _MAP_TAG:
                 _fail(own_line, key, f"unsupported YAML tag {ynode.tag!r} (expected a plain mapping)")
             out: dict[Any, Node] = {}
-            lines: dict[Any, int] = {}
-            merged: dict[Any, tuple[Node, int]] = {}
+            lines: dict[Any, Optional[int]] = {}
+            merged: dict[Any, tuple[Node, Optional[int]]] = {}
             for knode, vnode in ynode.value:
                 kline = knode.start_mark.line + 1
                 if knode.tag == _MERGE_TAG:
@@ -214,7 +215,7 @@ class _Builder:
             _fail(kline, key or None, f"invalid key {knode.value!r} ({exc})")
         return k
 
-    def _merge(self, vnode: yaml.Node, key: str, merged: dict[Any, tuple[Node, int]]) -> None:
+    def _merge(self, vnode: yaml.Node, key: str, merged: dict[Any, tuple[Node, Optional[int]]]) -> None:
         """Collect the entries of a ``<<`` merge key (earlier sources win)."""
         sources = vnode.value if isinstance(vnode, yaml.SequenceNode) else [vnode]
         for src in sources:

@@ -30,7 +30,7 @@ def _obstacle_track(spec: ObstacleSpec, t: np.ndarray) -> np.ndarray:
 
 def robot_params(spec: RobotSpec) -> _core.RobotParams:
     """The C++ robot model of a scenario robot (built by its model's registry entry)."""
-    return ROBOT_MODELS[spec.model].build(spec)
+    return ROBOT_MODELS[spec.model].make(spec)
 
 
 def footprint(spec: RobotSpec) -> float:
@@ -39,12 +39,12 @@ def footprint(spec: RobotSpec) -> float:
 
 
 def _gain(task: TaskSpec):
-    return GAINS[task.gain.type].build(task.gain)
+    return GAINS[task.gain.type].make(task.gain)
 
 
 def _task(scenario: Scenario, task: TaskSpec):
     idx = [scenario.robot_index(r) for r in task.robots]
-    return TASK_KINDS[task.kind].build(task, scenario, idx)
+    return TASK_KINDS[task.kind].make(task, scenario, idx)
 
 
 def build_controller(scenario: Scenario) -> Tuple[_core.Controller, List[_core.RobotParams], np.ndarray]:
