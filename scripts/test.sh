@@ -20,6 +20,11 @@ ASAN_OPTIONS=halt_on_error=1:detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=halt_
       ctest --test-dir build/cpp-asan --output-on-failure
 echo "sanitizers (build + run): $(( $(date +%s) - start )) s"
 python3 -m ruff check src tests bench examples   # lint (pyproject.toml [tool.ruff])
+# Types (pyproject.toml [tool.mypy]) against the core's stub as the build wrote it (nanobind stubgen, CMakeLists.txt).
+start=$(date +%s)
+cp "$(python3 -c 'import os, teamstack; print(os.path.dirname(teamstack.__file__))')/_core.pyi" src/teamstack/
+python3 -m mypy
+echo "mypy: $(( $(date +%s) - start )) s"
 python3 -m pytest -q -p no:cacheprovider
 # The API reference from the docstrings (docs/api), warnings as errors.
 start=$(date +%s)

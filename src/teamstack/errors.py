@@ -104,7 +104,8 @@ class ScenarioError(TeamstackError):
         Dotted path of the offending key, e.g. ``tasks[2].gain.tf``.
     """
 
-    def __init__(self, message: str, *, path=None, line=None, key=None):
+    def __init__(self, message: str, *, path: object = None, line: Optional[int] = None,
+                 key: Optional[str] = None) -> None:
         self.path = None if path is None else str(path)
         self.line = line
         self.key = key

@@ -37,7 +37,7 @@ import sys
 import time
 import warnings
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable, List, Optional, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Iterator, List, NoReturn, Optional, Sequence
 
 from ..errors import TeamstackError
 
@@ -56,7 +56,7 @@ EXIT_INTERRUPTED = 130
 class _ArgumentParser(argparse.ArgumentParser):
     """argparse whose errors use the tool's format (``teamstack: error: ...``)."""
 
-    def error(self, message: str):  # type: ignore[override]
+    def error(self, message: str) -> NoReturn:
         self.print_usage(sys.stderr)
         self.exit(EXIT_BAD_INPUT, f"{PROG}: error: {message}\n")
 
@@ -238,7 +238,7 @@ def _scenario_name(scenario: Scenario, given: str) -> str:
     return name or "scenario"
 
 
-def _progress_bar(desc: str):
+def _progress_bar(desc: str) -> tuple[Callable[[float], None], Callable[[], None]]:
     """A tqdm bar on stderr that appears only if the run lasts more than ~1 s.
 
     Returns ``(callback, close)``; the callback takes the fraction done."""
@@ -261,7 +261,7 @@ def _progress_bar(desc: str):
 
 
 @contextlib.contextmanager
-def _figures_bar(args: argparse.Namespace, name: str, total: int):
+def _figures_bar(args: argparse.Namespace, name: str, total: int) -> Iterator[Callable[[], None]]:
     """Progress over `total` figure sets (drawing dominates a run's wall time); yields
     a callable to call after each set. Shown only after ~1 s, never with --quiet."""
     if args.quiet or total == 0:
@@ -317,7 +317,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
-def _run_variants(args: argparse.Namespace, scenario: Scenario, name: str, out: Path, simulate) -> int:
+def _run_variants(args: argparse.Namespace, scenario: Scenario, name: str, out: Path,
+                  simulate: Callable[..., Any]) -> int:
     """``run`` of a scenario with variants: base in ``out``, variants in subdirectories."""
     from ..sim.variants import BASE_RUN, run_line, select_runs
     from ..viz.plots import plot_comparison, plot_result

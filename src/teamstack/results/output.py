@@ -304,7 +304,8 @@ def _plan(src: Path, dst: Path) -> List[str]:
 def _merge(src: Path, dst: Path, replace: bool, claim: bool) -> None:
     """Move the staged tree src into dst (planned by _plan: no conflicts)."""
     old = _read_manifest(dst) or _Manifest(set(), set(), False)
-    new_files, new_dirs = set(), set()
+    new_files: set[str] = set()
+    new_dirs: set[str] = set()
     for p in src.iterdir():
         if p.name == MANIFEST:
             continue

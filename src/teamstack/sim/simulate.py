@@ -9,8 +9,9 @@ simulator against the robot models, at the scenario's control rate.
 
 from __future__ import annotations
 
+import os
 import re
-from typing import Callable, List, Optional, Sequence, Tuple
+from typing import Callable, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
@@ -38,11 +39,11 @@ def footprint(spec: RobotSpec) -> float:
     return robot_params(spec).footprint_radius
 
 
-def _gain(task: TaskSpec):
+def _gain(task: TaskSpec) -> _core.Gain:
     return GAINS[task.gain.type].make(task.gain)
 
 
-def _task(scenario: Scenario, task: TaskSpec):
+def _task(scenario: Scenario, task: TaskSpec) -> _core.Task:
     idx = [scenario.robot_index(r) for r in task.robots]
     return TASK_KINDS[task.kind].make(task, scenario, idx)
 
@@ -59,16 +60,16 @@ def build_controller(scenario: Scenario) -> Tuple[_core.Controller, List[_core.R
     # tasks that give way to triggers are added after them
     for task in sorted(scenario.tasks, key=lambda tk: bool(getattr(tk, "yield_to", ()))):
         act, tr = task.activation, task.transition
-        kwargs = dict(gain=_gain(task), shape=tr.shape, duration=tr.duration,
-                      yield_to=list(getattr(task, "yield_to", ())),
-                      rejoin_time=getattr(task, "rejoin_time", None))
+        policy, start, end, distance = "always", None, None, None
         if act.mode == "window":
-            kwargs.update(policy="window", start=act.start, end=act.end)
+            policy, start, end = "window", act.start, act.end
         elif act.mode == "trigger":
-            kwargs.update(policy=act.policy, activation_distance=act.activation_distance)
-        if task.barrier is not None:
-            kwargs["barrier"] = task.barrier
-        ctrl.add_task(_task(scenario, task), level_index[task.level], **kwargs)
+            assert act.policy is not None  # the loader sets it for a trigger
+            policy, distance = act.policy, act.activation_distance
+        ctrl.add_task(_task(scenario, task), level_index[task.level], gain=_gain(task), policy=policy, start=start,
+                      end=end, shape=tr.shape, duration=tr.duration, activation_distance=distance,
+                      yield_to=list(getattr(task, "yield_to", ())), rejoin_time=getattr(task, "rejoin_time", None),
+                      barrier=task.barrier)
     robots = [robot_params(r) for r in scenario.robots]
     for i, (spec, params) in enumerate(zip(scenario.robots, robots)):
         if spec.limits is not None:
@@ -135,8 +136,8 @@ class StepEditor:
         self._ctrl = controller
         self.t = 0.0
 
-    def insert(self, task, level: int, *, gain=None, duration: float = 0.0, shape: str = "cosine",
-               new_level: bool = False) -> None:
+    def insert(self, task: _core.Task, level: int, *, gain: Optional[_core.Gain] = None, duration: float = 0.0,
+               shape: str = "cosine", new_level: bool = False) -> None:
         """Insert ``task`` on ``level`` (1 = highest) now, ramping in over ``duration`` [s]."""
         self._ctrl.insert(task, level, self.t, gain=gain, duration=duration, shape=shape, new_level=new_level)
 
@@ -187,7 +188,7 @@ def _apply_event(ctrl: _core.Controller, event: EventSpec, t: float, built: dict
             new_level = False
 
 
-def simulate(scenario, *, progress: Optional[Callable[[float], object]] = None,
+def simulate(scenario: Union[Scenario, str, os.PathLike], *, progress: Optional[Callable[[float], object]] = None,
              on_step: Optional[Callable[[float, StepEditor], object]] = None) -> SimulationResult:
     """Run a scenario (a :class:`~teamstack.scenario.Scenario`, a path or a bundled name).
 

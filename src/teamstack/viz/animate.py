@@ -148,7 +148,8 @@ def _write_mp4(frames: "_Renderer", indices: np.ndarray, path: Path, fps: float,
     with imageio.get_writer(path, format="FFMPEG", fps=fps, codec="libx264", quality=8,
                             pixelformat="yuv420p") as writer:
         for n, k in enumerate(indices, 1):
-            writer.append_data(frames.render(int(k)))
+            # imageio types get_writer() as its base reader/writer class, which lacks the writers' append_data
+            writer.append_data(frames.render(int(k)))  # type: ignore[attr-defined]
             if progress is not None:
                 progress(n / len(indices))
 
@@ -174,7 +175,7 @@ class _Renderer:
     ``task_artists[name]`` holds the artists of a task (for tests and tools).
     """
 
-    def __init__(self, result) -> None:
+    def __init__(self, result: Any) -> None:
         self.r = result
         fig = Figure(figsize=(_WIDTH_IN, _SIZE_IN), dpi=_DPI)
         self.canvas = FigureCanvasAgg(fig)

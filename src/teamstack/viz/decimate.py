@@ -48,7 +48,7 @@ def envelope_indices(y: np.ndarray, buckets: int) -> np.ndarray:
     return np.unique(np.concatenate(keep))
 
 
-def decimate(t: np.ndarray, y: np.ndarray, max_points: int = DEFAULT_POINTS):
+def decimate(t: np.ndarray, y: np.ndarray, max_points: int = DEFAULT_POINTS) -> tuple[np.ndarray, np.ndarray]:
     """``(t, y)`` reduced to about ``max_points`` samples by
     :func:`envelope_indices` (unchanged when already short enough)."""
     t = np.asarray(t)
