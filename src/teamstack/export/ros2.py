@@ -35,9 +35,14 @@ import dataclasses
 import math
 import os
 from pathlib import Path
-from typing import Any, Dict, Optional, Sequence
+from typing import TYPE_CHECKING, Any, Callable, ContextManager, Dict, Optional, Sequence
 
 import numpy as np
+
+if TYPE_CHECKING:  # pragma: no cover
+    from mcap_ros2.writer import Writer as McapWriter
+    from rosbags.interfaces import Qos
+    from rosbags.rosbag2 import Writer as BagWriter
 
 from ..errors import ExportError
 
@@ -102,27 +107,27 @@ class Ros2Recorder:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         if fmt == "mcap":
             try:
-                from mcap_ros2.writer import Writer
+                from mcap_ros2.writer import Writer as McapWriter
             except ImportError as exc:  # pragma: no cover
                 raise ExportError("MCAP export needs mcap-ros2-support: "
                                   f"pip install 'teamstack[lab]' ({exc})") from None
-            self._out = output_file(self.path)
+            self._out: ContextManager[Any] = output_file(self.path)
             self._tmp = Path(self._out.__enter__())
             self._fh = open(self._tmp, "wb")
-            self._mcap = Writer(self._fh)
+            self._mcap: McapWriter = McapWriter(self._fh)
             self._schemas: Dict[str, Any] = {}
         else:
-            from rosbags.rosbag2 import Writer
+            from rosbags.rosbag2 import Writer as BagWriter
 
             self._out = output_directory(self.path, replace=True)
             self._stage = Path(self._out.__enter__())
             self._tmp = self._stage / self.path.name  # rosbags creates the bag directory itself
-            self._bag = Writer(self._tmp, version=8)
+            self._bag: BagWriter = BagWriter(self._tmp, version=8)
             self._bag.open()
 
     # ------------------------------------------------------------------ topics
     @staticmethod
-    def qos(depth: int):
+    def qos(depth: int) -> Qos:
         """The QoS profile offered on each topic: reliable, volatile, keep-last ``depth``."""
         from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 
@@ -243,7 +248,7 @@ class Ros2Recorder:
     def __enter__(self) -> "Ros2Recorder":
         return self
 
-    def __exit__(self, exc_type, exc, tb) -> None:
+    def __exit__(self, exc_type: Optional[type], exc: Optional[BaseException], tb: Any) -> None:
         if exc_type is None:
             self.close()
         else:
@@ -251,7 +256,7 @@ class Ros2Recorder:
 
 
 def export_result(result: Any, path: os.PathLike, fmt: str = "mcap", *, start_ns: Optional[int] = None,
-                  progress=None) -> Path:
+                  progress: Optional[Callable[[float], object]] = None) -> Path:
     """Write a result (a :class:`teamstack.SimulationResult` or a result directory) as a ROS 2 recording.
 
     ``start_ns``: stamp of t = 0 [ns since the epoch]; by default a lab run's

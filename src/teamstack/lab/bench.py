@@ -24,7 +24,7 @@ import os
 import time
 import tty
 from dataclasses import dataclass
-from typing import Any, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple
+from typing import Any, Callable, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -127,7 +127,8 @@ class MarkerRenderer:
             self._sources[key] = self.cv2.copyMakeBorder(img, px, px, px, px, self.cv2.BORDER_CONSTANT, value=255)
         return self._sources[key]
 
-    def _draw_marker(self, frame: np.ndarray, marker_id: int, center, theta: float, size: float) -> None:
+    def _draw_marker(self, frame: np.ndarray, marker_id: int, center: Sequence[float], theta: float,
+                     size: float) -> None:
         cv2 = self.cv2
         cells = self.dictionary.markerSize + 2
         corners_floor = marker_corners(center, theta, size)
@@ -337,6 +338,7 @@ class FakeCreate:
         for chunk in (4096, 64, 1):
             try:
                 while True:
+                    assert self._stall_fd is not None  # opened by the caller
                     os.write(self._stall_fd, b"\x00" * chunk)
             except BlockingIOError:
                 pass
@@ -394,7 +396,8 @@ class BenchWorld:
 
     def __init__(self, robots: Mapping[str, Tuple[FakeCreate, RobotMarker]], *, references: Sequence[ReferenceMarker],
                  camera: Optional[PinholeCamera] = None, renderer: Optional[MarkerRenderer] = None,
-                 fps: float = 30.0, realtime: bool = False, effects=None, latency: float = 0.0,
+                 fps: float = 30.0, realtime: bool = False,
+                 effects: Optional[Callable[[int, float], Effects]] = None, latency: float = 0.0,
                  body_radius: float = 0.17, dictionary_name: str = "DICT_4X4_50") -> None:
         self.robots = dict(robots)
         self.references = list(references)
@@ -420,7 +423,7 @@ class BenchWorld:
         ox, oy = m.offset
         return (x + c * ox - s * oy, y + s * ox + c * oy), th
 
-    def render(self, effects=None) -> np.ndarray:
+    def render(self, effects: Optional[Effects] = None) -> np.ndarray:
         markers = [(r.id, r.position, r.theta, r.size) for r in self.references]
         bodies = []
         for name, (fake, m) in self.robots.items():
@@ -493,7 +496,8 @@ class Bench:
 
 
 def build_bench(scenario: Any, *, width: int = 1280, height: int = 720, fps: float = 30.0, realtime: bool = False,
-                effects=None, marker_size: float = 0.2, model: str = "create1", latency: float = 0.0,
+                effects: Optional[Callable[[int, float], Effects]] = None, marker_size: float = 0.2,
+                model: str = "create1", latency: float = 0.0,
                 camera: Optional[PinholeCamera] = None, seed: int = 0) -> Bench:
     """A test bench for a scenario: one fake Create per robot at its initial pose
     (marker ids 0, 1, … in the scenario's order), a rendered camera calibrated on

@@ -18,7 +18,9 @@ import logging
 import sys
 import time
 from pathlib import Path
-from typing import Any, Dict, List
+from typing import Any, Dict, Iterator, List
+
+import numpy as np
 
 from ..errors import TeamstackError
 
@@ -77,7 +79,7 @@ def add_commands(sub: Any) -> None:
 # ----------------------------------------------------------------------------
 
 
-def _read(cap, n: int):
+def _read(cap: Any, n: int) -> Iterator[np.ndarray]:
     """Up to n frames of an opened cv2.VideoCapture, which is released at the end."""
     try:
         for _ in range(n):
@@ -89,7 +91,7 @@ def _read(cap, n: int):
         cap.release()
 
 
-def _frames(sources: List[str], n: int):
+def _frames(sources: List[str], n: int) -> Iterator[np.ndarray]:
     import cv2
 
     if len(sources) == 1 and sources[0].isdigit():

@@ -332,7 +332,8 @@ def run_live(scenario: Any, source: PoseSource, links: Mapping[str, RobotLink], 
         "t", "index", "q", "qdot", "pose", "status", "age", "wheels", "stopping", "send_time",
         "activation", "gain", "error", "solve", "saturated", *STAGES)}
     events: List[Tuple[float, str, str]] = []
-    status, reason, error = "completed", "", None
+    status, reason = "completed", ""
+    error: Optional[BaseException] = None
     opened: List[RobotLink] = []
     start_unix_ns = 0
 
@@ -525,8 +526,9 @@ def _stop_all(names: Sequence[str], links: Sequence[RobotLink], opened: Sequence
             stopped[name] = False
             continue
         try:
-            if getattr(link, "failed", None):
-                raise RobotLinkError(link.failed)
+            failed = getattr(link, "failed", None)  # a link that knows it failed (the OI driver's)
+            if failed:
+                raise RobotLinkError(failed)
             link.stop()
             stopped[name] = True
         except Exception as exc:  # noqa: BLE001
@@ -557,7 +559,7 @@ def _result(scenario, names, task_names, rec, events, status, reason, dry_run, s
                          else np.zeros((K, 0, 2)))
     tbg = [specs[n].gain.type == "tbg" for n in task_names]
     stages = {s: np.asarray(rec[s], float) for s in STAGES}
-    total = sum(stages.values())
+    total = np.sum(list(stages.values()), axis=0) if stages else np.zeros(0)
     index = np.asarray(rec["index"], np.int64)
     dropped = int(np.sum(np.maximum(np.diff(index) - 1, 0))) if K > 1 else 0
     status_arr = np.asarray(rec["status"], np.int8)

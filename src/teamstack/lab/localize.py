@@ -72,7 +72,7 @@ def _cv2():
     return cv2
 
 
-def dictionary(name: str):
+def dictionary(name: str) -> Any:
     """The OpenCV marker dictionary called ``name`` (see :data:`DICTIONARIES`)."""
     cv2 = _cv2()
     if name not in DICTIONARIES:
@@ -80,7 +80,8 @@ def dictionary(name: str):
     return cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, name))
 
 
-def make_detector(dictionary_name: str = "DICT_4X4_50", *, refine: str = "subpix", threshold_window: int = 9):
+def make_detector(dictionary_name: str = "DICT_4X4_50", *, refine: str = "subpix",
+                  threshold_window: int = 9) -> Any:
     """An ``ArucoDetector`` for the dictionary, with sub-pixel corner refinement.
 
     ``refine``: ``'subpix'`` (default), ``'contour'``, ``'apriltag'`` or ``'none'``."""
