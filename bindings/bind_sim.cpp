@@ -2,6 +2,8 @@
 #include "common.hpp"
 
 #include <nanobind/stl/pair.h>
+#include <nanobind/stl/tuple.h>
+#include <nanobind/stl/vector.h>
 
 #include "teamstack/limits.hpp"
 
@@ -90,6 +92,48 @@ void bind_sim(nb::module_& m) {
   m.def("controlled_point", [](const RobotParams& p, const Eigen::Vector3d& pose) { return controlled_point(p, pose); },
         "params"_a, "pose"_a);
 
+  // The log of one run, typed (the arrays are read-only views owned by the log).
+  const auto view = [](const SimulationLog& l, const auto& v, std::initializer_list<size_t> shape) {
+    using T = typename std::decay_t<decltype(v)>::value_type;
+    (void)l;
+    return nb::ndarray<nb::numpy, const T>(v.data(), shape.size(), shape.begin(), nb::handle());
+  };
+  nb::class_<SimulationLog>(m, "SimulationLog",
+                            "Log of one closed-loop run (teamstack._core._simulate), sampled at each control tick: "
+                            "K ticks, N robots, T tasks (the stack's at the start, then the inserted ones), E task "
+                            "rows in total.")
+      .def_prop_ro("t", [view](const SimulationLog& l) { return view(l, l.t, {size_t(l.K)}); },
+                   nb::rv_policy::reference_internal, "Times (K,) [s].")
+      .def_prop_ro("q", [view](const SimulationLog& l) { return view(l, l.q, {size_t(l.K), size_t(l.N), 2}); },
+                   nb::rv_policy::reference_internal, "Controlled points (K, N, 2) [m].")
+      .def_prop_ro("qdot", [view](const SimulationLog& l) { return view(l, l.qdot, {size_t(l.K), size_t(l.N), 2}); },
+                   nb::rv_policy::reference_internal, "Commanded velocities (K, N, 2) [m/s].")
+      .def_prop_ro("pose", [view](const SimulationLog& l) { return view(l, l.pose, {size_t(l.K), size_t(l.N), 3}); },
+                   nb::rv_policy::reference_internal, "Axle centre x, y [m] and heading [rad] (K, N, 3).")
+      .def_prop_ro("activation", [view](const SimulationLog& l) {
+        return view(l, l.activation, {size_t(l.K), size_t(l.T)}); },
+                   nb::rv_policy::reference_internal, "Activations (K, T).")
+      .def_prop_ro("alpha", [view](const SimulationLog& l) { return view(l, l.alpha, {size_t(l.K), size_t(l.T)}); },
+                   nb::rv_policy::reference_internal, "Gains alpha(t) (K, T) [1/s] (NaN while absent).")
+      .def_prop_ro("error", [view](const SimulationLog& l) { return view(l, l.error, {size_t(l.K), size_t(l.E)}); },
+                   nb::rv_policy::reference_internal, "Task errors (K, E), the tasks' rows side by side.")
+      .def_prop_ro("step_wall_time", [view](const SimulationLog& l) { return view(l, l.step_wall_time, {size_t(l.K)}); },
+                   nb::rv_policy::reference_internal, "Wall time of each control step (K,) [s].")
+      .def_prop_ro("solve_count", [view](const SimulationLog& l) { return view(l, l.solve_count, {size_t(l.K)}); },
+                   nb::rv_policy::reference_internal, "Hierarchy solves of each control step (K,).")
+      .def_prop_ro("saturated", [view](const SimulationLog& l) { return view(l, l.saturated, {size_t(l.K)}); },
+                   nb::rv_policy::reference_internal,
+                   "Robots whose wheel commands the simulator's saturation scaled, per tick (K,).")
+      .def_ro("task_names", &SimulationLog::task_names, "Names of the logged tasks (T).")
+      .def_ro("task_dims", &SimulationLog::task_dims, "Rows of each logged task (T).")
+      .def_prop_ro("gain_windows", [](const SimulationLog& l) {
+        std::vector<std::vector<std::tuple<double, double, double, double>>> out(l.gain_windows.size());
+        for (size_t j = 0; j < out.size(); ++j)
+          for (const auto& w : l.gain_windows[j]) out[j].emplace_back(w[0], w[1], w[2], w[3]);
+        return out;
+      }, "Per task (T): the TBG windows (t0, tf, alpha0, delta) its gain used, in order (the configured one, "
+         "then each rejoin window); empty for a constant gain that never rejoined.");
+
   m.def("_simulate",
         [](Controller& c, const std::vector<RobotParams>& robots, nb::handle poses, double duration, double dt,
            double control_period, const std::string& integrator, nb::object progress, nb::object on_tick,
@@ -116,29 +160,7 @@ void bind_sim(nb::module_& m) {
           auto poll = [] {
             if (PyErr_CheckSignals() != 0) throw nb::python_error();
           };
-          SimulationLog log = sim.run(cb, tick, extra_tasks, poll);
-          auto arr = [](std::vector<double>& v, std::vector<size_t> shape) {
-            auto* data = new std::vector<double>(std::move(v));
-            nb::capsule owner(data, [](void* p) noexcept { delete static_cast<std::vector<double>*>(p); });
-            return nb::ndarray<nb::numpy, double>(data->data(), shape.size(), shape.data(), owner);
-          };
-          const size_t K = log.K, N = log.N, T = log.T, E = log.E;
-          std::vector<double> sc(log.solve_count.begin(), log.solve_count.end());
-          nb::dict d;
-          d["t"] = arr(log.t, {K});
-          d["q"] = arr(log.q, {K, N, 2});
-          d["qdot"] = arr(log.qdot, {K, N, 2});
-          d["pose"] = arr(log.pose, {K, N, 3});
-          d["activation"] = arr(log.activation, {K, T});
-          d["alpha"] = arr(log.alpha, {K, T});
-          d["error"] = arr(log.error, {K, E});
-          d["step_wall_time"] = arr(log.step_wall_time, {K});
-          d["solve_count"] = arr(sc, {K});
-          std::vector<double> sat(log.saturated.begin(), log.saturated.end());
-          d["saturated"] = arr(sat, {K});
-          d["task_names"] = log.task_names;
-          d["task_dims"] = log.task_dims;
-          return d;
+          return sim.run(cb, tick, extra_tasks, poll);
         },
         "controller"_a, "robots"_a, "poses"_a.none(), "duration"_a, "dt"_a = defaults::dt, "control_period"_a = defaults::dt,
         "integrator"_a = "rk4", "progress"_a = nb::none(), "on_tick"_a = nb::none(),

@@ -117,6 +117,7 @@ SimulationLog Simulator::run(const std::function<bool(double)>& progress,
     log.E += dim;
     ++log.T;
   }
+  log.gain_windows.assign(static_cast<size_t>(log.T), {});
   log.t.reserve(K);
   log.q.reserve(static_cast<size_t>(K) * n);
   log.qdot.reserve(static_cast<size_t>(K) * n);
@@ -177,6 +178,12 @@ SimulationLog Simulator::run(const std::function<bool(double)>& progress,
       const int e = index[static_cast<size_t>(j)];
       log.activation.push_back(e >= 0 ? ctrl_.entry_activation(e) : 0.0);
       log.alpha.push_back(e >= 0 ? ctrl_.entry_alpha(e) : std::numeric_limits<double>::quiet_NaN());
+      if (e >= 0) {  // a new TBG window (the first, or a rejoin's)
+        const Gain& g = ctrl_.entry_gain(e);
+        auto& used = log.gain_windows[static_cast<size_t>(j)];
+        if (g.is_tbg() && (used.empty() || used.back()[0] != g.t0() || used.back()[1] != g.tf()))
+          used.push_back({g.t0(), g.tf(), g.alpha0(), g.delta()});
+      }
       for (int r = 0; r < log.task_dims[static_cast<size_t>(j)]; ++r)
         log.error.push_back(e >= 0 ? ctrl_.entry_error(e)[r] : std::numeric_limits<double>::quiet_NaN());
     }

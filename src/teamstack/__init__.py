@@ -39,7 +39,7 @@ from ._core import (
     solve_hierarchy,
 )
 from . import gains, tasks
-from .results import SimulationResult, load_result
+from .results import GainWindow, SimulationResult, TaskRecord, load_result
 from .scenario import Scenario, list_scenarios, load_scenario
 from .sim import build_controller, simulate
 from . import sweep  # noqa: E402 - the package, callable: teamstack.sweep(study, out, client=...)
@@ -55,6 +55,8 @@ __all__ = [
     "build_controller",
     "sweep",
     "SimulationResult",
+    "TaskRecord",
+    "GainWindow",
     "load_result",
     "gains",
     "tasks",

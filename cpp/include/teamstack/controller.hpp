@@ -225,6 +225,8 @@ class Controller {
   int entry_dim(int i) const { return entries_[static_cast<size_t>(i)].task->dim(); }
   double entry_activation(int i) const { return entries_[static_cast<size_t>(i)].a; }
   double entry_alpha(int i) const { return entries_[static_cast<size_t>(i)].alpha; }
+  /// The gain entry i uses now (after a rejoin: the TBG of its rejoin window).
+  const Gain& entry_gain(int i) const { return entries_[static_cast<size_t>(i)].opt.gain; }
   const double* entry_error(int i) const {
     ensure_layout();
     return e_.data() + entries_[static_cast<size_t>(i)].off_e;

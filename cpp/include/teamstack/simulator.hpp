@@ -4,6 +4,7 @@
 // while the robot models are integrated with a fixed step (RK4 or Euler).
 #pragma once
 
+#include <array>
 #include <functional>
 #include <string>
 #include <utility>
@@ -44,6 +45,10 @@ struct SimulationLog {
   std::vector<int> saturated;
   std::vector<std::string> task_names;   // T
   std::vector<int> task_dims;            // T
+  /// Per task (T): the TBG windows {t0, tf, alpha0, delta} its gain used, in the order it used
+  /// them: the configured one and each rejoin window (TaskOptions::rejoin_time); none for a
+  /// constant gain that never rejoined.
+  std::vector<std::vector<std::array<double, 4>>> gain_windows;
 };
 
 class Simulator {

@@ -1,7 +1,7 @@
 """Results of a run: the in-memory record, saving and loading a result directory."""
 
-from .store import (RESULT_FORMAT, RESULT_FORMAT_VERSION, ResultNotFoundError, SimulationResult,
-                    atomic_directory, load_result)
+from .store import (RESULT_FORMAT, RESULT_FORMAT_VERSION, GainWindow, ResultNotFoundError, SimulationResult,
+                    TaskRecord, atomic_directory, load_result)
 
-__all__ = ["SimulationResult", "load_result", "atomic_directory", "ResultNotFoundError", "RESULT_FORMAT",
-           "RESULT_FORMAT_VERSION"]
+__all__ = ["SimulationResult", "TaskRecord", "GainWindow", "load_result", "atomic_directory", "ResultNotFoundError",
+           "RESULT_FORMAT", "RESULT_FORMAT_VERSION"]

@@ -20,12 +20,22 @@ field                  shape       meaning
 ``solve_count``        (K,)        hierarchy solves of each control step
 =====================  ==========  ==============================================
 
-plus per-task metadata (name, level, kind, robots, TBG window and delta),
-the safety distances of the robot pairs that pair-avoidance tasks keep apart
-(``pair_safety``: ``{robots: [a, b], safety_distance, between}`` entries), the
-scenario description and the geometry used for drawing. Every clearance of the
-summary (obstacles, body contacts, robot pairs) is reduced by one function,
-:func:`clearance_record`.
+plus the safety distances of the robot pairs that pair-avoidance tasks keep
+apart (``pair_safety``: ``{robots: [a, b], safety_distance, between}``
+entries), the scenario description and the geometry used for drawing. Every
+clearance of the summary (obstacles, body contacts, robot pairs) is reduced
+by one function, :func:`clearance_record`.
+
+:attr:`SimulationResult.tasks` holds one :class:`TaskRecord` per task, in
+the scenario's order (then the tasks its events insert): its name, level,
+kind and robots, its error (K, m), activation (K,) and gain alpha(t) (K,),
+its configured TBG window (:class:`GainWindow`, None for a constant gain) and
+the TBG windows its gain actually used in the run (``gain_windows``: the
+configured one, then each rejoin window, as the controller reported them).
+``result.task("goal_R1")`` looks one up by name. The per-task columns above
+(``activation``, ``gain``, ``task_error``) and lists (``task_names``,
+``task_levels``, ``task_kinds``, ``task_robots``, ``tbg_t0``, ``tbg_tf``,
+``delta``, ``tbg_alpha0``) are read-only views of the records.
 
 On disk a result is a directory with ``trajectory.npz`` (the arrays),
 ``summary.json`` (:attr:`SimulationResult.summary` plus a ``meta`` block) and,
@@ -42,7 +52,8 @@ import json
 import math
 import os
 from pathlib import Path
-from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
+from dataclasses import dataclass, field
+from typing import Any, Callable, ContextManager, Dict, List, Mapping, NamedTuple, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -52,6 +63,8 @@ from .output import output_directory
 
 __all__ = [
     "SimulationResult",
+    "TaskRecord",
+    "GainWindow",
     "load_result",
     "atomic_directory",
     "clearance_record",
@@ -269,6 +282,68 @@ def _pair_safety(value: Any, robot_names: Sequence[str]) -> Dict[Tuple[str, str]
 # ----------------------------------------------------------------------------
 
 
+class GainWindow(NamedTuple):
+    """A prescribed-time (TBG) window of a task's gain: converging from ``t0`` to ``tf`` [s] with
+    ``alpha0`` [1/s] and ``delta`` (docs/design.md#gains)."""
+
+    t0: float
+    tf: float
+    alpha0: float
+    delta: float
+
+
+@dataclass(frozen=True, eq=False)
+class TaskRecord:
+    """One task of a run: its metadata and its sampled arrays (read-only, K samples).
+
+    ``tbg`` is the configured TBG window (None for a constant gain); ``gain_windows`` the TBG
+    windows the controller's gain used during the run, in order: the configured one, then one
+    per rejoin after giving way (``rejoin_time``). Results saved before the windows were
+    recorded load with ``gain_windows`` = the configured window only.
+    """
+
+    name: str
+    level: int
+    kind: str
+    robots: Tuple[str, ...]
+    error: np.ndarray = field(repr=False)
+    """(K, m) task error e(t)."""
+    activation: np.ndarray = field(repr=False)
+    """(K,) activation in [0, 1]."""
+    gain: np.ndarray = field(repr=False)
+    """(K,) gain alpha(t) [1/s] (NaN while the task is absent)."""
+    tbg: Optional[GainWindow] = None
+    gain_windows: Tuple[GainWindow, ...] = ()
+
+    @property
+    def dim(self) -> int:
+        """Task dimension m."""
+        return int(self.error.shape[1])
+
+    def error_norm(self) -> np.ndarray:
+        """‖e(t)‖, shape (K,)."""
+        return np.linalg.norm(self.error, axis=1)
+
+
+def _windows(field: str, value: Any, names: Sequence[str]) -> List[Tuple[GainWindow, ...]]:
+    if len(value) != len(names):
+        raise ShapeError(f"{field}: expected one entry per task (T = {len(names)}), got {len(value)}")
+    out = []
+    for name, ws in zip(names, value):
+        items = []
+        for w in ws:
+            if len(w) != 4:
+                raise ShapeError(f"{field}: task {name!r}: expected windows (t0, tf, alpha0, delta), got {w!r}")
+            win = GainWindow(*(float(x) for x in w))
+            if not (math.isfinite(win.t0) and math.isfinite(win.tf) and win.tf > win.t0 and win.delta > 0
+                    and win.alpha0 >= 0):
+                raise InvalidArgumentError(f"{field}: task {name!r}: expected t0 < tf, delta > 0 and alpha0 >= 0, "
+                                           f"got {tuple(win)}")
+            items.append(win)
+        out.append(tuple(items))
+    return out
+
+
 class SimulationResult:
     """Arrays and metadata of one simulation run (see the module docstring).
 
@@ -280,10 +355,13 @@ class SimulationResult:
     Shape problems raise :class:`teamstack.errors.ShapeError` naming the field
     and the expected shape.
 
-    TBG metadata, one entry per task, None where not applicable:
-    ``tbg_t0``/``tbg_tf`` (the prescribed-time window [s]), ``delta`` and
-    ``tbg_alpha0`` (alpha0 [1/s]; when the whole list is omitted it is taken
-    as 0 for every TBG task, which makes the δ-residual an upper bound).
+    The tasks are given either as ``tasks`` (:class:`TaskRecord` s) or, field by
+    field, as ``task_names``, ``task_levels``, ... (one entry per task) with
+    TBG metadata, None where not applicable: ``tbg_t0``/``tbg_tf`` (the
+    prescribed-time window [s]), ``delta`` and ``tbg_alpha0`` (alpha0 [1/s];
+    when the whole list is omitted it is taken as 0 for every TBG task, which
+    makes the δ-residual an upper bound), and ``gain_windows`` (per task, the
+    windows (t0, tf, alpha0, delta) the gain used; default: the configured one).
     """
 
     def __init__(
@@ -294,6 +372,7 @@ class SimulationResult:
         qdot: Any,
         robot_names: Sequence[str],
         pose: Any = None,
+        tasks: Optional[Sequence[TaskRecord]] = None,
         task_names: Optional[Sequence[str]] = None,
         task_levels: Optional[Sequence[int]] = None,
         task_kinds: Optional[Sequence[str]] = None,
@@ -305,6 +384,7 @@ class SimulationResult:
         tbg_t0: Optional[Sequence[Optional[float]]] = None,
         delta: Optional[Sequence[Optional[float]]] = None,
         tbg_alpha0: Optional[Sequence[Optional[float]]] = None,
+        gain_windows: Optional[Sequence[Sequence[Sequence[float]]]] = None,
         obstacle_names: Optional[Sequence[str]] = None,
         obstacle_position: Any = None,
         obstacle_safety: Any = None,
@@ -342,8 +422,27 @@ class SimulationResult:
         self.pose = _float_array("pose", pose, (K, N, 3), "(K, N, 3)")
 
         # --- tasks -------------------------------------------------------------
-        self.task_names = _name_list("task_names", task_names)
-        T = len(self.task_names)
+        if tasks is not None:
+            given = [task_names, task_levels, task_kinds, task_robots, task_error, activation, gain, tbg_tf,
+                     tbg_t0, delta, tbg_alpha0, gain_windows]
+            if any(v is not None for v in given):
+                raise InvalidArgumentError("tasks: give the task records or the per-task fields, not both")
+            records = list(tasks)
+            task_names = [r.name for r in records]
+            task_levels = [r.level for r in records]
+            task_kinds = [r.kind for r in records]
+            task_robots = [list(r.robots) for r in records]
+            task_error = {r.name: r.error for r in records}
+            activation = np.stack([np.asarray(r.activation, dtype=float) for r in records], axis=1) \
+                if records else None
+            gain = np.stack([np.asarray(r.gain, dtype=float) for r in records], axis=1) if records else None
+            tbg_t0 = [r.tbg.t0 if r.tbg else None for r in records]
+            tbg_tf = [r.tbg.tf if r.tbg else None for r in records]
+            delta = [r.tbg.delta if r.tbg else None for r in records]
+            tbg_alpha0 = [r.tbg.alpha0 if r.tbg else None for r in records]
+            gain_windows = [list(r.gain_windows) for r in records]
+        names = _name_list("task_names", task_names)
+        T = len(names)
 
         def per_task(field: str, value: Any, default: Any) -> list:
             if value is None:
@@ -356,55 +455,54 @@ class SimulationResult:
             return value
 
         levels = per_task("task_levels", task_levels, _REQUIRED)
-        self.task_levels: List[int] = []
-        for name, lv in zip(self.task_names, levels):
+        levels_: List[int] = []
+        for name, lv in zip(names, levels):
             lvi = int(lv)
             if lvi != lv or lvi < 1:
                 raise InvalidArgumentError(f"task_levels: level of task {name!r} must be an integer >= 1, got {lv!r}")
-            self.task_levels.append(lvi)
-        self.task_kinds = [str(k) for k in per_task("task_kinds", task_kinds, "unknown")]
+            levels_.append(lvi)
+        kinds = [str(k) for k in per_task("task_kinds", task_kinds, "unknown")]
         robots = per_task("task_robots", task_robots, None)
-        self.task_robots: List[List[str]] = []
-        for name, rs in zip(self.task_names, robots):
+        robots_: List[List[str]] = []
+        for name, rs in zip(names, robots):
             rs = list(self.robot_names) if rs is None else [str(r) for r in rs]
             for r in rs:
                 if r not in self.robot_names:
                     raise RobotIndexError(
                         f"task_robots: task {name!r} names unknown robot {r!r}; robots are {self.robot_names}"
                     )
-            self.task_robots.append(rs)
+            robots_.append(rs)
 
         task_error = {} if task_error is None else dict(task_error)
-        missing = [n for n in self.task_names if n not in task_error]
-        extra = [n for n in task_error if n not in self.task_names]
-        if missing or extra:
+        missing = [n for n in names if n not in task_error]
+        unexpected = [n for n in task_error if n not in names]
+        if missing or unexpected:
             raise InvalidArgumentError(
-                f"task_error: keys must be the task names; missing {missing}, unexpected {extra}"
+                f"task_error: keys must be the task names; missing {missing}, unexpected {unexpected}"
             )
-        self.task_error: Dict[str, np.ndarray] = {
-            n: _float_array(f"task_error[{n!r}]", task_error[n], (K, None), "(K, m)") for n in self.task_names
+        errors: Dict[str, np.ndarray] = {
+            n: _float_array(f"task_error[{n!r}]", task_error[n], (K, None), "(K, m)") for n in names
         }
-        for n, e in self.task_error.items():
+        for n, e in errors.items():
             if e.shape[1] < 1:
                 raise ShapeError(f"task_error[{n!r}]: expected shape (K, m) with m >= 1, got {e.shape}")
 
-        self.activation = _float_array(
+        act = _float_array(
             "activation", np.ones((K, T)) if activation is None else activation, (K, T), "(K, T)"
         )
-        act = self.activation
         if np.any(~np.isfinite(act)) or np.any(act < -1e-9) or np.any(act > 1 + 1e-9):
             raise InvalidArgumentError("activation: values must be finite and within [0, 1]")
-        self.gain = _float_array("gain", np.full((K, T), np.nan) if gain is None else gain, (K, T), "(K, T)")
+        gmat = _float_array("gain", np.full((K, T), np.nan) if gain is None else gain, (K, T), "(K, T)")
 
-        self.tbg_tf = _optional_floats("tbg_tf", tbg_tf, T)
-        self.tbg_t0 = _optional_floats("tbg_t0", tbg_t0, T)
-        self.delta = _optional_floats("delta", delta, T)
+        tbg_tf_ = _optional_floats("tbg_tf", tbg_tf, T)
+        tbg_t0_ = _optional_floats("tbg_t0", tbg_t0, T)
+        delta_ = _optional_floats("delta", delta, T)
         if tbg_alpha0 is None:
-            self.tbg_alpha0 = [0.0 if tf is not None else None for tf in self.tbg_tf]
+            tbg_alpha0_ = [0.0 if tf is not None else None for tf in tbg_tf_]
         else:
-            self.tbg_alpha0 = _optional_floats("tbg_alpha0", tbg_alpha0, T)
-        for i, name in enumerate(self.task_names):
-            tf, t0, d, a0 = self.tbg_tf[i], self.tbg_t0[i], self.delta[i], self.tbg_alpha0[i]
+            tbg_alpha0_ = _optional_floats("tbg_alpha0", tbg_alpha0, T)
+        for i, name in enumerate(names):
+            tf, t0, d, a0 = tbg_tf_[i], tbg_t0_[i], delta_[i], tbg_alpha0_[i]
             if tf is not None:
                 if t0 is None:
                     raise InvalidArgumentError(f"tbg_t0: task {name!r} has tf = {tf} but no t0")
@@ -414,6 +512,22 @@ class SimulationResult:
                 raise InvalidArgumentError(f"delta: task {name!r} needs delta > 0, got {d}")
             if a0 is not None and a0 < 0:
                 raise InvalidArgumentError(f"tbg_alpha0: task {name!r} needs alpha0 >= 0, got {a0}")
+
+        # the configured window of a task with tf, t0 and delta (a result may give tf without delta: no record window)
+        configured = [GainWindow(t0, tf, a0 or 0.0, d) if tf is not None and t0 is not None and d is not None
+                      else None for t0, tf, a0, d in zip(tbg_t0_, tbg_tf_, tbg_alpha0_, delta_)]
+        self._tbg = (tuple(tbg_t0_), tuple(tbg_tf_), tuple(delta_), tuple(tbg_alpha0_))
+        used: List[Tuple[GainWindow, ...]]
+        if gain_windows is None:
+            used = [(w,) if w is not None else () for w in configured]
+        else:
+            used = _windows("gain_windows", list(gain_windows), names)
+        self._activation, self._gain = act, gmat
+        self.tasks: Tuple[TaskRecord, ...] = tuple(
+            TaskRecord(name, levels_[i], kinds[i], tuple(robots_[i]), errors[name], act[:, i], gmat[:, i],
+                       configured[i], used[i])
+            for i, name in enumerate(names))
+        self._index = {r.name: i for i, r in enumerate(self.tasks)}
 
         # --- obstacles -------------------------------------------------------
         self.obstacle_names = _name_list("obstacle_names", obstacle_names)
@@ -467,6 +581,60 @@ class SimulationResult:
         self.extra_summary = {} if extra_summary is None else _jsonable(extra_summary, "extra_summary")
         self._summary: Optional[Dict[str, Any]] = None
 
+    # ------------------------------------------------------------------ tasks
+    def task(self, name: str) -> TaskRecord:
+        """The record of the named task."""
+        if name not in self._index:
+            raise InvalidArgumentError(f"unknown task {name!r}; tasks are {self.task_names}")
+        return self.tasks[self._index[name]]
+
+    @property
+    def task_names(self) -> List[str]:
+        return [r.name for r in self.tasks]
+
+    @property
+    def task_levels(self) -> List[int]:
+        return [r.level for r in self.tasks]
+
+    @property
+    def task_kinds(self) -> List[str]:
+        return [r.kind for r in self.tasks]
+
+    @property
+    def task_robots(self) -> List[List[str]]:
+        return [list(r.robots) for r in self.tasks]
+
+    @property
+    def task_error(self) -> Dict[str, np.ndarray]:
+        """Task name -> error (K, m)."""
+        return {r.name: r.error for r in self.tasks}
+
+    @property
+    def activation(self) -> np.ndarray:
+        """(K, T) activations, the tasks' columns side by side."""
+        return self._activation
+
+    @property
+    def gain(self) -> np.ndarray:
+        """(K, T) gains alpha(t) [1/s]."""
+        return self._gain
+
+    @property
+    def tbg_t0(self) -> List[Optional[float]]:
+        return list(self._tbg[0])
+
+    @property
+    def tbg_tf(self) -> List[Optional[float]]:
+        return list(self._tbg[1])
+
+    @property
+    def delta(self) -> List[Optional[float]]:
+        return list(self._tbg[2])
+
+    @property
+    def tbg_alpha0(self) -> List[Optional[float]]:
+        return list(self._tbg[3])
+
     # ------------------------------------------------------------------ sizes
     @property
     def n_samples(self) -> int:
@@ -490,9 +658,7 @@ class SimulationResult:
 
     def error_norm(self, task: str) -> np.ndarray:
         """‖e(t)‖ of the named task, shape (K,)."""
-        if task not in self.task_error:
-            raise InvalidArgumentError(f"unknown task {task!r}; tasks are {self.task_names}")
-        return np.linalg.norm(self.task_error[task], axis=1)
+        return self.task(task).error_norm()
 
     def is_tbg(self, index: int) -> bool:
         """Whether task ``index`` has a prescribed-time (TBG) gain."""
@@ -598,7 +764,7 @@ class SimulationResult:
         if self.n_samples > 1:
             dv = np.linalg.norm(np.diff(self.qdot, axis=0), axis=2)  # (K-1, N)
             if np.any(np.isfinite(dv)):
-                k, i = np.unravel_index(int(np.nanargmax(dv)), dv.shape)
+                k, i = (int(x) for x in np.unravel_index(int(np.nanargmax(dv)), dv.shape))
                 jump = {"value": float(dv[k, i]), "time": float(t[k + 1]), "robot": self.robot_names[i]}
 
         # obstacles
@@ -607,7 +773,7 @@ class SimulationResult:
             d = np.linalg.norm(self.q - self.obstacle_position[:, o, None, :], axis=2)  # (K, N)
             ds = float(self.obstacle_safety[o])
             if np.any(np.isfinite(d)):
-                k, i = np.unravel_index(int(np.nanargmin(d)), d.shape)
+                k, i = (int(x) for x in np.unravel_index(int(np.nanargmin(d)), d.shape))
                 obstacles[name] = {
                     "safety_distance": ds,
                     "min_distance": float(d[k, i]),
@@ -623,7 +789,7 @@ class SimulationResult:
         pairs: List[Dict[str, Any]] = []
         N = self.n_robots
         body = self.pose[:, :, :2]  # body centres: axle centres of unicycles, the robots otherwise
-        contacts = {"events": 0, "initial": 0, "samples": 0, "min_clearance": None, "robots": None,
+        contacts: Dict[str, Any] = {"events": 0, "initial": 0, "samples": 0, "min_clearance": None, "robots": None,
                     "time": None}
         for i in range(N - 1):
             d = np.linalg.norm(self.q[:, i + 1:, :] - self.q[:, i, None, :], axis=2)  # (K, N-i-1)
@@ -634,7 +800,7 @@ class SimulationResult:
                 other = self.robot_names[i + 1 + jj]
                 if np.any(np.isfinite(col)):
                     k = int(np.nanargmin(col))
-                    entry = {"min_distance": float(col[k]), "time": float(t[k])}
+                    entry: Dict[str, Any] = {"min_distance": float(col[k]), "time": float(t[k])}
                 else:
                     entry = {"min_distance": None, "time": None}
                 cc = c[:, jj]
@@ -721,6 +887,7 @@ class SimulationResult:
             "tbg_tf": list(self.tbg_tf),
             "delta": list(self.delta),
             "tbg_alpha0": list(self.tbg_alpha0),
+            "gain_windows": [[list(w) for w in r.gain_windows] for r in self.tasks],
             "obstacle_names": list(self.obstacle_names),
             "pair_safety": [dict(v) for v in self.pair_safety.values()],
             "geometry": json.loads(json.dumps(self.geometry)),
@@ -761,7 +928,7 @@ class SimulationResult:
         """
         directory = Path(directory)
         npz_path = directory / TRAJECTORY_FILE
-        np.savez(npz_path, **self._arrays())
+        np.savez(npz_path, **self._arrays())  # type: ignore[arg-type]  # numpy's stub: **kwds typed as allow_pickle
         paths = [npz_path]
         doc = dict(self.summary)
         doc["meta"] = self.meta()
@@ -804,7 +971,7 @@ class SimulationResult:
 _REQUIRED = object()
 
 
-def atomic_directory(directory: os.PathLike, *, force: bool = False):
+def atomic_directory(directory: os.PathLike, *, force: bool = False) -> ContextManager[Path]:
     """Context manager yielding a temporary directory whose files become the
     new content of ``directory`` (a complete result) when the block completes
     without an exception: ``output_directory(directory, replace=True)``, see
@@ -872,7 +1039,8 @@ def load_result(directory: os.PathLike) -> SimulationResult:
         raise InvalidArgumentError(f"{summary_path}: malformed meta block: {exc!r}") from None
 
 
-def _result_from_files(arr, meta: Dict[str, Any], task_names: List[str], optional=lambda key: None,
+def _result_from_files(arr: Callable[[str], np.ndarray], meta: Dict[str, Any], task_names: List[str],
+                       optional: Callable[[str], Optional[np.ndarray]] = lambda key: None,
                        extra_keys: Sequence[str] = (), summary: Optional[Mapping[str, Any]] = None
                        ) -> SimulationResult:
     # optional(key): an array that results written by earlier versions lack (None then)
@@ -894,6 +1062,7 @@ def _result_from_files(arr, meta: Dict[str, Any], task_names: List[str], optiona
         tbg_t0=meta["tbg_t0"],
         delta=meta["delta"],
         tbg_alpha0=meta["tbg_alpha0"],
+        gain_windows=meta.get("gain_windows"),  # results written before the windows were logged: none
         obstacle_names=[str(s) for s in arr("obstacle_names")],
         obstacle_position=arr("obstacle_position"),
         obstacle_safety=arr("obstacle_safety"),

@@ -17,7 +17,7 @@ import numpy as np
 
 from .. import _core
 from ..errors import NumericalError
-from ..results.store import SimulationResult
+from ..results.store import GainWindow, SimulationResult, TaskRecord
 from ..scenario.loader import EventSpec, ObstacleSpec, RobotSpec, Scenario, TaskSpec, load_scenario
 from ..scenario.registry import GAINS, ROBOT_MODELS, TASK_KINDS, geometry
 
@@ -83,7 +83,9 @@ def build_controller(scenario: Scenario) -> Tuple[_core.Controller, List[_core.R
 
 def _geometry(scenario: Scenario) -> dict:
     """What the plots draw, from each task kind's geometry hook (registry ``meta["geometry"]``)."""
-    circles, targets, formation = [], [], []
+    circles: List[dict] = []
+    targets: List[dict] = []
+    formation: List[dict] = []
     mean_target = None
     shapes = [geometry(task) for task in scenario.tasks]
     for task, g in zip(scenario.tasks, shapes):
@@ -241,47 +243,47 @@ def simulate(scenario: Union[Scenario, str, os.PathLike], *, progress: Optional[
                          lambda m: f"robot {m.group(1)} ({names[int(m.group(1))]!r})"
                          if int(m.group(1)) < len(names) else m.group(0), str(exc))
         raise NumericalError(message) from None
-    t = log["t"]
-    logged: Sequence[str] = log["task_names"]
-    dims: Sequence[int] = log["task_dims"]
-    offsets = np.concatenate([[0], np.cumsum(dims)]).astype(int)
+    t = log.t
     # results list the tasks in the scenario's order (the controller may hold them otherwise),
     # then the tasks its events insert
-    names = [tk.name for tk in scenario.tasks] + [spec.name for spec in inserted]
-    order = [list(logged).index(n) for n in names]
-    task_error = {n: log["error"][:, offsets[i]:offsets[i + 1]] for n, i in zip(names, order)}
-    specs = {tk.name: tk for tk in list(scenario.tasks) + inserted}
+    specs = list(scenario.tasks) + inserted
     obstacles = scenario.obstacles
     if obstacles:
         obstacle_position = np.stack([_obstacle_track(o, t) for o in obstacles], axis=1)
     else:
         obstacle_position = np.zeros((len(t), 0, 2))
-    tbg = [specs[n].gain.type == "tbg" for n in names]
     return SimulationResult(
         t=t,
-        q=log["q"],
-        qdot=log["qdot"],
-        pose=log["pose"],
+        q=log.q,
+        qdot=log.qdot,
+        pose=log.pose,
         robot_names=[r.name for r in scenario.robots],
-        task_names=list(names),
-        task_levels=[specs[n].level for n in names],
-        task_kinds=[specs[n].kind for n in names],
-        task_robots=[list(specs[n].robots) for n in names],
-        task_error=task_error,
-        activation=log["activation"][:, order],
-        gain=log["alpha"][:, order],
-        tbg_t0=[specs[n].gain.t0 if b else None for n, b in zip(names, tbg)],
-        tbg_tf=[specs[n].gain.tf if b else None for n, b in zip(names, tbg)],
-        delta=[specs[n].gain.delta if b else None for n, b in zip(names, tbg)],
-        tbg_alpha0=[specs[n].gain.alpha0 if b else None for n, b in zip(names, tbg)],
+        tasks=_task_records(log, specs),
         obstacle_names=[o.name for o in obstacles],
         obstacle_position=obstacle_position,
         obstacle_safety=np.array([o.safety_distance for o in obstacles], dtype=float),
-        step_wall_time=log["step_wall_time"],
-        solve_count=log["solve_count"].astype(int),
+        step_wall_time=log.step_wall_time,
+        solve_count=log.solve_count,
         radius=np.array([r.radius for r in scenario.robots], dtype=float),
-        saturated=log["saturated"].astype(int),
+        saturated=log.saturated,
         scenario=_meta(scenario),
         geometry=_geometry(scenario),
         pair_safety=pair_safety(list(scenario.tasks) + inserted),
     )
+
+
+def _task_records(log: _core.SimulationLog, specs: Sequence[TaskSpec]) -> List[TaskRecord]:
+    """One record per task of ``specs`` from the core's log (which may hold the tasks in another order)."""
+    logged = list(log.task_names)
+    offsets = np.concatenate([[0], np.cumsum(log.task_dims)]).astype(int)
+    error, activation, alpha, windows = log.error, log.activation, log.alpha, log.gain_windows
+    records = []
+    for spec in specs:
+        j = logged.index(spec.name)
+        g = spec.gain
+        tbg = GainWindow(g.t0, g.tf, g.alpha0, g.delta) if g.type == "tbg" and g.t0 is not None and g.tf is not None \
+            else None
+        records.append(TaskRecord(spec.name, spec.level, spec.kind, tuple(spec.robots),
+                                  error[:, offsets[j]:offsets[j + 1]], activation[:, j], alpha[:, j], tbg,
+                                  tuple(GainWindow(*w) for w in windows[j])))
+    return records
