@@ -198,7 +198,8 @@ def _warnings_as_diagnostics():
     """Print the warnings raised while a command runs in the tool's format
     (:func:`warning_text`), not Python's (which names the source line of
     teamstack that emitted it)."""
-    def show(message, category, filename, lineno, file=None, line=None) -> None:
+    def show(message: Any, category: Any, filename: str, lineno: int, file: Any = None,
+             line: Optional[str] = None) -> None:
         print(warning_text(message, category), file=sys.stderr if file is None else file)
 
     with warnings.catch_warnings():

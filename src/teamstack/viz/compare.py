@@ -7,7 +7,7 @@ from __future__ import annotations
 import math
 import os
 from pathlib import Path
-from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
+from typing import TYPE_CHECKING, Any, Callable, Dict, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 from matplotlib.figure import Figure
@@ -20,6 +20,10 @@ from .style import (DEFAULT_FORMATS, _OBSTACLE_COLOR, _as_result, _kind_unit, _l
     _place, map_extent, robot_colors)
 from .panels import _error_curve, _log_axis
 from .write import _check_formats, _write_figures
+
+if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.axes import Axes
+    from ..results.store import SimulationResult
 
 
 COMPARISON_PANELS = ("compare_birdseye", "compare_velocities", "compare_errors", "compare_activations")
@@ -48,7 +52,7 @@ def _scenario_title(runs: Dict[str, Any]) -> str:
     return f"{str(name).split('/')[0]}: " if name else ""
 
 
-def _switches(result, i: int) -> Tuple[np.ndarray, np.ndarray]:
+def _switches(result: SimulationResult, i: int) -> Tuple[np.ndarray, np.ndarray]:
     """Sample indices where task i leaves 0 (switch-on starts) and gets back to 0."""
     a = result.activation[:, i] > 1e-9
     return np.nonzero(a[1:] & ~a[:-1])[0] + 1, np.nonzero(~a[1:] & a[:-1])[0] + 1
@@ -58,7 +62,7 @@ def _same_track(a: np.ndarray, b: np.ndarray) -> bool:
     return a.shape == b.shape and bool(np.allclose(a, b, atol=1e-9, equal_nan=True))
 
 
-def draw_comparison_birdseye(ax, runs: Dict[str, Any]) -> None:
+def draw_comparison_birdseye(ax: Axes, runs: Dict[str, Any]) -> None:
     """Paths of every robot in every run (one style per run) on one map."""
     names = list(runs)
     styles = run_styles(len(names))
@@ -124,8 +128,8 @@ def draw_comparison_birdseye(ax, runs: Dict[str, Any]) -> None:
                 starts.append((rname, p0))
     for rname, p0 in starts:
         ax.plot(p0[0], p0[1], "s", ms=10, color="0.85", mec="k", mew=1.0, zorder=9)
-        ax.annotate(rname, p0, xytext=(-6, 8), textcoords="offset points", fontsize=9, fontweight="bold",
-                    ha="right", color="k")
+        ax.annotate(rname, (float(p0[0]), float(p0[1])), xytext=(-6, 8), textcoords="offset points", fontsize=9,
+                    fontweight="bold", ha="right", color="k")
 
     # paths, final positions and where avoidance switched on
     any_switch = False
@@ -175,7 +179,7 @@ def fig_comparison_birdseye(runs: Dict[str, Any]) -> Figure:
     return fig
 
 
-def _run_legend(ax, runs: Dict[str, Any], extra: Sequence[Any] = ()) -> None:
+def _run_legend(ax: Axes, runs: Dict[str, Any], extra: Sequence[Any] = ()) -> None:
     """Legend of the runs, outside the axes on the right (top-right axes)."""
     styles = run_styles(len(runs))
     handles = [Line2D([], [], color=s["color"], ls=s["ls"], lw=s["lw"], label=n) for n, s in zip(runs, styles)]
@@ -214,7 +218,8 @@ def fig_comparison_velocities(runs: Dict[str, Any]) -> Figure:
     return fig
 
 
-def _task_union(runs: Dict[str, Any], only=None) -> List[Tuple[str, int, str]]:
+def _task_union(runs: Dict[str, Any], only: Optional[Callable[[SimulationResult, int], Any]] = None
+                ) -> List[Tuple[str, int, str]]:
     """(task name, level, kind) over all runs, by level then first appearance."""
     seen: Dict[str, Tuple[int, str, int]] = {}
     for r in runs.values():
@@ -241,7 +246,7 @@ def _task_grid(n: int, row_height: float) -> Tuple[Figure, List[Any], Any]:
     return fig, axes[:n], grid[0, -1]
 
 
-def _absent_note(ax, runs: Dict[str, Any], task: str) -> None:
+def _absent_note(ax: Axes, runs: Dict[str, Any], task: str) -> None:
     absent = [n for n, r in runs.items() if task not in r.task_names]
     if absent:
         ax.text(0.01, 0.97, "task not in: " + ", ".join(absent), transform=ax.transAxes, fontsize=7,

@@ -5,7 +5,7 @@ velocities, task errors, activations, gains and wheel speeds.
 from __future__ import annotations
 
 import math
-from typing import Any, Dict, List, Sequence
+from typing import TYPE_CHECKING, Any, Dict, List, Sequence
 
 import numpy as np
 from matplotlib.lines import Line2D
@@ -17,8 +17,12 @@ from .style import (_OBSTACLE_COLOR, _PATH_COLOR, _has_mean_task, _is_signed, _k
     _line, _moving, _rejoin_handle, _residual_handle, _scenario_task, _task_ls, _tf_handle,
     map_extent, rejoin_windows, robot_linestyles, switch_indices, task_colors, time_base)
 
+if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.axes import Axes
+    from ..results.store import SimulationResult
 
-def _regulated_caption(result) -> str:
+
+def _regulated_caption(result: SimulationResult) -> str:
     """What the global tasks regulate, with their final errors (Exp 2): the
     tasks fix only that many coordinates, so no particular polygon is reached."""
     glob = [i for i in range(result.n_tasks) if len(result.task_robots[i]) > 1
@@ -37,7 +41,7 @@ def _regulated_caption(result) -> str:
             f"{len(members)} robots: the formation drawn is the one reached, not a prescribed polygon.")
 
 
-def draw_birdseye(ax, result, *, legend: bool = True, label_robots: bool = True) -> None:
+def draw_birdseye(ax: Axes, result: SimulationResult, *, legend: bool = True, label_robots: bool = True) -> None:
     colors = task_colors(result)
     styles = robot_linestyles(result)
     g = result.geometry
@@ -153,7 +157,7 @@ def draw_birdseye(ax, result, *, legend: bool = True, label_robots: bool = True)
         _legend_outside(ax, handles, fontsize=7.5)
 
 
-def _mark_tf(ax, result, label: bool = False) -> None:
+def _mark_tf(ax: Axes, result: SimulationResult, label: bool = False) -> None:
     """Light vertical lines at each TBG tf (context for time plots)."""
     for tf in sorted({tf for tf in result.tbg_tf if tf is not None}):
         if result.t[0] <= tf <= result.t[-1]:
@@ -163,7 +167,7 @@ def _mark_tf(ax, result, label: bool = False) -> None:
 _VX_COLOR, _VY_COLOR = "k", "#1f5fbf"
 
 
-def draw_velocity(ax, result, i: int, *, show_xlabel: bool = True, legend: bool = True) -> None:
+def draw_velocity(ax: Axes, result: SimulationResult, i: int, *, show_xlabel: bool = True, legend: bool = True) -> None:
     _line(ax, result.t, result.qdot[:, i, 0], color=_VX_COLOR, lw=1.4)
     _line(ax, result.t, result.qdot[:, i, 1], color=_VY_COLOR, lw=1.4)
     ax.axhline(0, color="0.6", lw=0.6)
@@ -178,7 +182,7 @@ def draw_velocity(ax, result, i: int, *, show_xlabel: bool = True, legend: bool 
         ax.set_xlabel("time [s]")
 
 
-def draw_velocity_component(ax, result, comp: int) -> None:
+def draw_velocity_component(ax: Axes, result: SimulationResult, comp: int) -> None:
     styles = robot_linestyles(result)
     for i, name in enumerate(result.robot_names):
         _line(ax, result.t, result.qdot[:, i, comp], color=(_VX_COLOR, _VY_COLOR)[comp], ls=styles[name],
@@ -189,7 +193,7 @@ def draw_velocity_component(ax, result, comp: int) -> None:
     ax.grid(True, alpha=0.3)
 
 
-def _error_curve(result, i: int) -> np.ndarray:
+def _error_curve(result: SimulationResult, i: int) -> np.ndarray:
     """‖e‖ of task i (signed e = d − d_s for distance tasks), NaN while the task is off."""
     if _is_signed(result, i):
         y = np.array(result.task_error[result.task_names[i]][:, 0], dtype=float)
@@ -199,7 +203,7 @@ def _error_curve(result, i: int) -> np.ndarray:
     return y
 
 
-def _task_label(result, i: int, with_level: bool = False) -> str:
+def _task_label(result: SimulationResult, i: int, with_level: bool = False) -> str:
     name = result.task_names[i]
     label = f"L{result.task_levels[i]} {name}" if with_level else name
     label += f" [{_kind_unit(result.task_kinds[i])}]"
@@ -211,7 +215,7 @@ def _task_label(result, i: int, with_level: bool = False) -> str:
     return label
 
 
-def draw_errors(ax, result, indices: Sequence[int], *, log: bool, label_level: bool = False,
+def draw_errors(ax: Axes, result: SimulationResult, indices: Sequence[int], *, log: bool, label_level: bool = False,
                 markers: bool = True, legend: bool = True) -> List[Any]:
     """Task errors: norms (log axis if ``log``) or, for distance tasks, the
     signed e = d − d_s with the safety distance at zero (linear axis). Returns
@@ -230,6 +234,7 @@ def draw_errors(ax, result, indices: Sequence[int], *, log: bool, label_level: b
         if markers and result.is_tbg(i):
             any_tbg = True
             tf = result.tbg_tf[i]
+            assert tf is not None  # a TBG task
             if result.t[0] <= tf <= result.t[-1]:
                 ax.axvline(tf, color=c, ls="--", lw=1.0, alpha=0.8)
             res = result.tbg_residual(i)
@@ -270,7 +275,7 @@ def _pow10_label(value: float, _pos: Any = None) -> str:
     return "10" + str(int(round(exponent))).translate(_SUPERSCRIPT)
 
 
-def _log_axis(ax) -> None:
+def _log_axis(ax: Axes) -> None:
     """A logarithmic y axis with plain-text decade labels and no minor ticks
     (math-text tick labels and minor ticks cost more to draw than the data)."""
     from matplotlib.ticker import FuncFormatter, NullLocator
@@ -280,7 +285,7 @@ def _log_axis(ax) -> None:
     ax.yaxis.set_minor_locator(NullLocator())
 
 
-def _limit_decades(ax, result, indices: Sequence[int], decades: float = 7.0) -> None:
+def _limit_decades(ax: Axes, result: SimulationResult, indices: Sequence[int], decades: float = 7.0) -> None:
     """Keep a log axis readable: numerically-zero errors (1e-15) would
     otherwise squash the interesting range (start error down to residual)."""
     tops = [np.nanmax(_error_curve(result, i)) for i in indices if np.any(np.isfinite(_error_curve(result, i)))]
@@ -294,16 +299,16 @@ def _limit_decades(ax, result, indices: Sequence[int], decades: float = 7.0) -> 
         ax.set_ylim(floor, hi)
 
 
-def _transitioning(result) -> List[int]:
+def _transitioning(result: SimulationResult) -> List[int]:
     a = result.activation
     return [i for i in range(result.n_tasks) if np.any(np.abs(a[:, i] - 1.0) > 1e-12)]
 
 
-def _note(ax, note: str) -> None:
+def _note(ax: Axes, note: str) -> None:
     ax.text(0.5, 0.5, note, transform=ax.transAxes, ha="center", va="center", color="0.4")
 
 
-def draw_activations(ax, result, *, legend: bool = True) -> List[Any]:
+def draw_activations(ax: Axes, result: SimulationResult, *, legend: bool = True) -> List[Any]:
     colors = task_colors(result)
     idx = _transitioning(result)
     handles = []
@@ -321,7 +326,7 @@ def draw_activations(ax, result, *, legend: bool = True) -> List[Any]:
     return handles
 
 
-def draw_gains(axes, result) -> None:
+def draw_gains(axes: Sequence[Axes], result: SimulationResult) -> None:
     """Fig. 1(c): ζ(t), ζ̇(t) and α(t) of each TBG task, one row each."""
     ax_z, ax_zd, ax_a = axes
     colors = task_colors(result)
@@ -339,7 +344,7 @@ def draw_gains(axes, result) -> None:
         handles.append(line)
         for ax in axes:
             tf = result.tbg_tf[i]
-            if result.t[0] <= tf <= result.t[-1]:
+            if tf is not None and result.t[0] <= tf <= result.t[-1]:
                 ax.axvline(tf, color=c, ls="--", lw=1.0, alpha=0.8)
             for a, b in rejoin_windows(result, i):
                 any_rejoin = True
@@ -358,7 +363,8 @@ def draw_gains(axes, result) -> None:
     _legend_outside(ax_z, handles)
 
 
-def draw_wheels(ax, result, name: str, series: Dict[str, np.ndarray], *, legend: bool = True) -> None:
+def draw_wheels(ax: Axes, result: SimulationResult, name: str, series: Dict[str, Any], *,
+                legend: bool = True) -> None:
     _line(ax, result.t, series["right"], color="#b2182b", lw=1.4)
     _line(ax, result.t, series["left"], color="#2166ac", lw=1.4)
     handles = [Line2D([], [], color="#b2182b", lw=1.4, label="right wheel v_R"),

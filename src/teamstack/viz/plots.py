@@ -36,7 +36,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any, List, Optional, Sequence, Tuple, Union
+from typing import TYPE_CHECKING, Any, List, Optional, Sequence, Tuple, Union
 
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
@@ -60,6 +60,9 @@ from .compare import (COMPARISON_PANELS, _RUN_PALETTE, _RUN_LINESTYLES, run_styl
     fig_comparison_velocities, _task_union, _task_grid, _absent_note, _note_figure, _name_list_text,
     fig_comparison_errors, fig_comparison_activations, plot_comparison)
 
+if TYPE_CHECKING:  # pragma: no cover
+    from ..results.store import SimulationResult
+
 
 __all__ = ["plot_result", "plot_comparison", "robot_colors", "run_styles", "PANELS", "COMPARISON_PANELS"]
 
@@ -70,7 +73,7 @@ PANELS = ("birdseye", "velocities", "wheels", "errors", "activations", "gains", 
 # ----------------------------------------------------------------------------
 
 
-def fig_birdseye(result) -> Figure:
+def fig_birdseye(result: SimulationResult) -> Figure:
     caption = _regulated_caption(result)
     fig = _new_figure((7.0, 6.5 + (0.5 if caption else 0.0)))
     ax = fig.add_subplot(1, 1, 1)
@@ -82,7 +85,7 @@ def fig_birdseye(result) -> Figure:
     return fig
 
 
-def fig_velocities(result) -> Figure:
+def fig_velocities(result: SimulationResult) -> Figure:
     n = result.n_robots
     fig = _new_figure((8.0, max(1.9 * n + 1.0, 3.5)))
     axes = fig.subplots(n, 1, sharex=True, squeeze=False)[:, 0]
@@ -93,7 +96,7 @@ def fig_velocities(result) -> Figure:
     return fig
 
 
-def fig_wheels(result) -> Figure:
+def fig_wheels(result: SimulationResult) -> Figure:
     series = wheel_speed_series(result)
     n = max(len(series), 1)
     fig = _new_figure((8.0, max(1.9 * n + 1.0, 3.5)))
@@ -108,7 +111,7 @@ def fig_wheels(result) -> Figure:
     return fig
 
 
-def _error_rows(result) -> List[Tuple[int, bool, List[int]]]:
+def _error_rows(result: SimulationResult) -> List[Tuple[int, bool, List[int]]]:
     """(level, signed, task indices): per level, the distance tasks (signed)
     and the other tasks (norms) on separate axes."""
     rows = []
@@ -121,7 +124,7 @@ def _error_rows(result) -> List[Tuple[int, bool, List[int]]]:
     return rows
 
 
-def fig_errors(result, log: bool) -> Figure:
+def fig_errors(result: SimulationResult, log: bool) -> Figure:
     rows = _error_rows(result)
     n = max(len(rows), 1)
     fig = _new_figure((8.0, max(2.2 * n + 1.0, 3.5)))
@@ -137,7 +140,7 @@ def fig_errors(result, log: bool) -> Figure:
     return fig
 
 
-def fig_activations(result) -> Figure:
+def fig_activations(result: SimulationResult) -> Figure:
     fig = _new_figure((8.0, 3.6))
     ax = fig.add_subplot(1, 1, 1)
     draw_activations(ax, result)
@@ -147,7 +150,7 @@ def fig_activations(result) -> Figure:
     return fig
 
 
-def fig_gains(result) -> Figure:
+def fig_gains(result: SimulationResult) -> Figure:
     fig = _new_figure((8.0, 6.4))
     axes = fig.subplots(3, 1, sharex=True, squeeze=True)
     draw_gains(axes, result)
@@ -157,7 +160,7 @@ def fig_gains(result) -> Figure:
     return fig
 
 
-def fig_overview(result, log: bool) -> Figure:
+def fig_overview(result: SimulationResult, log: bool) -> Figure:
     fig = _new_figure((15.0, 8.5))
     gs = fig.add_gridspec(2, 3, width_ratios=[1.3, 1.0, 1.0])
     ax_map = fig.add_subplot(gs[:, 0])
@@ -201,7 +204,7 @@ def fig_overview(result, log: bool) -> Figure:
 # ----------------------------------------------------------------------------
 
 
-def _has_unicycle(result) -> bool:
+def _has_unicycle(result: SimulationResult) -> bool:
     return any(_robot_spec(result, r).get("model") == "unicycle" for r in result.robot_names)
 
 
@@ -276,8 +279,8 @@ def plot_result(
     return sorted(written, key=lambda path: (order.get(path.stem, len(order)), path.suffix))
 
 
-_OVERVIEW_TILES = (("birdseye", "velocities"), ("errors", "activations"))
-_OVERVIEW_TILES = tuple(p for row in _OVERVIEW_TILES for p in row)
+_OVERVIEW_ROWS = (("birdseye", "velocities"), ("errors", "activations"))
+_OVERVIEW_TILES = tuple(p for row in _OVERVIEW_ROWS for p in row)
 
 
 def _write_mosaic(out: Path, name: str) -> Path:

@@ -6,8 +6,9 @@ time bases), the map extent, legend handles and the fixed-margin layout.
 from __future__ import annotations
 
 import os
+import weakref
 from pathlib import Path
-from typing import Any, Dict, List, Optional, Sequence, Tuple
+from typing import TYPE_CHECKING, Any, Dict, List, Optional, Sequence, Tuple
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -18,6 +19,12 @@ from ..errors import InvalidArgumentError
 from ..results.table import robot_spec as _robot_spec  # noqa: F401  (re-exported for the panels)
 from ..scenario.registry import error_unit, is_distance_task, kind_flag
 from .decimate import decimate
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..results.store import SimulationResult
+
+if TYPE_CHECKING:  # pragma: no cover
+    from matplotlib.axes import Axes
 
 
 #: figure formats written unless others are asked for (PDF on request)
@@ -36,7 +43,7 @@ _LINESTYLES = ["-", "--", "-.", ":"]
 _OBSTACLE_COLOR = "#4d4d4d"
 
 
-def robot_colors(n: int) -> List[str]:
+def robot_colors(n: int) -> List[Any]:
     """One colour per robot, consistent across all figures and the animation."""
     if n <= len(_ROBOT_PALETTE):
         return _ROBOT_PALETTE[:n]
@@ -46,19 +53,19 @@ def robot_colors(n: int) -> List[str]:
     return [cmap(0.05 + 0.9 * i / max(n - 1, 1)) for i in range(n)]
 
 
-def _line(ax, t: np.ndarray, y: np.ndarray, **kw):
+def _line(ax: Axes, t: np.ndarray, y: np.ndarray, **kw: Any) -> Any:
     """``ax.plot(t, y, **kw)`` of a time series, envelope-decimated when long
     (every extremum and every one-step jump stays visible)."""
     return ax.plot(*decimate(t, y), **kw)
 
 
-def _as_result(result_or_dir: Any):
+def _as_result(result_or_dir: Any) -> Tuple[SimulationResult, Optional[Path]]:
     from ..results.store import SimulationResult, load_result
 
     if isinstance(result_or_dir, SimulationResult):
         return result_or_dir, None
     if isinstance(result_or_dir, (str, os.PathLike)):
-        return load_result(result_or_dir), Path(result_or_dir)
+        return load_result(Path(result_or_dir)), Path(result_or_dir)
     raise InvalidArgumentError(
         f"expected a SimulationResult or a result directory, got {type(result_or_dir).__name__}"
     )
@@ -79,11 +86,11 @@ _ROBOT_LINESTYLES = ["-", "--", "-.", ":", (0, (5, 1.5, 1, 1.5, 1, 1.5)), (0, (8
 _PATH_COLOR = "0.15"
 
 
-def task_colors(result) -> Dict[str, Any]:
+def task_colors(result: SimulationResult) -> Dict[str, Any]:
     """{task name: colour}: one colour per task, in the scenario's task order."""
     n = result.n_tasks
     if n <= len(_TASK_PALETTE):
-        cols = _TASK_PALETTE[:n]
+        cols: List[Any] = list(_TASK_PALETTE[:n])
     else:
         from matplotlib import colormaps
 
@@ -92,21 +99,21 @@ def task_colors(result) -> Dict[str, Any]:
     return dict(zip(result.task_names, cols))
 
 
-def robot_linestyles(result) -> Dict[str, Any]:
+def robot_linestyles(result: SimulationResult) -> Dict[str, Any]:
     """{robot name: line style} (cycling after eight robots)."""
     return {r: _ROBOT_LINESTYLES[i % len(_ROBOT_LINESTYLES)] for i, r in enumerate(result.robot_names)}
 
 
-def _task_ls(result, i: int) -> Any:
+def _task_ls(result: SimulationResult, i: int) -> Any:
     robots = result.task_robots[i]
     return robot_linestyles(result)[robots[0]] if len(robots) == 1 else "-"
 
 
-def _is_signed(result, i: int) -> bool:
+def _is_signed(result: SimulationResult, i: int) -> bool:
     return is_distance_task(result.task_kinds[i])
 
 
-def _has_mean_task(result) -> List[int]:
+def _has_mean_task(result: SimulationResult) -> List[int]:
     return [i for i, k in enumerate(result.task_kinds) if kind_flag(k, "centroid")]
 
 
@@ -115,7 +122,7 @@ def _moving(track: np.ndarray) -> bool:
     return finite.shape[0] > 1 and float(np.max(np.ptp(finite, axis=0))) > 1e-9
 
 
-def map_extent(result, margin: float = 0.08) -> Tuple[float, float, float, float]:
+def map_extent(result: SimulationResult, margin: float = 0.08) -> Tuple[float, float, float, float]:
     """(xmin, xmax, ymin, ymax) enclosing everything drawn on the map."""
     pts = [result.q.reshape(-1, 2)]
     pose_xy = result.pose[:, :, :2].reshape(-1, 2)
@@ -143,7 +150,7 @@ def map_extent(result, margin: float = 0.08) -> Tuple[float, float, float, float
     return lo[0] - pad, hi[0] + pad, lo[1] - pad, hi[1] + pad
 
 
-def _scenario_task(result, name: str) -> Dict[str, Any]:
+def _scenario_task(result: SimulationResult, name: str) -> Dict[str, Any]:
     sc = result.scenario if isinstance(result.scenario, dict) else {}
     for t in sc.get("tasks", []) or []:
         if isinstance(t, dict) and t.get("name") == name:
@@ -151,53 +158,39 @@ def _scenario_task(result, name: str) -> Dict[str, Any]:
     return {}
 
 
-def switch_indices(result, i: int) -> Tuple[np.ndarray, np.ndarray]:
+def switch_indices(result: SimulationResult, i: int) -> Tuple[np.ndarray, np.ndarray]:
     """Sample indices where task i's activation starts to rise from 0 (switch-on
     starts) and where it gets back to 0 (fully off)."""
     a = result.activation[:, i] > 1e-9
     return np.nonzero(a[1:] & ~a[:-1])[0] + 1, np.nonzero(~a[1:] & a[:-1])[0] + 1
 
 
-def rejoin_windows(result, i: int) -> List[Tuple[float, float]]:
+def rejoin_windows(result: SimulationResult, i: int) -> List[Tuple[float, float]]:
     """The fresh TBG windows [t, t + rejoin_time] of a task that gave way
-    (``yield_to`` with ``rejoin_time``): each starts where the activation
-    rises again after having fallen."""
-    spec = _scenario_task(result, result.task_names[i])
-    rt = spec.get("rejoin_time")
-    if not rt:
-        return []
-    a = result.activation[:, i]
-    da = np.diff(a)
-    out: List[Tuple[float, float]] = []
-    fell = False
-    for k in range(1, len(da)):
-        if da[k - 1] < -1e-12:
-            fell = True
-        if fell and da[k] > 1e-12 and da[k - 1] <= 1e-12:
-            t0 = float(result.t[k])
-            out.append((t0, t0 + float(rt)))
-            fell = False
-    return out
+    (``yield_to`` with ``rejoin_time``), as the controller used them (the
+    result's ``gain_windows`` after the configured one)."""
+    rec = result.tasks[i]
+    used = rec.gain_windows
+    if rec.tbg is not None and used and used[0] == rec.tbg:
+        used = used[1:]
+    return [(w.t0, w.tf) for w in used]
 
 
-def tbg_windows(result, i: int) -> List[Tuple[float, float]]:
-    """Every prescribed-time window of task i: its own [t0, tf], then the
-    rejoin windows."""
-    if not result.is_tbg(i):
-        return []
-    return [(float(result.tbg_t0[i]), float(result.tbg_tf[i]))] + rejoin_windows(result, i)
+def tbg_windows(result: SimulationResult, i: int) -> List[Tuple[float, float]]:
+    """Every prescribed-time window task i's gain used: its own [t0, tf], then
+    the rejoin windows."""
+    return [(w.t0, w.tf) for w in result.tasks[i].gain_windows]
 
 
-def time_base(result, i: int) -> Tuple[np.ndarray, np.ndarray]:
+def time_base(result: SimulationResult, i: int) -> Tuple[np.ndarray, np.ndarray]:
     """ζ(t) and ζ̇(t) of TBG task i, window by window (the core's TBG gain)."""
     from ..gains import TBG
 
     t = result.t
     zeta, zeta_dot = np.zeros_like(t), np.zeros_like(t)
-    windows = tbg_windows(result, i)
-    d = result.delta[i] if result.delta[i] is not None else 0.01
-    for w, (t0, tf) in enumerate(windows):
-        end = windows[w + 1][0] if w + 1 < len(windows) else np.inf
+    windows = result.tasks[i].gain_windows
+    for w, (t0, tf, _, d) in enumerate(windows):
+        end = windows[w + 1].t0 if w + 1 < len(windows) else np.inf
         sel = (t >= (t0 if w else -np.inf)) & (t < end)
         g = TBG(t0=t0, tf=tf, alpha0=0.0, delta=d)
         zeta[sel] = g.zeta(t[sel])
@@ -205,7 +198,7 @@ def time_base(result, i: int) -> Tuple[np.ndarray, np.ndarray]:
     return zeta, zeta_dot
 
 
-def _legend_outside(ax, handles: Sequence[Any], title: Optional[str] = None, fontsize: float = 7.5) -> None:
+def _legend_outside(ax: Axes, handles: Sequence[Any], title: Optional[str] = None, fontsize: float = 7.5) -> None:
     """A legend beside the axes (right), never over the data."""
     if handles:
         ax.legend(handles=list(handles), loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=fontsize,
@@ -236,18 +229,22 @@ def _new_figure(size: Tuple[float, float]) -> Figure:
     return fig
 
 
-def _title(result) -> str:
+def _title(result: SimulationResult) -> str:
     name = None
     if isinstance(result.scenario, dict):
         name = result.scenario.get("name")
     return f"{name}: " if name else ""
 
 
+PLACED: "weakref.WeakSet[Figure]" = weakref.WeakSet()
+"""Figures whose margins :func:`_place` set (saved as they are, not cropped)."""
+
+
 def _place(fig: Figure, *, left: float = 0.95, right: float = 0.25, bottom: float = 0.6, top: float = 0.55,
            hspace: float = 0.35, wspace: float = 0.9) -> None:
     """Fixed margins in inches, widened on the right for the legends beside
     the axes (measured, so nothing is cut) and on the left for long labels."""
-    renderer = fig.canvas.get_renderer()
+    renderer = fig.canvas.get_renderer()  # type: ignore[attr-defined]  # an Agg canvas (matplotlib types the base)
     w, h = fig.get_size_inches()
     extra = 0.0
     for ax in fig.axes:
@@ -258,4 +255,4 @@ def _place(fig: Figure, *, left: float = 0.95, right: float = 0.25, bottom: floa
     fig.set_size_inches(w_new, h)
     fig.subplots_adjust(left=left / w_new, right=1 - (right + extra) / w_new, bottom=bottom / h, top=1 - top / h,
                         hspace=hspace, wspace=wspace)
-    fig._teamstack_placed = True
+    PLACED.add(fig)

@@ -12,7 +12,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from ..errors import InvalidArgumentError
-from .style import DPI
+from .style import DPI, PLACED
 
 
 def _save(fig: Figure, path: Path, fmt: str) -> None:
@@ -20,7 +20,7 @@ def _save(fig: Figure, path: Path, fmt: str) -> None:
 
     The figures of a run set their own margins (_place), so one draw per
     file; the comparison figures are cropped to what they draw."""
-    if getattr(fig, "_teamstack_placed", False):
+    if fig in PLACED:
         fig.savefig(path, format=fmt, dpi=DPI)
     else:
         fig.savefig(path, format=fmt, dpi=DPI, bbox_inches="tight")
