@@ -16,14 +16,17 @@ from __future__ import annotations
 
 import sys
 import types
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .run import SweepOutcome
 
 __all__ = ["sweep", "load_study", "report", "read_runs", "bundled_studies"]
 
 
 def sweep(study: Any, out: Any, *, client: Any = None, scheduler: Any = None, workers: Any = None,
           serial: bool = False, batch_size: Any = None, save_trajectories: bool = False, dashboard: bool = False,
-          progress: bool = True):
+          progress: bool = True) -> SweepOutcome:
     """Run (or resume) a study and write ``out/runs.parquet`` and ``out/sweep.json``.
 
     Parameters
@@ -73,7 +76,7 @@ def __getattr__(name: str) -> Any:
 class _Package(types.ModuleType):
     """``teamstack.sweep`` is both this package and, called, :func:`sweep`."""
 
-    def __call__(self, *args: Any, **kwargs: Any):
+    def __call__(self, *args: Any, **kwargs: Any) -> SweepOutcome:
         return sweep(*args, **kwargs)
 
 

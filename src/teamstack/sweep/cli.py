@@ -12,11 +12,12 @@ from __future__ import annotations
 
 import argparse
 import sys
+from typing import Any
 
 __all__ = ["add_commands"]
 
 
-def add_commands(sub) -> None:
+def add_commands(sub: Any) -> None:  # the subparsers action of the CLI
     """Add ``sweep`` and ``sweep-report`` to the tool's subparsers."""
     p = sub.add_parser("sweep", help="run a parameter sweep / Monte Carlo study on Dask (resumable)")
     p.add_argument("study", metavar="STUDY",

@@ -18,7 +18,7 @@ from ..errors import ScenarioError
 __all__ = ["apply_overrides"]
 
 
-def apply_overrides(scenario, overrides: Mapping[str, Any]):
+def apply_overrides(scenario: Any, overrides: Mapping[str, Any]) -> Any:
     """A copy of ``scenario`` with ``overrides`` (``{"tasks.goal_R1.gain.tf": 40, ...}``) applied."""
     if not overrides:
         return scenario
@@ -63,10 +63,10 @@ def _set(obj: Any, keys: list, value: Any, path: str) -> Any:
     if isinstance(obj, dict):
         if key not in obj:
             raise ScenarioError(f"unknown key {key!r}", key=path)
-        new = dict(obj)
-        new[key] = _set(obj[key], keys[1:], value, path) if len(keys) > 1 else _convert(obj[key], value, path)
-        return new
-    if not dataclasses.is_dataclass(obj):
+        changed = dict(obj)
+        changed[key] = _set(obj[key], keys[1:], value, path) if len(keys) > 1 else _convert(obj[key], value, path)
+        return changed
+    if not dataclasses.is_dataclass(obj) or isinstance(obj, type):
         raise ScenarioError(f"cannot set {key!r} on {obj!r}", key=path)
     names = {f.name for f in dataclasses.fields(obj)}
     if key not in names:
@@ -81,12 +81,13 @@ def _set(obj: Any, keys: list, value: Any, path: str) -> Any:
     if key == "pose" and len(new) == 2:
         new = (new[0], new[1], 0.0)
     changes: Dict[str, Any] = {key: new}
-    if key == "position" and getattr(obj, "waypoints", None):
-        changes["waypoints"] = (tuple(new),) + tuple(obj.waypoints[1:])
+    waypoints = getattr(obj, "waypoints", None)  # an obstacle's path starts at its position
+    if key == "position" and waypoints:
+        changes["waypoints"] = (tuple(new),) + tuple(waypoints[1:])
     return dataclasses.replace(obj, **changes)
 
 
-def _replace_path(scenario, path: str, value: Any):
+def _replace_path(scenario: Any, path: str, value: Any) -> Any:
     parts = path.split(".")
     section = parts[0]
     if section in ("robots", "obstacles", "tasks"):

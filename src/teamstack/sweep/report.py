@@ -28,12 +28,12 @@ __all__ = ["report", "format_table", "metric_columns"]
 _FLAGS = ("success", "success.arrived", "success.clear")
 
 
-def _column(table, name: str) -> np.ndarray:
+def _column(table: Any, name: str) -> np.ndarray:
     values = table.column(name).to_pylist()
     return np.array([np.nan if v is None else float(v) for v in values], dtype=float)
 
 
-def metric_columns(table, params: Sequence[str]) -> List[str]:
+def metric_columns(table: Any, params: Sequence[str]) -> List[str]:
     """Numeric metric columns (not the run id, seed, parameters or flags)."""
     import pyarrow as pa
 
@@ -59,7 +59,7 @@ def _g(x: float) -> str:
     return "-" if not math.isfinite(x) else f"{x:.4g}"
 
 
-def format_table(table, doc: Dict[str, Any]) -> str:
+def format_table(table: Any, doc: Dict[str, Any]) -> str:
     """The text table printed by ``teamstack sweep-report``."""
     params = list(doc.get("parameter_columns") or [])
     n = table.num_rows
@@ -99,12 +99,12 @@ def format_table(table, doc: Dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def _save(fig, path: Path) -> Path:
+def _save(fig: Any, path: Path) -> Path:
     _atomic_write(path, lambda tmp: fig.savefig(tmp, format="png", dpi=110))
     return path
 
 
-def _grid(n: int, cols: int = 4):
+def _grid(n: int, cols: int = 4) -> Tuple[Any, List[Any]]:
     import matplotlib.pyplot as plt
 
     cols = max(1, min(cols, n))
@@ -115,7 +115,7 @@ def _grid(n: int, cols: int = 4):
     return fig, list(axes.flat[:n])
 
 
-def _distributions(table, metrics: List[str], doc: Dict[str, Any], path: Path) -> Optional[Path]:
+def _distributions(table: Any, metrics: List[str], doc: Dict[str, Any], path: Path) -> Optional[Path]:
     import matplotlib.pyplot as plt
 
     # the ratio stands for the error at t_f and the residual; step time by its median
@@ -169,7 +169,7 @@ def _bins(x: np.ndarray) -> Tuple[np.ndarray, List[float]]:
     return idx, centres
 
 
-def _success_plot(table, params: List[str], path: Path, doc: Dict[str, Any]) -> Optional[Path]:
+def _success_plot(table: Any, params: List[str], path: Path, doc: Dict[str, Any]) -> Optional[Path]:
     import matplotlib.pyplot as plt
 
     flags = [f for f in _FLAGS if f in table.column_names]

@@ -26,7 +26,7 @@ import sys
 import time
 import uuid
 from pathlib import Path
-from typing import Any, Dict, List, Optional, Sequence, Tuple, Union
+from typing import Any, Callable, Dict, List, Optional, Sequence, Tuple, Union
 
 from ..errors import SweepError
 from .spec import RunSpec, Study, flatten_value, load_study, parameter_columns
@@ -94,7 +94,7 @@ def _describe(overrides: Dict[str, Any]) -> str:
     return ", ".join(f"{k} = {v!r}" for k, v in overrides.items())
 
 
-def run_batch(scenario, runs: Sequence[RunSpec], success: Dict[str, float],
+def run_batch(scenario: Any, runs: Sequence[RunSpec], success: Dict[str, float],
               save_trajectories: bool = False) -> Tuple[List[Dict[str, Any]], List[Any]]:
     """Simulate ``runs`` (applying each run's values to ``scenario``); one row per run.
 
@@ -135,7 +135,7 @@ def run_batch(scenario, runs: Sequence[RunSpec], success: Dict[str, float],
 # --------------------------------------------------------------------------
 
 
-def _atomic_write(path: Path, write) -> None:
+def _atomic_write(path: Path, write: Callable[[Path], object]) -> None:
     """Write ``path`` through teamstack's safe writer (``results/output.py``): a
     temporary sibling renamed into place, recorded in the directory's manifest;
     a file of the user's is refused, never replaced."""
@@ -153,7 +153,7 @@ def _write_json(path: Path, doc: Dict[str, Any]) -> None:
     _atomic_write(path, write)
 
 
-def _table(rows: List[Dict[str, Any]]):
+def _table(rows: List[Dict[str, Any]]) -> Any:  # a pyarrow.Table
     import pyarrow as pa
 
     names: List[str] = []
@@ -176,7 +176,7 @@ def _table(rows: List[Dict[str, Any]]):
     return pa.table(arrays)
 
 
-def _write_parquet(path: Path, table) -> None:
+def _write_parquet(path: Path, table: Any) -> None:
     import pyarrow.parquet as pq
 
     _atomic_write(path, lambda tmp: pq.write_table(table, tmp))
@@ -324,7 +324,7 @@ def _remove_parts(directory: Path, parts: List[Path]) -> None:
             pdir.rmdir()
 
 
-def read_runs(directory: Union[str, os.PathLike]):
+def read_runs(directory: Union[str, os.PathLike]) -> Any:  # a pyarrow.Table
     """``DIR/runs.parquet`` as a :class:`pyarrow.Table` (raises SweepError when missing)."""
     import pyarrow.parquet as pq
 
@@ -443,7 +443,7 @@ def run_sweep(study: Union[Study, str, os.PathLike], out: Union[str, os.PathLike
     return outcome
 
 
-def local_cluster(workers: Optional[int] = None, *, dashboard: bool = False):
+def local_cluster(workers: Optional[int] = None, *, dashboard: bool = False) -> Any:  # a distributed.LocalCluster
     """The embedded cluster of ``teamstack sweep``: ``workers`` processes (default:
     one per core) of one thread each, on 127.0.0.1; the dashboard (on
     127.0.0.1:8787) only when asked."""
@@ -461,8 +461,9 @@ def local_cluster(workers: Optional[int] = None, *, dashboard: bool = False):
         config=dask.config.merge(dask.config.config, WORKER_CONFIG))
 
 
-def _run_dask(study: Study, todo: List[RunSpec], success: Dict[str, float], save_trajectories: bool, record,
-              *, client, scheduler, workers, batch_size, dashboard) -> Tuple[int, List[str]]:
+def _run_dask(study: Study, todo: List[RunSpec], success: Dict[str, float], save_trajectories: bool,
+              record: Callable[..., Any], *, client: Any, scheduler: Optional[str], workers: Optional[int],
+              batch_size: Optional[int], dashboard: bool) -> Tuple[int, List[str]]:
     try:
         import distributed
     except ImportError:

@@ -32,7 +32,7 @@ import json
 import math
 import os
 from pathlib import Path
-from typing import Annotated, Any, Dict, List, Literal, Optional, Tuple, Union
+from typing import TYPE_CHECKING, Annotated, Any, Dict, Iterable, List, Literal, Optional, Tuple, Union, get_args
 
 import numpy as np
 import yaml
@@ -40,8 +40,11 @@ from pydantic import BeforeValidator, Field, ValidationError, WithJsonSchema, mo
 from pydantic_core import PydanticCustomError
 
 from ..errors import ScenarioError
-from ..scenario.schema import ERROR_TYPE, Section, check_number, error, integer, number
+from ..scenario.schema import ERROR_TYPE, Meta, Section, check_number, error, integer, number
 from ..scenario.yamltree import describe, did_you_mean
+
+if TYPE_CHECKING:  # pragma: no cover
+    from ..scenario.loader import Scenario
 
 __all__ = [
     "SweepSpec",
@@ -74,10 +77,12 @@ def _numbers(v: Any, what: str) -> Any:
     return v
 
 
-def numbers(what: str, description: str) -> Any:
-    """A number or a list of numbers (one per element of a list value)."""
-    return Annotated[Union[float, List[float]], BeforeValidator(lambda v: _numbers(v, what)),
-                     Field(description=description)]
+Numbers = Union[float, List[float]]
+
+
+def numbers(what: str, description: str) -> Meta:
+    """A number or a list of numbers (one per element of a list value): ``Annotated[Numbers, numbers(...)]``."""
+    return Meta(BeforeValidator(lambda v: _numbers(v, what)), Field(description=description))
 
 
 Value = Annotated[Any, WithJsonSchema({"description": "a value of the swept key (number, list, string)"})]
@@ -159,8 +164,8 @@ class Uniform(_Sampler):
 
     what = "a uniform sampler"
     sampler: Literal["uniform"]
-    low: numbers("low", "lower bound(s)")
-    high: numbers("high", "upper bound(s)")
+    low: Annotated[Numbers, numbers("low", "lower bound(s)")]
+    high: Annotated[Numbers, numbers("high", "upper bound(s)")]
 
     @model_validator(mode="after")
     def _check(self) -> "Uniform":
@@ -175,10 +180,10 @@ class Normal(_Sampler):
 
     what = "a normal sampler"
     sampler: Literal["normal"]
-    mean: numbers("mean", "mean(s)")
-    std: numbers("std", "standard deviation(s), >= 0")
-    low: Optional[numbers("low", "clip below (optional)")] = None
-    high: Optional[numbers("high", "clip above (optional)")] = None
+    mean: Annotated[Numbers, numbers("mean", "mean(s)")]
+    std: Annotated[Numbers, numbers("std", "standard deviation(s), >= 0")]
+    low: Optional[Annotated[Numbers, numbers("low", "clip below (optional)")]] = None
+    high: Optional[Annotated[Numbers, numbers("high", "clip above (optional)")]] = None
 
     @model_validator(mode="after")
     def _check(self) -> "Normal":
@@ -198,9 +203,9 @@ class Perturb(_Sampler):
 
     what = "a perturb sampler"
     sampler: Literal["perturb"]
-    std: Optional[numbers("std", "standard deviation(s) of a normal offset, >= 0")] = None
-    clip: Optional[numbers("clip", "largest offset(s) of a normal offset, >= 0")] = None
-    half_width: Optional[numbers("half_width", "half width(s) of a uniform offset, >= 0")] = None
+    std: Optional[Annotated[Numbers, numbers("std", "standard deviation(s) of a normal offset, >= 0")]] = None
+    clip: Optional[Annotated[Numbers, numbers("clip", "largest offset(s) of a normal offset, >= 0")]] = None
+    half_width: Optional[Annotated[Numbers, numbers("half_width", "half width(s) of a uniform offset, >= 0")]] = None
 
     @model_validator(mode="after")
     def _check(self) -> "Perturb":
@@ -217,7 +222,7 @@ class Perturb(_Sampler):
 
 
 _SAMPLER_MODELS = (Constant, Choice, Sequence, Grid, Uniform, Normal, Perturb)
-SAMPLERS: Tuple[str, ...] = tuple(m.model_fields["sampler"].annotation.__args__[0] for m in _SAMPLER_MODELS)
+SAMPLERS: Tuple[str, ...] = tuple(get_args(m.model_fields["sampler"].annotation)[0] for m in _SAMPLER_MODELS)
 """The sampler names of the ``sweep:`` block."""
 
 
@@ -233,8 +238,8 @@ def _sampler_tag(v: Any) -> Any:
     return v
 
 
-Sampler = Annotated[Union[_SAMPLER_MODELS], Field(discriminator="sampler"),  # type: ignore[valid-type]
-                    BeforeValidator(_sampler_tag)]
+Sampler = Annotated[Union[Constant, Choice, Sequence, Grid, Uniform, Normal, Perturb],  # the _SAMPLER_MODELS
+                    Field(discriminator="sampler"), BeforeValidator(_sampler_tag)]
 
 DEFAULT_RESIDUAL_RATIO_MAX = 2.0
 """A TBG task has arrived at t_f when its error there is at most this many δ-residuals."""
@@ -300,15 +305,15 @@ _COLLECTIONS = ("robots", "obstacles", "tasks")
 _SECTIONS = ("robots", "obstacles", "tasks", "simulation", "levels")
 
 
-def _suggest(word: str, choices) -> str:
+def _suggest(word: str, choices: Iterable[str]) -> str:
     return did_you_mean(word, list(choices))
 
 
-def _names(scenario, section: str) -> List[str]:
+def _names(scenario: Scenario, section: str) -> List[str]:
     return [item.name for item in getattr(scenario, section)]
 
 
-def expand_path(scenario, path: str) -> List[str]:
+def expand_path(scenario: Scenario, path: str) -> List[str]:
     """``robots.*.pose`` -> ``[robots.R1.pose, robots.R2.pose, ...]``; other paths unchanged.
 
     Raises ValueError naming the path for an unknown section or name.
@@ -329,7 +334,7 @@ def expand_path(scenario, path: str) -> List[str]:
     return [path]
 
 
-def base_value(scenario, path: str) -> Any:
+def base_value(scenario: Scenario, path: str) -> Any:
     """The scenario's current value at ``path``, read from :meth:`Scenario.to_dict`
     (named entries of lists by their name, levels by their number; plain Python)."""
     doc: Any = scenario.to_dict()
@@ -469,7 +474,7 @@ def _error_from(exc: ValidationError, *, text: str, prefix: Tuple[Any, ...], sou
     return ScenarioError(msg, path=source or "<string>", line=_line_of(text, full), key=_key(full))
 
 
-def parse_sweep(data: Any, scenario, *, text: str = "", source: Optional[str] = None,
+def parse_sweep(data: Any, scenario: Scenario, *, text: str = "", source: Optional[str] = None,
                 prefix: Tuple[Any, ...] = ("sweep",), name: Optional[str] = None) -> Study:
     """Validate a ``sweep:`` mapping against ``scenario`` and return the :class:`Study`.
 
@@ -509,7 +514,9 @@ def parse_sweep(data: Any, scenario, *, text: str = "", source: Optional[str] = 
 
 
 def _perturb_shape(sampler: Perturb, base: Any, path: str) -> None:
-    width = np.size(sampler.std if sampler.std is not None else sampler.half_width)
+    offset = sampler.std if sampler.std is not None else sampler.half_width
+    assert offset is not None  # exactly one of the two (Perturb)
+    width = np.size(offset)
     if not isinstance(base, (list, tuple, int, float)) or isinstance(base, bool):
         raise ValueError(f"path {path!r}: perturb needs a number or a list of numbers, the scenario has {base!r}")
     n = len(base) if isinstance(base, (list, tuple)) else 1
@@ -571,7 +578,7 @@ def _shape_like(draw: np.ndarray, template: Any) -> Any:
     return [float(x) for x in draw]
 
 
-def _draw(sampler, rng: np.random.Generator, base: Any) -> Any:
+def _draw(sampler: Any, rng: np.random.Generator, base: Any) -> Any:
     if isinstance(sampler, Choice):
         p = None
         if sampler.weights is not None:
