@@ -57,6 +57,7 @@ def test_records_hold_the_scenario_tasks(exp1: tuple[ts.Scenario, SimulationResu
         assert rec.activation.shape == rec.gain.shape == (result.n_samples,)
         g = spec.gain
         if g.type == "tbg":
+            assert g.t0 is not None and g.tf is not None
             assert rec.tbg == GainWindow(g.t0, g.tf, g.alpha0, g.delta)
             assert rec.gain_windows[0] == rec.tbg
         else:
