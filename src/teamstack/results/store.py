@@ -312,8 +312,10 @@ class TaskRecord:
     """(K,) activation in [0, 1]."""
     gain: np.ndarray = field(repr=False)
     """(K,) gain alpha(t) [1/s] (NaN while the task is absent)."""
-    tbg: Optional[GainWindow] = None
-    gain_windows: Tuple[GainWindow, ...] = ()
+    tbg: Optional[GainWindow]
+    """The configured TBG window (None for a constant gain)."""
+    gain_windows: Tuple[GainWindow, ...]
+    """The TBG windows the gain used, in order (the configured one, then each rejoin's)."""
 
     @property
     def dim(self) -> int:
@@ -590,18 +592,22 @@ class SimulationResult:
 
     @property
     def task_names(self) -> List[str]:
+        """The tasks' names, in the order of :attr:`tasks`."""
         return [r.name for r in self.tasks]
 
     @property
     def task_levels(self) -> List[int]:
+        """Each task's priority level (1 = highest)."""
         return [r.level for r in self.tasks]
 
     @property
     def task_kinds(self) -> List[str]:
+        """Each task's kind (``goal``, ``circle``, ...)."""
         return [r.kind for r in self.tasks]
 
     @property
     def task_robots(self) -> List[List[str]]:
+        """Each task's robots."""
         return [list(r.robots) for r in self.tasks]
 
     @property
@@ -621,18 +627,22 @@ class SimulationResult:
 
     @property
     def tbg_t0(self) -> List[Optional[float]]:
+        """Each task's configured TBG start t0 [s] (None without a TBG gain)."""
         return list(self._tbg[0])
 
     @property
     def tbg_tf(self) -> List[Optional[float]]:
+        """Each task's configured TBG convergence time tf [s] (None without a TBG gain)."""
         return list(self._tbg[1])
 
     @property
     def delta(self) -> List[Optional[float]]:
+        """Each task's TBG residual parameter δ (None without a TBG gain)."""
         return list(self._tbg[2])
 
     @property
     def tbg_alpha0(self) -> List[Optional[float]]:
+        """Each task's TBG constant part α0 [1/s] (None without a TBG gain)."""
         return list(self._tbg[3])
 
     # ------------------------------------------------------------------ sizes
