@@ -433,6 +433,9 @@ def test_local_cluster_workers_run_without_the_dask_profiler():
         (enabled,) = client.run(lambda: dask.config.get("distributed.worker.profile.enabled")).values()
         (callbacks,) = client.run(lambda dask_worker: sorted(dask_worker.periodic_callbacks)).values()
         # the rest of the user's dask configuration reaches the workers too
-        (tick,) = client.run(lambda: dask.config.get("distributed.admin.tick.interval")).values()
+        (saturation,) = client.run(lambda: dask.config.get("distributed.scheduler.worker-saturation")).values()
+        (tick,) = client.run(lambda dask_worker: dask_worker.periodic_callbacks["tick"].callback_time).values()
     assert enabled is False and "profile-cycle" not in callbacks
-    assert tick == dask.config.get("distributed.admin.tick.interval")
+    assert saturation == dask.config.get("distributed.scheduler.worker-saturation")
+    assert tick == 1000  # ms: the event-loop tick of the workers, 20 ms by default
+    assert dask.config.get("distributed.admin.tick.interval") == "20ms"  # this process's own config is unchanged

@@ -48,11 +48,15 @@ BATCHES_PER_WORKER = 4
 """Guided batch sizes: each batch takes about 1/(BATCHES_PER_WORKER * workers) of the runs still to
 plan, at most MAX_BATCH and at least 1/(8 * BATCHES_PER_WORKER * workers) of all of them, so the
 batches shrink towards the end and the workers finish together."""
-WORKER_CONFIG = {"distributed": {"worker": {"profile": {"enabled": False}}}}
-"""Dask configuration of the embedded cluster's workers. Dask's statistical profiler samples the
-task thread's stack every 10 ms; on a study of short runs it took about a fifth of each worker's
-CPU time (bench/README.md), so it is off. Give the same setting to the workers of an external
-cluster: ``DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False dask worker ...`` (docs/sweeps.md)."""
+WORKER_CONFIG = {"distributed.worker.profile.enabled": False, "distributed.worker.memory.monitor-interval": "1s",
+                 "distributed.admin.tick.interval": "1s", "distributed.admin.system-monitor.interval": "5s"}
+"""Dask configuration of the embedded cluster (scheduler, nannies and workers). Dask's statistical
+profiler samples the task thread's stack every 10 ms; on a study of short runs it took about a
+sixth of each worker's CPU time (bench/README.md), so it is off. The event-loop tick (20 ms), the
+system monitor (0.5 s) and the nannies' memory monitor (0.1 s) only serve diagnostics and the
+dashboard; at their defaults an idle 2-worker cluster took about a tenth of a core. Give the same
+settings to the workers of an external cluster, e.g.
+``DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False dask worker ...`` (docs/sweeps.md)."""
 
 
 class SweepOutcome:
@@ -452,13 +456,15 @@ def local_cluster(workers: Optional[int] = None, *, dashboard: bool = False) -> 
     import dask.config
     import distributed
 
-    return distributed.LocalCluster(
-        n_workers=workers or _cores(), threads_per_worker=1, processes=True, host="127.0.0.1",
-        dashboard_address="127.0.0.1:8787" if dashboard else None, silence_logs=logging.ERROR,
-        # without the dashboard the scheduler's small HTTP server takes any free port
-        scheduler_kwargs=None if dashboard else {"dashboard_address": "127.0.0.1:0"},
-        # each worker's nanny gives its worker this configuration (it replaces top-level keys: a full copy)
-        config=dask.config.merge(dask.config.config, WORKER_CONFIG))
+    with dask.config.set(WORKER_CONFIG):  # the scheduler and the nannies read it when they start
+        config = dask.config.merge(dask.config.config)
+        return distributed.LocalCluster(
+            n_workers=workers or _cores(), threads_per_worker=1, processes=True, host="127.0.0.1",
+            dashboard_address="127.0.0.1:8787" if dashboard else None, silence_logs=logging.ERROR,
+            # without the dashboard the scheduler's small HTTP server takes any free port
+            scheduler_kwargs=None if dashboard else {"dashboard_address": "127.0.0.1:0"},
+            # each worker's nanny gives its worker this configuration (it replaces top-level keys: a full copy)
+            config=config)
 
 
 def _run_dask(study: Study, todo: List[RunSpec], success: Dict[str, float], save_trajectories: bool,
