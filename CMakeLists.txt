@@ -35,6 +35,8 @@ add_library(teamstack_core STATIC
   cpp/src/gains.cpp
   cpp/src/solver.cpp
   cpp/src/solver_active_set.cpp
+  cpp/src/solver_fast_path.cpp
+  cpp/src/sparse_qp.cpp
   cpp/src/activation.cpp
   cpp/src/controller.cpp
   cpp/src/controller_edits.cpp

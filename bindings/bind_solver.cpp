@@ -1,6 +1,8 @@
 // Python bindings: Levels and the strict-hierarchy solver.
 #include "common.hpp"
 
+#include <nanobind/stl/pair.h>
+
 namespace teamstack_py {
 
 void bind_solver(nb::module_& m) {
@@ -70,23 +72,31 @@ void bind_solver(nb::module_& m) {
       });
   nb::class_<HierarchyResult>(m, "HierarchyResult", "Solution of a hierarchy: .qdot (n,) and .levels.")
       .def_ro("qdot", &HierarchyResult::qdot, "The solution q̇, shape (n,).")
-      .def_ro("levels", &HierarchyResult::levels, "One LevelReport per level, in priority order.");
-  auto make_options = [](double rank_tolerance, double absolute_tolerance, int max_iterations, double slack_tolerance) {
+      .def_ro("levels", &HierarchyResult::levels, "One LevelReport per level, in priority order.")
+      .def_ro("fast_path", &HierarchyResult::fast_path,
+              "The answer came from the fast path (one sparse QP, docs/design.md#fast-path).")
+      .def_ro("fast_path_fallback", &HierarchyResult::fast_path_fallback,
+              "The fast path applied but its QP found no common point of the inequality rows above (or hit its\n"
+              "cap): the general lexicographic path gave the answer.");
+  auto make_options = [](double rank_tolerance, double absolute_tolerance, int max_iterations, double slack_tolerance,
+                         bool fast_path) {
     SolverOptions o;
     o.rank_tolerance = rank_tolerance;
     o.absolute_tolerance = absolute_tolerance;
     o.max_iterations = max_iterations;
     o.slack_tolerance = slack_tolerance;
+    o.fast_path = fast_path;
     o.validate();
     return o;
   };
   m.def("solve_hierarchy",
         [make_options](const std::vector<Level>& levels, double rank_tolerance, double absolute_tolerance,
-                       int max_iterations, double slack_tolerance) {
-          return solve_hierarchy(levels, make_options(rank_tolerance, absolute_tolerance, max_iterations, slack_tolerance));
+                       int max_iterations, double slack_tolerance, bool fast_path) {
+          return solve_hierarchy(levels, make_options(rank_tolerance, absolute_tolerance, max_iterations, slack_tolerance,
+                                                      fast_path));
         },
         "levels"_a, "rank_tolerance"_a = defaults::rank_tolerance, "absolute_tolerance"_a = defaults::absolute_tolerance,
-        "max_iterations"_a = 0, "slack_tolerance"_a = SolverOptions{}.slack_tolerance,
+        "max_iterations"_a = 0, "slack_tolerance"_a = SolverOptions{}.slack_tolerance, "fast_path"_a = true,
         "Solve the strict hierarchy; levels[0] has the highest priority. Equality levels follow eqs. (8)-(9);\n"
         "levels with bounds are solved lexicographically (docs/design.md#inequalities).");
   nb::class_<HierarchySolver>(m, "HierarchySolver",
@@ -94,14 +104,102 @@ void bind_solver(nb::module_& m) {
                               "its last solve, from which the next solve starts (warm start). The options are those of solve_hierarchy.")
       .def("__init__",
            [make_options](HierarchySolver* self, double rank_tolerance, double absolute_tolerance, int max_iterations,
-                          double slack_tolerance) {
-             new (self) HierarchySolver(make_options(rank_tolerance, absolute_tolerance, max_iterations, slack_tolerance));
+                          double slack_tolerance, bool fast_path) {
+             new (self) HierarchySolver(
+                 make_options(rank_tolerance, absolute_tolerance, max_iterations, slack_tolerance, fast_path));
            },
            "rank_tolerance"_a = defaults::rank_tolerance, "absolute_tolerance"_a = defaults::absolute_tolerance,
-           "max_iterations"_a = 0, "slack_tolerance"_a = SolverOptions{}.slack_tolerance)
-      .def("solve", [](HierarchySolver& s, const std::vector<Level>& levels) { return s.solve(levels); }, "levels"_a,
-           "Solve the hierarchy (as solve_hierarchy), starting from the last solve's active sets.")
+           "max_iterations"_a = 0, "slack_tolerance"_a = SolverOptions{}.slack_tolerance, "fast_path"_a = true)
+      .def("solve",
+           [](HierarchySolver& s, std::optional<std::vector<Level>> levels) {
+             if (levels) return s.solve(*levels);
+             return s.solve_prepared();
+           },
+           "levels"_a = nb::none(),
+           "Solve the given levels, or with no argument the prepared ones (prepare(), set_bounds(), set_rate()).")
+      .def("prepare", [](HierarchySolver& s, std::vector<Level> levels) { s.prepare(std::move(levels)); }, "levels"_a,
+           "Keep a copy of the levels for solve() without arguments; their bounds and rates can then be changed\n"
+           "in place (set_bounds, set_rate), and what depends only on the Jacobians is reused between solves.")
+      .def("set_bounds",
+           [](HierarchySolver& s, int level, nb::handle lower, nb::handle upper) {
+             CArray lo, hi;
+             if (!lower.is_none()) lo = as_array(lower, "lower");
+             if (!upper.is_none()) hi = as_array(upper, "upper");
+             s.set_bounds(level, lower.is_none() ? nullptr : lo.data(), lower.is_none() ? 0 : static_cast<int>(lo.size()),
+                          upper.is_none() ? nullptr : hi.data(), upper.is_none() ? 0 : static_cast<int>(hi.size()));
+           },
+           "level"_a, "lower"_a.none() = nb::none(), "upper"_a.none() = nb::none(),
+           "Replace the bounds of a prepared bounded level (numbered from 1; None keeps that side).")
+      .def("set_rate",
+           [](HierarchySolver& s, int level, nb::handle rate) {
+             CArray r = as_array(rate, "rate");
+             s.set_rate(level, r.data(), static_cast<int>(r.size()));
+           },
+           "level"_a, "rate"_a, "Replace the rates of a prepared equality level (numbered from 1).")
+      .def_prop_ro("prepared", [](const HierarchySolver& s) { return s.prepared(); }, "The prepared levels (copies).")
       .def("reset_warm_start", &HierarchySolver::reset_warm_start, "Forget the active sets of the last solve.");
+
+  // ------------------------------------------------------------ SparseQP
+  nb::class_<SparseQPReport>(m, "SparseQPReport", "Outcome of a SparseQP solve.")
+      .def_ro("iterations", &SparseQPReport::iterations, "Iterations of the last solve.")
+      .def_ro("infeasible", &SparseQPReport::infeasible, "The bounds have no common point.")
+      .def_ro("hit_cap", &SparseQPReport::hit_cap, "Stopped at max_iterations.")
+      .def_prop_ro("rows", [](const SparseQPReport& r) { return r.rows; }, "Working-set rows at the end.")
+      .def_prop_ro("sides", [](const SparseQPReport& r) { return std::vector<int>(r.sides.begin(), r.sides.end()); },
+                   "Their held sides: +1 upper, -1 lower.")
+      .def_prop_ro("multipliers", [](const SparseQPReport& r) { return r.multipliers; },
+                   "Their multipliers λ >= 0: Hx − Jᵀt = Σ λ_i (−side_i) a_i.");
+  auto to_csr = [](nb::handle M, const char* what, int cols) {
+    Eigen::MatrixXd D = as_matrix(M, what);
+    if (cols >= 0 && D.cols() != cols) {
+      std::ostringstream s;
+      s << what << ": expected " << cols << " columns, got " << D.cols();
+      throw_shape(s.str());
+    }
+    require_finite(D, what);
+    SparseRows R;
+    R.clear(static_cast<int>(D.cols()));
+    for (Eigen::Index i = 0; i < D.rows(); ++i) R.push_dense_row(D, static_cast<int>(i));
+    return R;
+  };
+  nb::class_<SparseQP>(m, "SparseQP",
+                       "min ½‖J x − t‖² subject to lower <= A x <= upper, J of full column rank: the dual active-set\n"
+                       "kernel of the fast path (cpp/include/teamstack/sparse_qp.hpp). Keeps its working set between\n"
+                       "solves (warm start). Arrays are dense here; the C++ interface takes sparse rows.")
+      .def("__init__",
+           [](SparseQP* self, int max_iterations) {
+             if (max_iterations < 0) throw_invalid("max_iterations: expected >= 0 (0: automatic)");
+             SparseQPOptions o;
+             o.max_iterations = max_iterations;
+             new (self) SparseQP(o);
+           },
+           "max_iterations"_a = 0)
+      .def("set_objective",
+           [to_csr](SparseQP& s, nb::handle J) {
+             if (!s.set_objective(to_csr(J, "J", -1)))
+               throw_invalid("J: expected full column rank (JᵀJ positive definite)");
+           },
+           "J"_a)
+      .def("set_identity_objective", &SparseQP::set_identity_objective, "n"_a, "The objective ½‖x − t‖² on n columns.")
+      .def("solve",
+           [to_csr](SparseQP& s, nb::handle A, nb::handle lower, nb::handle upper, nb::handle t) {
+             if (!s.has_objective()) throw_invalid("SparseQP.solve: set an objective first");
+             SparseRows R = to_csr(A, "A", s.cols());
+             Eigen::VectorXd lo = as_vector(lower, "lower"), hi = as_vector(upper, "upper"), tv = as_vector(t, "t");
+             if (lo.size() != R.rows() || hi.size() != R.rows()) throw_shape("lower/upper: expected one value per row of A");
+             if (tv.size() != s.objective_rows()) throw_shape("t: expected one value per row of J");
+             require_finite(tv, "t");
+             for (int i = 0; i < R.rows(); ++i)
+               if (std::isnan(lo[i]) || std::isnan(hi[i]) || lo[i] > hi[i])
+                 throw_invalid("lower/upper: expected lower <= upper (no nan) in row " + std::to_string(i));
+             Eigen::VectorXd x(s.cols());
+             SparseQPReport rep;
+             s.solve(R, lo.data(), hi.data(), tv.data(), x.data(), rep);
+             return std::make_pair(x, rep);
+           },
+           "A"_a, "lower"_a, "upper"_a, "t"_a,
+           "Returns (x, report). t: one value per row of J (n values for the identity objective).")
+      .def("reset_warm_start", &SparseQP::reset_warm_start, "Forget the working set of the last solve.");
 }
 
 }  // namespace teamstack_py

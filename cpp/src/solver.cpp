@@ -461,8 +461,11 @@ HierarchyResult HierarchySolver::solve(const std::vector<Level>& levels) {
 }
 
 void HierarchySolver::solve_unchecked(const std::vector<Level>& levels, HierarchyResult& res) {
+  res.fast_path = false;
+  res.fast_path_fallback = false;
   for (const Level& L : levels)
     if (L.bounded()) {
+      if (solve_fast_path(levels, res, in_prepared_)) return;
       solve_lexicographic(levels, res);
       return;
     }

@@ -3,6 +3,7 @@
 #include <atomic>
 #include <cstdio>
 #include <cstdlib>
+#include <limits>
 #include <memory>
 #include <new>
 
@@ -10,6 +11,7 @@
 
 #include "teamstack/controller.hpp"
 #include "teamstack/solver.hpp"
+#include "teamstack/sparse_qp.hpp"
 #include "teamstack/tasks.hpp"
 
 static std::atomic<long> g_allocations{0};
@@ -104,17 +106,54 @@ int main() {
     levels[1] = Level::bounds(Eigen::MatrixXd::Random(N - 1, n), Eigen::VectorXd::Constant(N - 1, -0.1),
                               Eigen::VectorXd());
     levels[2] = Level(Eigen::MatrixXd::Identity(n, n), Eigen::VectorXd::Constant(n, 2.0));
-    HierarchySolver solver;
-    HierarchyResult res = solver.solve(levels);
-    for (int k = 0; k < 3; ++k) solver.solve_unchecked(levels, res);
-    const long before = g_allocations.load();
-    for (int k = 0; k < 100; ++k) {
-      levels[1].lower.setConstant(-0.1 + 0.01 * (k % 10));
-      levels[2].rate.setConstant(2.0 - 0.03 * (k % 7));
-      solver.solve_unchecked(levels, res);
+    for (const bool fast : {true, false}) {
+      SolverOptions o;
+      o.fast_path = fast;
+      HierarchySolver solver(o);
+      HierarchyResult res = solver.solve(levels);
+      for (int k = 0; k < 3; ++k) solver.solve_unchecked(levels, res);
+      const long before = g_allocations.load();
+      for (int k = 0; k < 100; ++k) {
+        levels[1].lower.setConstant(-0.1 + 0.01 * (k % 10));
+        levels[2].rate.setConstant(2.0 - 0.03 * (k % 7));
+        solver.solve_unchecked(levels, res);
+      }
+      const long a = g_allocations.load() - before;
+      std::printf("HierarchySolver with inequality levels (%s path, used: %d): %ld allocations in 100 solves\n",
+                  fast ? "fast" : "general", static_cast<int>(res.fast_path), a);
+      failures += a != 0 || res.fast_path != fast;
     }
+  }
+  // SparseQP on its own (crowd-like rows: pairs of robots), bounds and targets moving.
+  {
+    const int N = 6, n = 2 * N;
+    SparseRows A;
+    A.clear(n);
+    std::vector<double> lo, hi;
+    for (int i = 0; i < N; ++i)
+      for (int j = i + 1; j < N; ++j) {
+        const int idx[4] = {2 * i, 2 * i + 1, 2 * j, 2 * j + 1};
+        const double c = std::cos(i + 2.0 * j), s = std::sin(i + 2.0 * j);
+        const double val[4] = {c, s, -c, -s};
+        A.push_row(idx, val, 4);
+        lo.push_back(-0.2);
+        hi.push_back(std::numeric_limits<double>::infinity());
+      }
+    SparseQP qp;
+    qp.set_identity_objective(n);
+    std::vector<double> t(n), x(n);
+    SparseQPReport rep;
+    auto solve = [&](int k) {
+      for (int l = 0; l < n; ++l) t[static_cast<size_t>(l)] = std::sin(0.3 * l + 0.01 * k) * 2.0;
+      for (double& v : lo) v = -0.2 + 0.001 * (k % 5);
+      qp.solve(A, lo.data(), hi.data(), t.data(), x.data(), rep);
+    };
+    for (int k = 0; k < 5; ++k) solve(k);
+    const long before = g_allocations.load();
+    for (int k = 0; k < 100; ++k) solve(k);
     const long a = g_allocations.load() - before;
-    std::printf("HierarchySolver with inequality levels: %ld allocations in 100 solves\n", a);
+    std::printf("SparseQP: %ld allocations in 100 solves (last: %d iterations, %zu rows held)\n", a, rep.iterations,
+                rep.rows.size());
     failures += a != 0;
   }
   std::printf("%d failures\n", failures);

@@ -25,6 +25,7 @@
 
 #include "teamstack/defaults.hpp"
 #include "teamstack/errors.hpp"
+#include "teamstack/sparse_qp.hpp"
 
 namespace teamstack {
 
@@ -41,11 +42,20 @@ struct SolverOptions {
   /// Inequality levels: active-set iterations allowed per level; 0 = automatic
   /// (3 × (rows of the level and inequality rows above) + 20). A level that reaches the cap
   /// stops at its last iterate (feasible for every level above, finite) and reports hit_cap.
+  /// Also the cap of the fast path's QP (0: its own automatic cap); when it is reached, the
+  /// general path runs.
   int max_iterations = 0;
   /// Inequality levels: a row whose optimal slack is at most this (times max(1, |bound|))
   /// counts as satisfied and keeps its own bound for the levels below; a larger slack is
   /// fixed (the row becomes an equality at its optimal value).
   double slack_tolerance = 1e-9;
+  /// Allow the fast path (docs/design.md#inequalities): when the levels above the first
+  /// level with equality rows hold only inequality rows, every one of them undamped, and that
+  /// level is undamped, all equality rows and of full column rank, the lexicographic optimum
+  /// is the solution of one QP (SparseQP) if those inequality rows have a common point. When
+  /// they have none (or the QP stops at its cap) the general path runs. Same answer either
+  /// way; false forces the general path.
+  bool fast_path = true;
   /// Throws InvalidArgument unless the tolerances are finite and >= 0 and max_iterations >= 0.
   void validate() const {
     require_nonnegative(rank_tolerance, "rank_tolerance");
@@ -96,6 +106,12 @@ struct LevelReport {
 struct HierarchyResult {
   Eigen::VectorXd qdot;
   std::vector<LevelReport> levels;
+  /// The answer came from the fast path (SolverOptions::fast_path); its QP's iterations are
+  /// reported on the first level with equality rows.
+  bool fast_path = false;
+  /// The fast path applied but its QP found the inequality rows above without a common point
+  /// or stopped at its cap: the general path gave the answer.
+  bool fast_path_fallback = false;
 };
 
 /// Factorization of one level given the null-space basis of the levels above; reusable
@@ -170,17 +186,46 @@ class HierarchySolver {
   void solve_unchecked(const std::vector<Level>& levels, HierarchyResult& result);
 
   LevelFactor& factor(size_t k);
+
+  /// Prepared levels (the counterpart of a QP model that is set up once): keeps a validated
+  /// copy of the levels; their bounds and rates can then be changed in place and solved with
+  /// solve_prepared(), which reuses what depends only on the Jacobians (the fast path's
+  /// sparse rows and the factor of its objective).
+  void prepare(std::vector<Level> levels);
+  /// Level numbered from 1. Replaces the bounds of a bounded level (a vector of size 0
+  /// keeps that side as it is). Throws InvalidArgument / Shape on a bad level or sizes.
+  void set_bounds(int level, const double* lower, int n_lower, const double* upper, int n_upper);
+  /// Level numbered from 1: replaces the rates of an equality level.
+  void set_rate(int level, const double* rate, int n);
+  /// Solves the prepared levels; the result is kept until the next solve.
+  const HierarchyResult& solve_prepared();
+  const std::vector<Level>& prepared() const { return prepared_; }
   /// Forgets the active sets kept from the previous solve (the next solve starts cold).
   void reset_warm_start() {
     warm_.clear();
     warm_hard_.clear();
     warm_key_.clear();
+    qp_.reset_warm_start();
   }
 
  private:
   SolverOptions options_;
   std::vector<LevelFactor> factors_;
   std::vector<double> rhs_;
+
+  // Fast path (solver_fast_path.cpp): true when it gave the answer.
+  /// prepared: called from solve_prepared() (what depends on the Jacobians may be reused).
+  bool solve_fast_path(const std::vector<Level>& levels, HierarchyResult& result, bool prepared);
+  SparseQP qp_;
+  SparseQPReport qp_report_;
+  SparseRows fa_, fj_;
+  std::vector<double> flo_, fhi_, ft_;
+  int fast_ks_ = -1;          // the first level with equality rows the cache was built for
+  bool fast_objective_ = false;
+  std::vector<Level> prepared_;
+  HierarchyResult prepared_result_;
+  bool in_prepared_ = false;     // inside solve_prepared()
+  bool cache_prepared_ = false;  // fa_, fj_ and qp_'s objective were built from prepared_
 
   // Lexicographic path (some level has bounds), solver_active_set.cpp.
   void solve_lexicographic(const std::vector<Level>& levels, HierarchyResult& result);
