@@ -13,6 +13,7 @@
 #include <limits>
 #include <sstream>
 
+#include "teamstack/scaled_norm.hpp"
 #include "teamstack/solver.hpp"
 
 namespace teamstack {
@@ -112,7 +113,7 @@ bool HierarchySolver::solve_fast_path(const std::vector<Level>& levels, Hierarch
     rep.iterations = k == ks ? qp_report_.iterations : 0;
     rep.hit_cap = false;
     rep.active.clear();
-    double s2 = 0.0;
+    ScaledNorm s2;
     for (int i = 0; i < m; ++i) {
       double v;
       if (k < ks) {
@@ -126,12 +127,12 @@ bool HierarchySolver::solve_fast_path(const std::vector<Level>& levels, Hierarch
       double w = 0.0;
       if (v > hi) w = v - hi;
       else if (v < lo) w = v - lo;
-      s2 += w * w;
+      s2.add(w);
       if (lo != hi && (v >= hi - options_.slack_tolerance * scale_of(hi) ||
                        v <= lo + options_.slack_tolerance * scale_of(lo)))
         rep.active.push_back(i);
     }
-    rep.residual = std::sqrt(s2);
+    rep.residual = s2.value();
     rep.slack_norm = rep.residual;
   }
   return true;
