@@ -179,7 +179,7 @@ void bind_solver(nb::module_& m) {
              if (!s.set_objective(to_csr(J, "J", -1)))
                throw_invalid("J: expected full column rank (JᵀJ positive definite)");
            },
-           "J"_a)
+           "J"_a, "The objective ½‖J x − t‖² (J: 2-D array of full column rank; refused otherwise).")
       .def("set_identity_objective", &SparseQP::set_identity_objective, "n"_a, "The objective ½‖x − t‖² on n columns.")
       .def("solve",
            [to_csr](SparseQP& s, nb::handle A, nb::handle lower, nb::handle upper, nb::handle t) {
