@@ -50,7 +50,8 @@ bool HierarchySolver::solve_fast_path(const std::vector<Level>& levels, Hierarch
   const int me = static_cast<int>(E.jacobian.rows());
   if (E.damping > 0.0 || me < n) return false;
 
-  if (!(prepared && cache_prepared_ && fast_ks_ == ks)) {
+  const bool reuse = prepared && cache_prepared_ && fast_ks_ == ks;
+  if (!reuse) {
     fast_ks_ = -1;
     cache_prepared_ = prepared;
     fa_.clear(n);
@@ -96,6 +97,7 @@ bool HierarchySolver::solve_fast_path(const std::vector<Level>& levels, Hierarch
     qo.max_iterations = options_.max_iterations;
     qp_.set_options(qo);
   }
+  if (reuse) qp_.assume_same_rows();  // prepared levels: the rows are those of the last solve
   if (!qp_.solve(fa_, flo_.data(), fhi_.data(), ft_.data(), x, qp_report_)) {
     res.fast_path_fallback = true;
     return false;

@@ -34,6 +34,7 @@ inline int find_root(std::vector<int>& parent, int c) {
 
 void SparseQP::set_identity_objective(int n) {
   if (n != n_) reset_warm_start();
+  factor_valid_ = false;
   n_ = n;
   identity_ = true;
   have_objective_ = true;
@@ -43,6 +44,7 @@ void SparseQP::set_identity_objective(int n) {
 bool SparseQP::set_objective(const SparseRows& J) {
   const int n = J.cols;
   if (n != n_) reset_warm_start();
+  factor_valid_ = false;
   n_ = n;
   identity_ = false;
   have_objective_ = false;
@@ -405,9 +407,29 @@ bool SparseQP::solve(const SparseRows& A, const double* lo, const double* hi, co
     solve_h(x0);
   }
   // the previous working set (its rows that still make sense), multipliers 0
-  for (int q = 0; q < nw_; ++q) free_slots_.push_back(slot_[static_cast<size_t>(q)]);
-  nw_ = 0;
-  for (size_t j = 0; j < warm_rows_.size(); ++j) {
+  const bool keep = same_rows_ && factor_valid_ && last_m_ == m;
+  same_rows_ = false;
+  if (keep) {  // the same rows: keep the factor, new targets; rows whose side lost its bound leave
+    for (int q = nw_ - 1; q >= 0; --q) {
+      const int r = w_row_[static_cast<size_t>(q)];
+      if (!std::isfinite(w_side_[static_cast<size_t>(q)] > 0 ? hi[r] : lo[r])) {
+        in_w_[static_cast<size_t>(r)] = 1;
+        remove_at(q);
+      }
+    }
+    for (int q = 0; q < nw_; ++q) {
+      const int r = w_row_[static_cast<size_t>(q)];
+      in_w_[static_cast<size_t>(r)] = 1;
+      lam_[static_cast<size_t>(q)] = 0.0;
+      dvec_[static_cast<size_t>(q)] = (w_side_[static_cast<size_t>(q)] > 0 ? hi[r] : lo[r]) - A.dot(r, x0);
+    }
+  } else {
+    for (int q = 0; q < nw_; ++q) free_slots_.push_back(slot_[static_cast<size_t>(q)]);
+    nw_ = 0;
+  }
+  last_m_ = m;
+  factor_valid_ = true;
+  for (size_t j = 0; !keep && j < warm_rows_.size(); ++j) {
     const int r = warm_rows_[j];
     const signed char s = warm_sides_[j];
     if (r < 0 || r >= m || in_w_[static_cast<size_t>(r)]) continue;

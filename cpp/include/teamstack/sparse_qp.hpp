@@ -131,10 +131,16 @@ class SparseQP {
   bool solve(const SparseRows& A, const double* lo, const double* hi, const double* t, double* x,
              SparseQPReport& report);
 
+  /// Promise for the next solve: A and the objective are those of the last solve (only lo,
+  /// hi and t change), so the working set's Gram factor is kept instead of rebuilt (the
+  /// counterpart of updating a QP model's bounds). Applies to one solve.
+  void assume_same_rows() { same_rows_ = true; }
+
   /// Forgets the working set (the next solve starts from the unconstrained optimum).
   void reset_warm_start() {
     warm_rows_.clear();
     warm_sides_.clear();
+    factor_valid_ = false;
   }
 
  private:
@@ -163,6 +169,8 @@ class SparseQP {
 
   SparseRows J_;
   int nblocks_ = 0, stamp_ = 0;
+  bool same_rows_ = false, factor_valid_ = false;
+  int last_m_ = -1;
   std::vector<int> bmark_;
   std::vector<double> rnorm_;
 
