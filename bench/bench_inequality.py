@@ -16,20 +16,31 @@ Problems, built as the controller's limits and barrier rows are (docs/design.md#
 "3 robots": a seeded configuration of 3 robots near one another and an obstacle.
 "crowd N": N robots on a circle of radius R = max(1, N·0.35/π) going to the
 antipodal points, snapshot at 45 % of the way (the crowded middle), with seeded
-jitter.
+jitter. The robots of this snapshot overlap (they move on straight lines), so the
+barrier level is infeasible within the speed limits: least violation, the general
+lexicographic path.
+"packed N": the crowded middle as a barrier-controlled crowd has it: N robots on a
+jittered hexagonal grid with centre distances above d_s (no overlap), each going to
+the antipodal point of the circle of radius R: the barrier rows have a common point,
+so the fast path answers (docs/design.md#fast-path).
 
 Methods, timed from Python in interleaved batches (GC off):
 
-* teamstack warm: one `HierarchySolver` called repeatedly on prebuilt `Level`s (the
-  control-loop case: the active sets of the previous call are the start);
-* teamstack cold: the same after `reset_warm_start()` on every call;
+* teamstack prepared: `HierarchySolver.prepare(levels)` once, then per call
+  `set_bounds` of the speed and barrier levels, `set_rate` of the goal level and
+  `solve()` (the counterpart of DAQP's update + solve: the same data passed per call);
+* teamstack warm: one `HierarchySolver` called repeatedly with the list of prebuilt
+  `Level`s (`solve(levels)`: the list is converted on every call);
+* teamstack general: the same with `fast_path=False` (the lexicographic active set);
+* teamstack cold: `solve(levels)` after `reset_warm_start()` on every call;
 * DAQP Model: `daqp.Model` set up once, `update(bupper, blower)` + `solve()` per call
   (every row a soft constraint, sense 5 for equalities and 0 for inequalities,
   break_points at the level ends; its priorities are soft to ~1e-6).
 
-Columns: median and p90 µs per call, ratio DAQP / teamstack, the rows per level,
-the largest difference of per-level violation ‖w_k‖ between the two. A fit of log
-time against log N over the crowd sizes >= 30 gives the exponent.
+Columns: median and p90 µs per call, ratio DAQP / teamstack prepared, which path
+answered (fast / general), the rows per level, the largest difference of
+per-level violation ‖w_k‖ between the two. A fit of log time against log N over
+the sizes >= 30 gives the exponent of each family.
 """
 
 from __future__ import annotations
@@ -94,6 +105,20 @@ def problem_crowd(N, seed=0, frac=0.45):
     return p, goals, []
 
 
+def problem_packed(N, seed=0):
+    rng = np.random.default_rng(seed)
+    s = DS * 1.05
+    k = int(np.ceil(np.sqrt(N))) + 3
+    grid = np.array([[(i + 0.5 * (j % 2)) * s, j * s * np.sqrt(3) / 2] for i in range(-k, k + 1)
+                     for j in range(-k, k + 1)])
+    grid = grid[np.argsort(np.linalg.norm(grid, axis=1), kind="stable")[:N]]
+    p = grid + 0.004 * rng.uniform(-1, 1, size=(N, 2))
+    R = max(1.0, N * 0.35 / np.pi)
+    ang = np.arctan2(p[:, 1], p[:, 0]) + 0.01 * rng.normal(size=N)
+    goals = -R * np.c_[np.cos(ang), np.sin(ang)]
+    return p, goals, []
+
+
 def levels_of(p, goals, obstacles):
     N = len(p)
     Js, us = speed_rows(N)
@@ -113,17 +138,35 @@ def violations(levels, x):
 
 
 def teamstack_runs(ts, levels):
-    L = [ts.Level(J, lower=lo, upper=hi) if name != "goal" else ts.Level(J, lo) for name, J, lo, hi in levels
-         if J.shape[0]]
+    lv = [lv for lv in levels if lv[1].shape[0]]
+    L = [ts.Level(J, lower=lo, upper=hi) if name != "goal" else ts.Level(J, lo) for name, J, lo, hi in lv]
     warm = ts.HierarchySolver()
     res = warm.solve(L)
+    general = ts.HierarchySolver(fast_path=False)
+    general.solve(L)
     cold = ts.HierarchySolver()
+    prep = ts.HierarchySolver()
+    prep.prepare(L)
+    prep.solve()
+    # the data DAQP's update takes, per level: (level number, lower, upper) or (level number, rate)
+    updates = [(k + 1, None if name == "speed" else lo, hi if name == "speed" else None) if name != "goal"
+               else (k + 1, lo) for k, (name, J, lo, hi) in enumerate(lv)]
+    set_bounds, set_rate, solve = prep.set_bounds, prep.set_rate, prep.solve
+
+    def prepared_call():
+        for u in updates:
+            if len(u) == 2:
+                set_rate(u[0], u[1])
+            else:
+                set_bounds(u[0], u[1], u[2])
+        return solve()
 
     def cold_call():
         cold.reset_warm_start()
         return cold.solve(L)
 
-    return warm, cold_call, L, res
+    return {"prepared": prepared_call, "warm": lambda: warm.solve(L), "general": lambda: general.solve(L),
+            "cold": cold_call}, L, res
 
 
 def daqp_run(levels):
@@ -156,6 +199,7 @@ def main():
     ap.add_argument("--batches", type=int, default=None)
     ap.add_argument("--sizes", default=None, help="crowd sizes, comma-separated (default 10,30,100,300,1000)")
     ap.add_argument("--daqp-max", type=int, default=300, help="largest crowd timed with DAQP")
+    ap.add_argument("--general-max", type=int, default=100, help="largest crowd timed with the general path / cold")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--save", action="store_true")
     ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "results" / "inequality.md")
@@ -173,55 +217,70 @@ def main():
     lines += [f"- {m}" for m in machine_info()]
     lines += [f"- v_max = {VMAX} m/s ({SIDES}-gon), γ = {GAMMA} 1/s, d_s = {DS} m, goal gain {KGOAL} 1/s; "
               f"{batches} interleaved batches, median / p90 over batches of the per-call mean", ""]
-    lines += ["| problem | n | rows (speed/barrier/goal) | teamstack warm µs | p90 | teamstack cold µs | DAQP µs | p90 "
-              "| DAQP / warm | iterations (warm, cold) | max Δ‖w_k‖ vs DAQP |",
-              "|---|---:|---|---:|---:|---:|---:|---:|---:|---|---:|"]
-    crowd_t = {}
+    lines += ["| problem | n | rows (speed/barrier/goal) | path | prepared µs | p90 | warm µs | general µs "
+              "| cold µs | DAQP µs | p90 | DAQP / prepared | iterations (warm, cold) | max Δ‖w_k‖ vs DAQP |",
+              "|---|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|"]
+    fam_t = {"crowd": {}, "packed": {}}
     notes = []
-    problems = [("3 robots", problem_three(args.seed))] + [(f"crowd {N}", problem_crowd(N, args.seed)) for N in sizes]
+    problems = [("3 robots", problem_three(args.seed))]
+    for N in sizes:
+        problems += [(f"crowd {N}", problem_crowd(N, args.seed)), (f"packed {N}", problem_packed(N, args.seed))]
     for name, (p, goals, obst) in problems:
         levels = levels_of(p, goals, obst)
         n = 2 * len(p)
-        warm, cold_call, L, res = teamstack_runs(ts, levels)
-        t_one = py_batch(lambda: warm.solve(L), 1)
+        calls, L, res = teamstack_runs(ts, levels)
+        t_one = py_batch(calls["prepared"], 1)
         steps = max(1, int(2e7 / max(t_one, 1.0)))  # about 20 ms per batch
-        runs = {"warm": lambda: py_batch(lambda: warm.solve(L), steps),
-                "cold": lambda: py_batch(cold_call, max(1, steps // 4))}
+        runs = {"prepared": lambda c=calls["prepared"]: py_batch(c, steps),
+                "warm": lambda c=calls["warm"]: py_batch(c, steps)}
+        if len(p) <= args.general_max:
+            runs["general"] = lambda c=calls["general"]: py_batch(c, max(1, steps // 4))
+            runs["cold"] = lambda c=calls["cold"]: py_batch(c, max(1, steps // 4))
         dq = None
         if have_daqp and len(p) <= args.daqp_max:
             call, xd, why = daqp_run(levels)
             if call is not None:
-                runs["daqp"] = lambda: py_batch(call, steps)
+                runs["daqp"] = lambda c=call: py_batch(c, steps)
                 dq = xd
             notes.append(f"{name}: DAQP {why}")
         out = {k: med_p90(v) for k, v in interleaved(runs, batches, 1).items()}
-        rw = warm.solve(L)
+        rw = calls["warm"]()
+        rp = calls["prepared"]()
         rc = ts.HierarchySolver().solve(L)
+        assert np.allclose(rp.qdot, rw.qdot, atol=1e-9) and np.allclose(rc.qdot, rw.qdot, atol=1e-9)
         it_w = sum(r.iterations for r in rw.levels)
         it_c = sum(r.iterations for r in rc.levels)
         caps = [k for k, r in enumerate(rw.levels) if r.hit_cap]
         if caps:
             notes.append(f"{name}: teamstack hit the iteration cap on levels {caps}")
+        path = "fast" if rp.fast_path else ("general (fallback)" if rp.fast_path_fallback else "general")
         ours = violations(levels, rw.qdot)
-        dv = "n/a"
-        ratio = "n/a"
+        dv = ratio = "n/a"
         td = ("n/a", "n/a")
         if dq is not None:
             theirs = violations(levels, dq)
             dv = f"{max(abs(a - b) for a, b in zip(ours, theirs)):.1e}"
             td = (f"{out['daqp'][0] / 1e3:.1f}", f"{out['daqp'][1] / 1e3:.1f}")
-            ratio = f"{out['daqp'][0] / out['warm'][0]:.2f}"
+            ratio = f"{out['daqp'][0] / out['prepared'][0]:.2f}"
+
+        def us(key):
+            return f"{out[key][0] / 1e3:.1f}" if key in out else "n/a"
+
         rows = "/".join(str(J.shape[0]) for _, J, _, _ in levels)
-        lines.append(f"| {name} | {n} | {rows} | {out['warm'][0] / 1e3:.1f} | {out['warm'][1] / 1e3:.1f} | "
-                     f"{out['cold'][0] / 1e3:.1f} | {td[0]} | {td[1]} | {ratio} | {it_w}, {it_c} | {dv} |")
+        lines.append(f"| {name} | {n} | {rows} | {path} | {us('prepared')} | {out['prepared'][1] / 1e3:.1f} | "
+                     f"{us('warm')} | {us('general')} | {us('cold')} | {td[0]} | {td[1]} | {ratio} | {it_w}, {it_c} "
+                     f"| {dv} |")
         print(lines[-1], flush=True)
-        if name.startswith("crowd"):
-            crowd_t[len(p)] = out["warm"][0]
+        fam = name.split()[0]
+        if fam in fam_t:
+            fam_t[fam][len(p)] = out["prepared"][0]
         notes.append(f"{name}: slack per level (teamstack) {['%.3g' % s for s in ours]}")
-    big = sorted(N for N in crowd_t if N >= 30)
-    if len(big) >= 2:
-        e = np.polyfit(np.log(big), np.log([crowd_t[N] for N in big]), 1)[0]
-        lines += ["", f"- fitted exponent of the warm crowd solve over N = {big}: {e:.2f}"]
+    lines.append("")
+    for fam, tt in fam_t.items():
+        big = sorted(N for N in tt if N >= 30)
+        if len(big) >= 2:
+            e = np.polyfit(np.log(big), np.log([tt[N] for N in big]), 1)[0]
+            lines.append(f"- fitted exponent of the prepared {fam} solve over N = {big}: {e:.2f}")
     lines += ["", "Notes:"] + [f"- {s}" for s in notes]
     report = "\n".join(lines) + "\n"
     print()
