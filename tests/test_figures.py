@@ -94,7 +94,9 @@ def test_time_base_is_the_quintic_of_each_window(exp1):
 def test_rejoin_windows_start_where_the_activation_rises_again(exp1):
     r = exp1
     spec = {t["name"]: t for t in r.scenario["tasks"]}
-    for name in ("circle_R1", "circle_R2"):
+    giving_way = [n for n, t in spec.items() if t.get("yield_to")]
+    assert giving_way == ["circle_R2"]  # R2 gives way to R1 in Experiment 1
+    for name in giving_way:
         i = r.task_names.index(name)
         windows = plots.rejoin_windows(r, i)
         assert windows, name
@@ -111,7 +113,8 @@ def test_rejoin_windows_start_where_the_activation_rises_again(exp1):
             zeta_dot = (30 * s**2 - 60 * s**3 + 30 * s**4) / (t_end - t_start)
             assert np.allclose(r.gain[sel, i], a0 + zeta_dot / (1 - zeta + d), rtol=1e-9, atol=1e-12)
     # a task that never gives way has none
-    assert plots.rejoin_windows(r, r.task_names.index("circle_R3")) == []
+    for name in ("circle_R1", "circle_R3"):
+        assert plots.rejoin_windows(r, r.task_names.index(name)) == []
 
 
 def test_wheel_speeds_match_the_io_linearization(exp1):

@@ -15,6 +15,8 @@ import teamstack as ts
 from teamstack.cli import main
 
 BROKEN = Path(__file__).parent / "data" / "broken"
+# runs that show what goes wrong without a mechanism (checked by their own tests)
+NOT_TIMED = {"exp1/no_giving_way"}
 
 
 @pytest.fixture(scope="module")
@@ -49,6 +51,8 @@ def test_every_tbg_task_follows_its_closed_form(runs):
     """At 0.8 T the error is still well above the δ-residual; at tf it is within 2× of it."""
     checked = 0
     for label, d in result_dirs(runs):
+        if label in NOT_TIMED:
+            continue
         res, _ = load(d)
         for i, name in enumerate(res.task_names):
             if res.tbg_tf[i] is None:
@@ -72,55 +76,103 @@ def test_exp1_claims(runs):
     res, summary = load(runs["exp1"])
     names = res.robot_names
     r = {n: i for i, n in enumerate(names)}
-    # on the formation circle (each robot's lane) at its t_f = 20 s: the circle error
-    # e = ½(ρ² − r²) is within 2x its δ-residual there (as for every TBG task above), so
-    # |ρ − r| = 2|e|/(ρ + r) <= 4 residual/(ρ + r), the residual e(0) e^{−α0 T} δ/(1 + δ)
+    spec = {t["name"]: t for t in res.scenario["tasks"]}
+    robots = {x["name"]: x for x in res.scenario["robots"]}
+    # one formation circle, as in the paper: every circle task has the same centre and radius
+    circles = {(tuple(spec[n]["center"]), spec[n]["radius"]) for n in spec if spec[n]["kind"] == "circle"}
+    assert len(circles) == 1
+    (center, radius), = circles
+    # on it at 20 s, within 2x the δ-residual of the TBG circle task (eq. 10: e = ½(ρ² − r²))
     k20 = int(np.argmin(abs(res.t - 20.0)))
-    circles = [t for t in ts.load_scenario("exp1").tasks if t.kind == "circle"]
-    assert {t.robots[0] for t in circles} == {"R1", "R2", "R3"}
-    for task in circles:
-        robot, radius, g = task.robots[0], task.params["radius"], task.gain
-        assert g.tf == 20.0
-        e0 = abs(res.task_error[task.name][0]).max()
-        residual = e0 * np.exp(-g.alpha0 * (g.tf - g.t0)) * g.delta / (1 + g.delta)
-        rho = np.linalg.norm(res.q[k20, r[robot]])
-        assert abs(rho - radius) <= 4.0 * residual / (rho + radius), robot
-    # targets reached at 46 s (R1, R2) and 40 s (R3)
+    for robot in names:
+        i = res.task_names.index(f"circle_{robot}")
+        rho = np.linalg.norm(res.q[k20, r[robot]] - np.array(center))
+        e0 = abs(0.5 * (np.linalg.norm(res.q[0, r[robot]] - np.array(center)) ** 2 - radius**2))
+        a0, d = spec[f"circle_{robot}"]["gain"]["alpha0"], spec[f"circle_{robot}"]["gain"]["delta"]
+        assert 0.5 * abs(rho**2 - radius**2) <= 2.0 * e0 * np.exp(-a0 * 20.0) * d / (1 + d), robot
+    # the targets lie on that circle and are reached at 46 s (R1, R2) and 40 s (R3): within 2x the
+    # δ-residual ‖q(20) − T‖·δ/(1 + δ) of the TBG goal (α0 = 0)
     targets = {t["robot"]: np.array(t["position"]) for t in summary["meta"]["geometry"]["targets"]}
     for robot, tf in (("R1", 46.0), ("R2", 46.0), ("R3", 40.0)):
+        assert np.linalg.norm(targets[robot] - np.array(center)) == pytest.approx(radius, abs=1e-3)
+        d = spec[f"goal_{robot}"]["gain"]["delta"]
         k = int(np.argmin(abs(res.t - tf)))
-        assert np.linalg.norm(res.q[k, r[robot]] - targets[robot]) < 0.03, robot
+        d20 = np.linalg.norm(res.q[k20, r[robot]] - targets[robot])
+        assert np.linalg.norm(res.q[k, r[robot]] - targets[robot]) <= 2.0 * d20 * d / (1 + d), robot
         # and not long before: at 0.8 of the Phase-2 window the robot is still on its way
         # (the TBG profile leaves (1 − ζ(0.8) + δ)/(1 + δ) ≈ 6.7 % of the distance at 20 s)
         k08 = int(np.argmin(abs(res.t - (20.0 + 0.8 * (tf - 20.0)))))
-        d20 = np.linalg.norm(res.q[k20, r[robot]] - targets[robot])
         assert np.linalg.norm(res.q[k08, r[robot]] - targets[robot]) > 0.03 * d20, robot
-    # R1 and R2 never closer than d_s - 1 cm, and they do meet (the avoidance acts)
-    spec = {t.name: t for t in ts.load_scenario("exp1").tasks}
-    pair_spec, goal_spec = spec["avoid_R1_R2"], spec["goal_R1"]
+    # R1 and R2 travel in opposite directions along the circle (the signed angle swept)
+    def swept(robot):
+        p = res.q[k20:int(np.argmin(abs(res.t - 46.0))), r[robot]] - np.array(center)
+        return float(np.sum(np.diff(np.unwrap(np.arctan2(p[:, 1], p[:, 0])))))
+    assert swept("R1") * swept("R2") < 0 and min(abs(swept("R1")), abs(swept("R2"))) > np.radians(60)
+    # they pass with their bodies apart: footprints (body radius + look-ahead about the controlled
+    # point) at least d_s − 1 cm apart, bodies (axle centres, body radii) apart
+    pair = spec["avoid_R1_R2"]
+    assert pair["between"] == "bodies"
+    foot = {n: robots[n]["radius"] + robots[n]["lookahead"] for n in ("R1", "R2")}
     d12 = np.linalg.norm(res.q[:, r["R1"]] - res.q[:, r["R2"]], axis=1)
-    assert d12.min() >= pair_spec.params["safety_distance"] - 0.01
+    assert (d12 - foot["R1"] - foot["R2"]).min() >= pair["safety_distance"] - 0.01
+    axle = np.linalg.norm(res.pose[:, r["R1"], :2] - res.pose[:, r["R2"], :2], axis=1)
+    body = axle - robots["R1"]["radius"] - robots["R2"]["radius"]
+    assert body.min() > 0.0
+    entry = next(p for p in summary["robot_pairs"] if set(p["robots"]) == {"R1", "R2"})
+    assert entry["min_body_clearance"] == pytest.approx(body.min(), abs=1e-9)
     # The pair trigger ('early' policy) acts in Phase 2 only, as the scenario defines it:
-    # it cannot switch on before the goals start or before the robots come within its
+    # it cannot switch on before the goals start or before the footprints come within its
     # activation distance, it ramps in and out over the transition duration, it is on
     # through the closest approach, and it is off again before the goals' t_f.
-    period = ts.load_scenario("exp1").simulation.control_period
+    period = res.scenario["simulation"]["control_period"]
     a = res.activation[:, res.task_names.index("avoid_R1_R2")]
     on = res.t[a > 0]
     full = res.t[a >= 1.0 - 1e-12]
     assert on.size and full.size
-    crossing = res.t[np.argmax(d12 < pair_spec.activation.activation_distance)]
-    assert goal_spec.activation.start < crossing <= on[0]
-    assert full[0] - on[0] == pytest.approx(pair_spec.transition.duration, abs=period + 1e-9)
-    assert on[-1] - full[-1] == pytest.approx(pair_spec.transition.duration, abs=period + 1e-9)
-    assert on[0] <= res.t[np.argmin(d12)] <= on[-1] < goal_spec.gain.tf
-    # R1 meets the obstacle in Phase 1 and keeps its safety distance
-    obst = res.task_names.index("avoid_O1")
-    on = res.t[res.activation[:, obst] > 0]
+    gap12 = d12 - foot["R1"] - foot["R2"]
+    crossing = res.t[np.argmax(gap12 < pair["trigger"]["activation_distance"])]
+    assert spec["goal_R1"]["active"]["start"] < crossing <= on[0]
+    assert full[0] - on[0] == pytest.approx(pair["transition"]["duration"], abs=period + 1e-9)
+    assert on[-1] - full[-1] == pytest.approx(pair["transition"]["duration"], abs=period + 1e-9)
+    assert on[0] <= res.t[np.argmin(gap12)] <= on[-1] < spec["goal_R1"]["gain"]["tf"]
+    # and where the paper has it: both robots' velocities vary between 30 and 40 s
+    assert 30.0 < on[0] and on[-1] < 40.0
+    # R2 gives way: its circle task ramps out during the pass (H3) and is fully back before 46 s (H4)
+    c2 = res.activation[:, res.task_names.index("circle_R2")]
+    assert c2[(res.t > on[0]) & (res.t < on[-1])].min() == 0.0
+    assert np.all(c2[res.t >= on[-1] + spec["circle_R2"]["transition"]["duration"] + 0.05] == 1.0)
+    # R1 meets the obstacle in Phase 1 only; every robot whose path comes near O1 has its task
+    o1 = np.array(res.scenario["obstacles"][0]["position"])
+    near = [n for n in names if np.min(np.linalg.norm(res.pose[:, r[n], :2] - o1, axis=1)) < 0.8]
+    assert set(near) <= {n for t in res.task_names if t.startswith("avoid_O1_") for n in [t[len("avoid_O1_"):]]}
+    on = res.t[res.activation[:, res.task_names.index("avoid_O1_R1")] > 0]
     assert on.size and on[-1] < 20.0
-    assert summary["obstacles"]["O1"]["min_clearance"] >= -0.01
+    # bodies stay out of the obstacle's safety disc (the task measures body to body)
+    ds = res.obstacle_safety[0]
+    for n in names:
+        gap = np.linalg.norm(res.pose[:, r[n], :2] - o1, axis=1) - robots[n]["radius"] - ds
+        assert gap.min() >= -0.01, n
     # camera rate
     assert abs(np.median(np.diff(res.t)) - 0.033) < 1e-9
+
+
+def test_exp1_without_giving_way_stops_face_to_face(runs):
+    """The variant without yield_to (goals on one level): R1 and R2 stop on the circle at the
+    pair-avoidance distance and miss their targets by a large fraction of the way."""
+    res, summary = load(runs["exp1"] / "no_giving_way")
+    r = {n: i for i, n in enumerate(res.robot_names)}
+    robots = {x["name"]: x for x in res.scenario["robots"]}
+    targets = {t["robot"]: np.array(t["position"]) for t in summary["meta"]["geometry"]["targets"]}
+    k20, k46 = (int(np.argmin(abs(res.t - t))) for t in (20.0, 46.0))
+    for robot in ("R1", "R2"):
+        d20 = np.linalg.norm(res.q[k20, r[robot]] - targets[robot])
+        assert np.linalg.norm(res.q[k46, r[robot]] - targets[robot]) > 0.5 * d20, robot
+    # stopped: the pair constraint holds them at its distance, both at rest on the circle
+    pair = next(t for t in res.scenario["tasks"] if t["name"] == "avoid_R1_R2")
+    foot = sum(robots[n]["radius"] + robots[n]["lookahead"] for n in ("R1", "R2"))
+    gap = np.linalg.norm(res.q[k46:, r["R1"]] - res.q[k46:, r["R2"]], axis=1) - foot
+    assert np.all(abs(gap - pair["safety_distance"]) < 0.05)
+    assert np.abs(res.qdot[k46:, [r["R1"], r["R2"]]]).max() < 0.01
 
 
 def test_smooth_transitions_remove_the_velocity_jumps(runs):

@@ -2,7 +2,8 @@
 # 1,000 runs with the three initial poses and the obstacle position perturbed.
 # It checks the arrival-time claim over the whole set (every TBG task's error
 # at its t_f against its delta-residual e(t0)*delta/(1+delta)) and the obstacle
-# clearance (R1 must stay at least d_s = 0.25 m from O1).
+# clearance (the controlled points stay outside the safety distance of O1;
+# the avoidance acts body to body, see min_body_clearance).
 name: exp1_montecarlo
 description: >
   Experiment 1 with perturbed initial poses (normal, 5 cm / 0.1 rad, clipped at
