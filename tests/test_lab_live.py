@@ -40,7 +40,7 @@ def exp1_live(exp1):
     return run, fakes, stops, ts.simulate(exp1)
 
 
-def test_experiment1_through_the_live_loop_keeps_the_claims_of_the_simulation(exp1_live):
+def test_experiment1_through_the_live_loop_keeps_the_claims_of_the_simulation(exp1_live, exp1):
     run, _, stops, sim = exp1_live
     assert run.status == "completed", run.reason
     live, ref = run.result.summary, sim.summary
@@ -51,9 +51,17 @@ def test_experiment1_through_the_live_loop_keeps_the_claims_of_the_simulation(ex
     ob_live, ob_ref = live["obstacles"]["O1"], ref["obstacles"]["O1"]
     assert abs(ob_live["min_clearance"] - ob_ref["min_clearance"]) <= CLEARANCE_TOL
     assert ob_live["min_clearance"] >= -INTRUSION_TOL
-    for p_live, p_ref in zip(live["robot_pairs"], ref["robot_pairs"]):
+    # the pairs that avoid each other (R1-R2): the same closest approach, footprints outside d_s
+    # (footprint: body radius + look-ahead about the controlled point), bodies apart
+    robots = {r.name: r for r in exp1.robots}
+    for task in (t for t in exp1.tasks if t.kind == "pair_avoidance"):
+        pair = set(task.robots)
+        p_live = next(p for p in live["robot_pairs"] if set(p["robots"]) == pair)
+        p_ref = next(p for p in ref["robot_pairs"] if set(p["robots"]) == pair)
         assert abs(p_live["min_distance"] - p_ref["min_distance"]) <= CLEARANCE_TOL
-    assert live["robot_pairs"][0]["min_distance"] >= 0.30 - INTRUSION_TOL  # R1-R2 safety distance
+        foot = sum(robots[n].radius + robots[n].lookahead for n in pair)
+        assert p_live["min_distance"] - foot >= task.params["safety_distance"] - INTRUSION_TOL
+        assert p_live["min_body_clearance"] > 0.0
     assert all(stops.values())
 
 
