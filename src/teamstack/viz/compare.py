@@ -27,6 +27,8 @@ if TYPE_CHECKING:  # pragma: no cover
 
 
 COMPARISON_PANELS = ("compare_birdseye", "compare_velocities", "compare_errors", "compare_activations")
+#: written in addition when the runs compare a TBG with a constant gain (:func:`gain_compared_tasks`)
+GAIN_COMPARISON_PANELS = ("compare_convergence",)
 
 # One colour per run; the first run (the base) is black. Line styles and
 # widths also differ so that runs that coincide (the same path until the
@@ -360,6 +362,93 @@ def fig_comparison_activations(runs: Dict[str, Any]) -> Figure:
     return fig
 
 
+def gain_compared_tasks(runs: Dict[str, Any]) -> List[str]:
+    """Tasks that have a TBG gain in some runs and a constant gain in others
+    (a comparison of gains, e.g. the bundled ``tbg_vs_exponential``)."""
+    kinds: Dict[str, set] = {}
+    for r in runs.values():
+        for i, name in enumerate(r.task_names):
+            kinds.setdefault(name, set()).add(r.is_tbg(i))
+    return [n for n, _, _ in _task_union(runs) if kinds.get(n) == {True, False}]
+
+
+def _switch_on_index(result, i: int) -> Optional[int]:
+    """First sample where task i is active (its e(t0) for normalising), or None."""
+    on = np.nonzero(result.activation[:, i] > 0)[0]
+    return int(on[0]) if on.size else None
+
+
+def fig_comparison_convergence(runs: Dict[str, Any]) -> Figure:
+    """Normalised errors ‖e(t)‖/‖e(t0)‖, errors ‖e(t)‖ and speeds of the tasks
+    whose gain differs between the runs: one colour per run, one line style per
+    task (its initial error); t_f of the TBG runs dashed, the δ-residual level
+    dotted."""
+    styles = run_styles(len(runs))
+    tasks = gain_compared_tasks(runs)
+    title = f"{_scenario_title(runs)}exponential (constant gain) versus TBG: the same tasks from several initial errors"
+    if not tasks:
+        return _note_figure("no task has a TBG gain in one run and a constant gain in another", title)
+    fig = _new_figure((10.0, 9.0))
+    axes = fig.subplots(3, 1, sharex=True, squeeze=True)
+    # tasks by line style (none of them the dashes of t_f), runs by colour
+    task_styles = ["-", "-.", (0, (5, 1, 1, 1, 1, 1)), (0, (1, 1)), (0, (3, 1, 1, 1))]
+    task_ls = {name: task_styles[k % len(task_styles)] for k, name in enumerate(tasks)}
+    e0_of: Dict[str, float] = {}
+    tfs, levels = set(), set()
+    for (_run, r), st in zip(runs.items(), styles):
+        for name in tasks:
+            if name not in r.task_names:
+                continue
+            i = r.task_names.index(name)
+            k0 = _switch_on_index(r, i)
+            if k0 is None:
+                continue
+            err = np.linalg.norm(r.task_error[name], axis=1).astype(float)
+            err[: k0] = np.nan
+            e0 = float(err[k0])
+            e0_of.setdefault(name, e0)
+            robots = [r.robot_names.index(n) for n in r.task_robots[i]]
+            speed = np.linalg.norm(r.qdot[:, robots, :].reshape(len(r.t), -1), axis=1)
+            kw = dict(color=st["color"], ls=task_ls[name], lw=max(st["lw"] * 0.6, 1.0))
+            if e0 > 0:
+                _line(axes[0], r.t, np.where(err > 0, err / e0, np.nan), **kw)
+            _line(axes[1], r.t, np.where(err > 0, err, np.nan), **kw)
+            _line(axes[2], r.t, speed, **kw)
+            if r.is_tbg(i):
+                tfs.add(float(r.tbg_tf[i]))
+                d, a0 = r.delta[i], r.tbg_alpha0[i]
+                levels.add(float(np.exp(-a0 * (r.tbg_tf[i] - r.tbg_t0[i])) * d / (1 + d)))
+    for ax in axes:
+        for tf in sorted(tfs):
+            ax.axvline(tf, color="0.3", ls="--", lw=0.9)
+        ax.grid(True, alpha=0.3)
+    for level in sorted(levels):
+        axes[0].axhline(level, color="0.3", ls=":", lw=1.1)
+    for ax in axes[:2]:
+        _log_axis(ax)
+    lo, hi = axes[0].get_ylim()
+    axes[0].set_ylim(max(lo, 1e-4), max(hi, 1.5))
+    axes[0].set_ylabel("‖e(t)‖ / ‖e(t0)‖")
+    axes[0].set_title("normalised errors: the curves of one run coincide (ė = −α e scales with e(t0))", fontsize=9)
+    axes[1].set_ylabel("‖e(t)‖")
+    axes[1].set_title("errors", fontsize=9)
+    axes[2].set_ylabel("speed ‖q̇‖ [m/s]")
+    axes[2].set_title("speeds: a constant gain jumps at the switch-on, TBG starts from zero", fontsize=9)
+    axes[2].set_xlabel("time [s]")
+    extra: List[Any] = [Line2D([], [], color="0.3", ls=task_ls[n], lw=1.2,
+                               label=f"{n}: ‖e(t0)‖ = {e0_of[n]:.3g}") for n in tasks if n in e0_of]
+    if tfs:
+        extra.append(Line2D([], [], color="0.3", ls="--", lw=0.9, label="t_f (prescribed time, TBG)"))
+    if levels:
+        extra.append(Line2D([], [], color="0.3", ls=":", lw=1.1, label="δ-residual level δ/(1+δ)"))
+    handles = [Line2D([], [], color=st["color"], ls="-", lw=2.0, label=n) for n, st in zip(runs, styles)]
+    axes[0].legend(handles=handles + extra, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8,
+                   frameon=False, title="runs (colour), tasks (line style)", title_fontsize=9, alignment="left")
+    fig.suptitle(title, fontsize=11)
+    _place(fig, top=0.8, hspace=0.3)
+    return fig
+
+
 def plot_comparison(
     results: Dict[str, Any],
     out_dir: Union[str, os.PathLike],
@@ -378,7 +467,9 @@ def plot_comparison(
         (the first run, usually ``'base'``, is drawn in black).
     out_dir : path
         Where to write ``compare_birdseye``, ``compare_velocities``,
-        ``compare_errors`` and ``compare_activations``; created if missing.
+        ``compare_errors`` and ``compare_activations`` (and
+        ``compare_convergence`` when the runs compare a TBG with a constant
+        gain); created if missing.
     formats : sequence of str
         File formats, e.g. ``("png", "pdf")`` (default: PNG only).
     log_errors : bool
@@ -397,5 +488,7 @@ def plot_comparison(
         "compare_velocities": lambda: fig_comparison_velocities(runs),
         "compare_errors": lambda: fig_comparison_errors(runs, log_errors),
         "compare_activations": lambda: fig_comparison_activations(runs),
+        "compare_convergence": lambda: fig_comparison_convergence(runs),
     }
-    return _write_figures(builders, COMPARISON_PANELS, out_dir, formats, force, jobs)
+    panels = list(COMPARISON_PANELS) + (list(GAIN_COMPARISON_PANELS) if gain_compared_tasks(runs) else [])
+    return _write_figures(builders, panels, out_dir, formats, force, jobs)

@@ -23,7 +23,9 @@ other format asked for, e.g. PDF), drawn in parallel worker processes:
 
 ``plot_comparison(results, out_dir)`` compares several runs (a scenario and
 its variants, one colour and line style per run): ``compare_birdseye``,
-``compare_velocities``, ``compare_errors``, ``compare_activations``.
+``compare_velocities``, ``compare_errors``, ``compare_activations``, and
+``compare_convergence`` where the runs give a task a TBG gain in one run and a
+constant gain in another (normalised errors, errors and speeds, t_f marked).
 
 One colour per task, the same in every figure of a run; robots by line
 style or by panel; legends beside the axes, never over the data.
@@ -58,13 +60,15 @@ from .write import (_save, _check_formats, _write_figures, _write_one, _COSTLY, 
 from .compare import (COMPARISON_PANELS, _RUN_PALETTE, _RUN_LINESTYLES, run_styles, _scenario_title,  # noqa: F401
     _switches, _same_track, draw_comparison_birdseye, fig_comparison_birdseye, _run_legend,
     fig_comparison_velocities, _task_union, _task_grid, _absent_note, _note_figure, _name_list_text,
-    fig_comparison_errors, fig_comparison_activations, plot_comparison)
+    fig_comparison_errors, fig_comparison_activations, plot_comparison, GAIN_COMPARISON_PANELS,
+    gain_compared_tasks, fig_comparison_convergence)
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..results.store import SimulationResult
 
 
-__all__ = ["plot_result", "plot_comparison", "robot_colors", "run_styles", "PANELS", "COMPARISON_PANELS"]
+__all__ = ["plot_result", "plot_comparison", "robot_colors", "run_styles", "PANELS", "COMPARISON_PANELS",
+           "GAIN_COMPARISON_PANELS", "gain_compared_tasks"]
 
 PANELS = ("birdseye", "velocities", "wheels", "errors", "activations", "gains", "overview")
 
