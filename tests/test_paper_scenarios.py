@@ -69,7 +69,7 @@ def test_every_tbg_task_follows_its_closed_form(runs):
             assert e_tf <= 2.0 * residual, f"{label}: {name} |e(tf)| = {e_tf:.3g} > 2 x {residual:.3g}"
             assert e_08 >= 3.0 * residual, f"{label}: {name} converged too early ({e_08:.3g} at 0.8 T)"
             checked += 1
-    assert checked >= 17  # fig1 1, fig2 4 x 1, exp1 6, exp2 2 x 3
+    assert checked >= 20  # fig1 1, fig2 7 x 1, exp1 6, exp2 2 x 3
 
 
 def test_exp1_claims(runs):
@@ -203,14 +203,40 @@ def test_smooth_transitions_remove_the_velocity_jumps(runs):
 def test_fig2_runs(runs):
     d = runs["fig2"]
     subs = {p.name for p in d.iterdir() if p.is_dir()}
-    assert {"without_obstacle", "short", "long"} <= subs
-    res, _ = load(d / "without_obstacle")
+    assert {"without_obstacle", "short", "long", "paper", "paper_short", "paper_long"} <= subs
+    res, summary = load(d / "without_obstacle")
     assert "avoid" not in res.task_names
+    # without the task the straight path enters the safety distance: there is something to avoid
+    assert summary["obstacles"]["O1"]["min_clearance"] < 0.0
     base, _ = load(d)
     # the obstacle task switches on and off once in the selected run
     a = base.activation[:, base.task_names.index("avoid")]
     assert np.count_nonzero(np.diff((a > 0).astype(int)) == 1) == 1
     assert np.count_nonzero(np.diff((a > 0).astype(int)) == -1) == 1
+
+
+def _clearance(res):
+    """Smallest distance of the robot to O1 minus the safety distance, from the trajectory."""
+    dist = np.linalg.norm(res.q[:, 0, :] - res.obstacle_position[:, 0, :], axis=1)
+    return float(dist.min() - res.obstacle_safety[0])
+
+
+def test_fig2_selected_trajectory_avoids_the_obstacle(runs):
+    """The caption's claim: the selected run (early trigger, 0.2 s) and the short one stay
+    outside the safety distance; under the paper's policy (on only inside d_s) every run goes in,
+    by at most the distance covered during its ramp."""
+    d = runs["fig2"]
+    for label in ("", "short"):
+        res, summary = load(d / label)
+        assert _clearance(res) > 0.0, label or "base"
+        assert summary["obstacles"]["O1"]["min_clearance"] == pytest.approx(_clearance(res), abs=1e-9)
+    for label in ("paper", "paper_short", "paper_long", "long"):
+        res, _ = load(d / label)
+        spec = next(t for t in res.scenario["tasks"] if t["name"] == "avoid")
+        speed = np.linalg.norm(res.qdot[:, 0, :], axis=1).max()
+        assert -speed * spec["transition"]["duration"] <= _clearance(res), label
+        if spec["trigger"]["policy"] == "paper":
+            assert _clearance(res) < 0.0, label
 
 
 def test_figures_are_written(runs):

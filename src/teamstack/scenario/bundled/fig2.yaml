@@ -1,15 +1,25 @@
 # Fig. 2 of the paper: the problem of Fig. 1 (one robot, TBG reaching in 2 s,
-# obstacle avoidance above it, the paper's switching policy) with SMOOTH task
-# transitions: the obstacle task is inserted and removed through intermediate
-# desired values, so the commanded velocity has no jump. Four runs, as in the
-# figure: the selected transition duration (the base run), without the
-# obstacle task, and two other durations.
+# obstacle avoidance above it) with SMOOTH task transitions: the obstacle task
+# is inserted and removed through intermediate desired values, so the
+# commanded velocity has no jump. Runs as in the figure: the selected
+# transition duration (the base run), without the obstacle task, and two
+# other durations.
+#
+# The paper's caption says the selected trajectory avoids the obstacle. The
+# bundled runs therefore use the `early` policy (docs/design.md, "When tasks
+# switch"): the obstacle task is a unilateral constraint ė_o >= -α e_o that
+# switches on, and ramps in, while the robot is still outside the safety
+# distance. The base run (0.2 s) and `short` (0.05 s) stay outside it; the
+# 0.5-s ramp of `long` is too slow to finish before it and goes 1.7 cm in.
+# The paper's own policy (on only once the robot is inside d_s) goes in
+# during every ramp: the variants `paper`, `paper_short` and `paper_long`.
 #
 # Coordinates are CHOSEN (the paper publishes none), not published.
 name: fig2
 description: >
-  Fig. 2: the Fig. 1 problem with smooth transitions; runs without the
-  obstacle task and with three transition durations.
+  Fig. 2: the Fig. 1 problem with smooth transitions (early trigger: the
+  selected run avoids the obstacle); runs without the obstacle task, with
+  three transition durations, and with the paper's switching policy.
 geometry_note: chosen, not published
 robots:
   - {name: R1, model: single_integrator, pose: [0.0, 0.0]}
@@ -22,8 +32,10 @@ tasks:
     obstacle: O1
     robots: R1
     level: 1
-    gain: {type: constant, alpha: 10.0}
-    trigger: {policy: paper}
+    # approach no faster than 3.5 e_o per second; on while e_o < 0.6 - 0.15 m
+    # and the reaching task would approach faster
+    gain: {type: constant, alpha: 3.5}
+    trigger: {policy: early, activation_distance: 0.6}
     transition: {shape: cosine, duration: 0.2}
   - name: reach
     kind: goal
@@ -44,5 +56,16 @@ variants:
     description: transitions of 0.05 s
     tasks: {avoid: {transition: {duration: 0.05}}}
   - name: long
-    description: transitions of 0.5 s
+    description: transitions of 0.5 s (the ramp ends inside the safety distance)
     tasks: {avoid: {transition: {duration: 0.5}}}
+  - name: paper
+    description: the paper's switching policy (on inside d_s), transitions of 0.2 s
+    tasks: {avoid: {trigger: {policy: paper, activation_distance: null}, gain: {alpha: 10.0}}}
+  - name: paper_short
+    description: the paper's switching policy, transitions of 0.05 s
+    tasks: {avoid: {trigger: {policy: paper, activation_distance: null}, gain: {alpha: 10.0},
+                    transition: {duration: 0.05}}}
+  - name: paper_long
+    description: the paper's switching policy, transitions of 0.5 s
+    tasks: {avoid: {trigger: {policy: paper, activation_distance: null}, gain: {alpha: 10.0},
+                    transition: {duration: 0.5}}}
