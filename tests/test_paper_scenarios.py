@@ -85,7 +85,7 @@ def test_exp1_claims(runs):
     # on it at 20 s, within 2x the δ-residual of the TBG circle task (eq. 10: e = ½(ρ² − r²))
     k20 = int(np.argmin(abs(res.t - 20.0)))
     for robot in names:
-        i = res.task_names.index(f"circle_{robot}")
+        assert f"circle_{robot}" in res.task_names
         rho = np.linalg.norm(res.q[k20, r[robot]] - np.array(center))
         e0 = abs(0.5 * (np.linalg.norm(res.q[0, r[robot]] - np.array(center)) ** 2 - radius**2))
         a0, d = spec[f"circle_{robot}"]["gain"]["alpha0"], spec[f"circle_{robot}"]["gain"]["delta"]
