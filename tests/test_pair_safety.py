@@ -105,24 +105,35 @@ def test_bad_pair_safety_is_refused(entry, error):
 
 
 def test_simulated_pairs_and_sweep_columns_match_the_trajectories(tmp_path):
-    """Experiment 1's pair-avoidance task (R1-R2, 0.30 m between centres): the summary and
-    the runs.parquet columns against numpy on the saved trajectories."""
+    """Experiment 1's pair-avoidance task (R1-R2; its safety distance and distance from the
+    scenario): the summary and the runs.parquet columns against numpy on the saved trajectories."""
     pq = pytest.importorskip("pyarrow.parquet")
     study = ts.sweep.load_study("exp1_montecarlo")
     study = dataclasses.replace(study, sweep=study.sweep.model_copy(update={"runs": 2}))
     ts.sweep(study, tmp_path / "s", serial=True, save_trajectories=True, progress=False)
     rows = pq.read_table(tmp_path / "s" / "runs.parquet").to_pylist()
+    exp1 = ts.load_scenario("exp1")
+    pair = next(t for t in exp1.tasks if t.kind == "pair_avoidance" and set(t.robots) == {"R1", "R2"})
+    ds, between = pair.params["safety_distance"], pair.params["between"]
+    radius = {r.name: r.radius for r in exp1.robots}
+    obstacle_ds = exp1.obstacles[0].safety_distance
     contacts = []
     for row in rows:
         saved = load_result(tmp_path / "s" / "trajectories" / f"run-{row['run']:07d}")
-        d = np.linalg.norm(saved.q[:, 0] - saved.q[:, 1], axis=1) - 0.30
+        if between == "bodies":  # body to body: axle centres minus the body radii
+            dist = (np.linalg.norm(saved.pose[:, 0, :2] - saved.pose[:, 1, :2], axis=1)
+                    - radius["R1"] - radius["R2"])
+        else:
+            dist = np.linalg.norm(saved.q[:, 0] - saved.q[:, 1], axis=1)
+        d = dist - ds
         inside = d < 0
-        assert row["pair.R1.R2.safety_distance"] == 0.30
+        assert row["pair.R1.R2.safety_distance"] == ds
         assert row["pair.R1.R2.min_clearance"] == pytest.approx(d.min(), abs=1e-12)
         assert row["pair.R1.R2.safety_contact"] == bool(inside.any())
         assert row["pair.R1.R2.safety_contact_events"] == int(np.sum(inside[1:] & ~inside[:-1]))
         assert "pair.R1.R3.min_clearance" not in row  # no task keeps R1 and R3 apart
-        obstacle = np.min(np.linalg.norm(saved.q[:, 0] - saved.obstacle_position[:, 0], axis=1)) - 0.25
+        obstacle = np.min(np.linalg.norm(saved.q[:, :, None] - saved.obstacle_position[:, None], axis=-1)) \
+            - obstacle_ds
         assert row["success.clear"] == bool(obstacle >= 0.0 and d.min() >= 0.0)
         contacts.append(bool(inside.any()))
     text, figures = ts.sweep.report(tmp_path / "s")
