@@ -74,7 +74,9 @@ def test_rejoin_windows_are_the_ones_the_controller_used(exp1: tuple[ts.Scenario
     scenario, result = exp1
     t = result.t
     rejoined = 0
-    for name in ("circle_R1", "circle_R2"):
+    yielding = [s.name for s in scenario.tasks if s.yield_to]
+    assert yielding  # exp1 gives way on a circle task
+    for name in yielding:
         rec = result.task(name)
         spec = next(s for s in scenario.tasks if s.name == name)
         assert rec.tbg is not None and spec.rejoin_time is not None
@@ -100,7 +102,10 @@ def test_rejoin_windows_are_the_ones_the_controller_used(exp1: tuple[ts.Scenario
                 configured = np.asarray(_core.TBG(*rec.tbg).alpha(t[inside]))
                 assert np.max(np.abs(configured - expected)) > 1e-3
     assert rejoined >= 1  # exp1 has the H3 -> H4 rejoin
-    assert result.task("circle_R3").gain_windows == (result.task("circle_R3").tbg,)  # no yield_to
+    for spec in scenario.tasks:  # a TBG task that never gives way keeps its configured window
+        rec = result.task(spec.name)
+        if not spec.yield_to and rec.tbg is not None:
+            assert rec.gain_windows == (rec.tbg,), spec.name
     assert result.task("avoid_R1_R2").gain_windows == ()  # constant gain
 
 
