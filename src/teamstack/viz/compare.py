@@ -372,7 +372,7 @@ def gain_compared_tasks(runs: Dict[str, Any]) -> List[str]:
     return [n for n, _, _ in _task_union(runs) if kinds.get(n) == {True, False}]
 
 
-def _switch_on_index(result, i: int) -> Optional[int]:
+def _switch_on_index(result: SimulationResult, i: int) -> Optional[int]:
     """First sample where task i is active (its e(t0) for normalising), or None."""
     on = np.nonzero(result.activation[:, i] > 0)[0]
     return int(on[0]) if on.size else None
