@@ -727,12 +727,16 @@ def builtin_task_kinds() -> list[TaskKind]:
 def task_model(kind: TaskKind, gain_union: Any) -> Any:
     """The model of one task kind: the common keys, then the kind's own."""
     bases: tuple[type[Section], ...] = (kind.model, TaskCommon) if kind.model is not None else (TaskCommon,)
+    # Field definitions typed as Any: pydantic's create_model stubs differ between releases
+    # (2.14 types them as TypeForm), and these annotations are built at run time.
+    fields: dict[str, Any] = {
+        "kind": (Literal[kind.name], Field(description="task kind")),
+        "gain": (gain_union, Field(default=None, description="gain of the task (default: constant, alpha "
+                                                             f"{facts.DEFAULT_ALPHA:g} 1/s)")),
+    }
     model = create_model(
         f"{''.join(w.title() for w in kind.name.split('_'))}Task", __base__=bases,
-        __doc__=kind.description or None,
-        kind=(Literal[kind.name], Field(description="task kind")),
-        gain=(gain_union, Field(default=None, description="gain of the task (default: constant, alpha "
-                                                          f"{facts.DEFAULT_ALPHA:g} 1/s)")),
+        __doc__=kind.description or None, **fields,
     )
     # Section.what (a ClassVar): the pydantic plugin types a create_model() class without its bases' class variables
     model.what = f"{a(kind.name)} {kind.name} task"  # type: ignore[attr-defined]
@@ -854,19 +858,19 @@ def _document(version: int) -> Any:
     robot = tagged(ROBOT_MODELS, "model", "a robot")
     event = create_model("Event", __base__=_EventBase,
                          insert=(task_type, Field(default=None, description="a task, as in `tasks`")))
-    doc = create_model(
-        "ScenarioFile", __base__=DocumentBase,
-        robots=(Annotated[list[robot], BeforeValidator(sequence(  # type: ignore[valid-type]
+    document_fields: dict[str, Any] = {  # typed as Any: see task_model
+        "robots": (Annotated[list[robot], BeforeValidator(sequence(  # type: ignore[valid-type]
             "the list of robots", empty="expected at least one robot, got an empty list"))],
             Field(description="the team, in order")),
-        obstacles=(Annotated[list[Obstacle], BeforeValidator(sequence("the list of obstacles"))],
-                   Field(default=None, description="point obstacles")),
-        tasks=(Annotated[list[task_type], BeforeValidator(sequence(
+        "obstacles": (Annotated[list[Obstacle], BeforeValidator(sequence("the list of obstacles"))],
+                      Field(default=None, description="point obstacles")),
+        "tasks": (Annotated[list[task_type], BeforeValidator(sequence(
             "the list of tasks", empty="expected at least one task, got an empty list"))],
             Field(description="the hierarchy: each task with its priority level")),
-        events=(Annotated[list[event], BeforeValidator(sequence("the list of events"))],
-                Field(default=None, description="edits of the stack at given times: swap, remove, insert")),
-    )
+        "events": (Annotated[list[event], BeforeValidator(sequence("the list of events"))],
+                   Field(default=None, description="edits of the stack at given times: swap, remove, insert")),
+    }
+    doc = create_model("ScenarioFile", __base__=DocumentBase, **document_fields)
     return doc, task_type, event
 
 
