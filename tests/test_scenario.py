@@ -237,8 +237,10 @@ def test_pair_expansion_and_defaults() -> None:
     assert pairs == [
         ("keep_apart_A_B", ("A", "B")), ("keep_apart_A_C", ("A", "C")), ("keep_apart_A_D", ("A", "D")),
         ("keep_apart_B_C", ("B", "C")), ("keep_apart_B_D", ("B", "D")), ("keep_apart_C_D", ("C", "D")),
-        ("cross_A_C", ("A", "C")), ("cross_A_D", ("A", "D")), ("cross_C_D", ("C", "D")),
+        # barrier form (no trigger), no ramp: one task over every pair of its robots
+        ("cross", ("A", "C", "D")),
     ]
+    assert task(s, "cross").barrier is not None and task(s, "cross").params["safety_distance"] == 0.25
     assert all(t.damping == 0.01 for t in s.tasks if t.name.startswith("keep_apart"))
     assert task(s, "swap_B").params == {"target": (-1.0, 0.0)}
     assert task(s, "home_C").activation == dataclasses.replace(

@@ -610,7 +610,7 @@ def _resolve_obstacle(p: ObstacleParams, ctx: TaskContext) -> Resolved:
 
 def _resolve_pair(p: PairParams, ctx: TaskContext) -> Resolved:
     if len(ctx.entry_robots) < 2:
-        ctx.fail(("robots",), "a pair_avoidance task needs exactly 2 robots (or more / 'all' for one task per pair), "
+        ctx.fail(("robots",), "a pair_avoidance task needs at least 2 robots (more, or 'all': every pair of them), "
                  f"got {len(ctx.entry_robots)}{' robot in the team' if ctx.as_all else ''}")
     return Resolved({"safety_distance": p.safety_distance, "between": p.between},
                     safety_distance=p.safety_distance)
@@ -685,6 +685,9 @@ def builtin_task_kinds() -> list[TaskKind]:
                               radius=footprint(spec, scenario, idx[0]))
 
     def pair(spec: Any, scenario: Any, idx: list[int]) -> Any:
+        if len(idx) > 2:  # one task over every pair of its robots (validate._one_pair_set)
+            return _core.PairAvoidanceSet(idx, spec.params["safety_distance"],
+                                          [footprint(spec, scenario, i) for i in idx], name=spec.name)
         return _core.PairAvoidance(idx[0], idx[1], spec.params["safety_distance"], name=spec.name,
                                    radius_i=footprint(spec, scenario, idx[0]),
                                    radius_j=footprint(spec, scenario, idx[1]))

@@ -258,8 +258,23 @@ def _tasks_of(tm: Any, ctx: _Context, loc: tuple[Any, ...]) -> list[TaskSpec]:
     if kind.robots == "pair":
         if not as_all and len(robots) == 2:
             return [make(name, robots, {})]
+        if _one_pair_set(robots, barrier, transition, yield_to):
+            return [make(name, robots, {})]
         return [make(f"{name}_{a}_{b}", (a, b), {}) for i, a in enumerate(robots) for b in robots[i + 1:]]
     return [make(name, robots, {})]
+
+
+def _one_pair_set(robots: Sequence[str], barrier: float | None, transition: TransitionSpec,
+                  yield_to: Sequence[str]) -> bool:
+    """Whether a pair_avoidance entry over three or more robots is one task over all its pairs
+    (a core ``PairAvoidanceSet``, docs/scenarios.md#several-robots-in-one-entry) instead of one task per pair.
+
+    The set keeps, per pair, the same barrier row (same γ, safety distance and footprints) as
+    the pair's own task would, so it is used exactly when the two mean the same: the barrier
+    form (no trigger), no transition ramp (a ramping set bounds each row from the previous
+    command, a ramping pair task from the motion of the rest of the stack) and no giving way
+    (which ramps too)."""
+    return len(robots) >= 3 and barrier is not None and transition.duration == 0.0 and not yield_to
 
 
 def _generic_params(tm: Any, kind: Any) -> Any:

@@ -108,9 +108,10 @@ def _geometry(scenario: Scenario) -> dict:
 def pair_safety(tasks: Sequence[TaskSpec]) -> List[dict]:
     """The robot pairs that pair-avoidance tasks keep apart, for the result's summary
     (``SimulationResult(pair_safety=...)``): robots, safety distance and ``between``."""
-    return [{"robots": list(tk.robots), "safety_distance": float(tk.params["safety_distance"]),
+    return [{"robots": [a, b], "safety_distance": float(tk.params["safety_distance"]),
              "between": tk.params.get("between", "bodies")}
-            for tk in tasks if tk.kind == "pair_avoidance" and len(tk.robots) == 2]
+            for tk in tasks if tk.kind == "pair_avoidance"
+            for i, a in enumerate(tk.robots) for b in tk.robots[i + 1:]]  # a set: every pair of its robots
 
 
 def _meta(scenario: Scenario) -> dict:

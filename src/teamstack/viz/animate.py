@@ -298,6 +298,9 @@ class _Renderer:
                 elif len(members) == 2:
                     self._moving.append((line, "pair", members))
                     what = "link of the pair"
+                elif kind == "pair_avoidance":  # a set over several robots: its closest pair
+                    self._moving.append((line, "closest", members))
+                    what = f"closest pair of {len(members)} robots"
                 elif len(members) > 2:
                     self._moving.append((line, "polygon", members))
                     what = f"{kind} of {len(members)} robots"
@@ -327,6 +330,12 @@ class _Renderer:
                 artist.set_data([p[0], c[0]], [p[1], c[1]])
             elif how == "pair":
                 artist.set_data(r.q[k, ref, 0], r.q[k, ref, 1])
+            elif how == "closest":
+                p = r.q[k, ref]
+                d = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=2)
+                d[np.diag_indices(len(ref))] = np.inf
+                i, j = np.unravel_index(np.argmin(d), d.shape)
+                artist.set_data(p[[i, j], 0], p[[i, j], 1])
             elif how == "polygon":
                 idx = list(ref) + [ref[0]]
                 artist.set_data(r.q[k, idx, 0], r.q[k, idx, 1])

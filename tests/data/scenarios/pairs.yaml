@@ -1,5 +1,6 @@
 # Four single integrators swap places around a point; every pair avoids the
-# others (pair_avoidance with `robots: all` expands to 6 tasks).
+# others (triggered pair_avoidance with `robots: all` expands to 6 tasks; the
+# barrier-form `cross` over three robots is one task over its 3 pairs).
 name: pairs
 robots:
   - {name: A, model: single_integrator, pose: [-1.0, 0.0]}
