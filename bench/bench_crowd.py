@@ -205,18 +205,26 @@ def rps_step_timing(n, steps):
     return float(np.median(per)), float(np.max(per))
 
 
-def chain_timing(sizes=(50, 100, 200, 400), repeats=3):
+def chain_timing(sizes=(50, 100, 200, 400), repeats=3, before_max=400):
     """A chain of pair tasks over goals, N = 50 .. 400: the pair tasks as equality tasks
-    (level 1, structured path) and as barriers with speed limits (the goals squeeze the chain,
-    so every barrier binds; block QP). Median step time and the fitted exponent of each."""
+    (level 1, structured path) with the sparse factorization of the chain's rows
+    (docs/design.md#structure, the default) and without it (sparse_rows=0: the dense
+    factorization of the coupled component, as before; only up to `before_max` robots), and
+    as barriers with speed limits (the goals squeeze the chain, so every barrier binds; block
+    QP). Median step time of each, the largest difference of the two equality answers, and
+    the fitted exponents."""
     rows = []
     for n in sizes:
-        times = []
-        for barrier in (False, True):
-            c = _core.Controller(n)
+        times, answers = [], []
+        for mode in ("before", "after", "barrier"):
+            if mode == "before" and n > before_max:
+                times.append(float("nan"))
+                continue
+            c = _core.Controller(n, sparse_rows=0) if mode == "before" else _core.Controller(n)
             c.add_level()
             c.add_level()
             q = np.column_stack([np.arange(n) * 0.3, np.zeros(n)])
+            barrier = mode == "barrier"
             if barrier:
                 c.set_limits(_core.RobotLimits(max_speed=0.5))
             for i in range(n - 1):
@@ -231,15 +239,57 @@ def chain_timing(sizes=(50, 100, 200, 400), repeats=3):
             per = []
             for k in range(repeats):
                 t0 = time.perf_counter()
-                c.step(0.01 * (k + 1), q)
+                u = c.step(0.01 * (k + 1), q)
                 per.append(time.perf_counter() - t0)
             if barrier:
                 assert c.diagnostics.fast_groups >= 1 and c.diagnostics.fast_fallbacks == 0
+            else:
+                answers.append(np.asarray(u))
             times.append(float(np.median(per)))
-        rows.append((n, *times))
+        diff = float(np.abs(answers[0] - answers[1]).max()) if len(answers) == 2 else float("nan")
+        rows.append((n, *times, diff))
     ns = np.array([r[0] for r in rows], float)
-    slopes = [float(np.polyfit(np.log(ns[-3:]), np.log(np.array([r[i] for r in rows])[-3:]), 1)[0]) for i in (1, 2)]
-    return rows, slopes
+
+    def slope(col):
+        y = np.array([r[col] for r in rows])
+        ok = np.isfinite(y)
+        return float(np.polyfit(np.log(ns[ok][-3:]), np.log(y[ok][-3:]), 1)[0])
+
+    return rows, [slope(1), slope(2), slope(3)]
+
+
+def build_timing(n=64, repeats=3):
+    """Building the crowd<n> scenario (parse and validate, then the controller) with its
+    pair_avoidance entry as one PairAvoidanceSet (as bundled) and with every pair written out as
+    a task of its own (the expansion before): median seconds of each, and the first step."""
+    import yaml
+
+    from teamstack.sim.simulate import build_controller
+
+    doc = yaml.safe_load(crowd_text(n))
+    names = [r["name"] for r in doc["robots"]]
+    entry = next(t for t in doc["tasks"] if t["kind"] == "pair_avoidance")
+    pairs = [{**entry, "name": f"{entry['name']}_{a}_{b}", "robots": [a, b]}
+             for i, a in enumerate(names) for b in names[i + 1:]]
+    written = {**doc, "tasks": pairs + [t for t in doc["tasks"] if t is not entry]}
+    out = {}
+    for label, text in (("one set", crowd_text(n)), ("a task per pair", yaml.safe_dump(written, sort_keys=False))):
+        parse, build, first = [], [], []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            spec = ts.scenario.parse_scenario(text, name=f"crowd{n}")
+            t1 = time.perf_counter()
+            ctrl, _robots, poses = build_controller(spec)
+            t2 = time.perf_counter()
+            b = poses[:, :2] + np.array([r.lookahead for r in spec.robots])[:, None] * np.column_stack(
+                [np.cos(poses[:, 2]), np.sin(poses[:, 2])])
+            ctrl.step(0.0, b.ravel(), headings=poses[:, 2])
+            t3 = time.perf_counter()
+            parse.append(t1 - t0)
+            build.append(t2 - t1)
+            first.append(t3 - t2)
+        out[label] = (len(spec.tasks), float(np.median(parse)), float(np.median(build)), float(np.median(first)))
+    return out
 
 
 def figure(runs, path):
@@ -268,60 +318,73 @@ def main() -> None:
     ap.add_argument("--sizes", type=int, nargs="*", help="crowd sizes (default 8 16 32, with --full 64)")
     ap.add_argument("--save", action="store_true", help="write the report and figures to bench/results/")
     ap.add_argument("--rps-max-n", type=int, default=64, help="run rps only on crowds up to this size")
+    ap.add_argument("--chain-sizes", type=int, nargs="*", default=[50, 100, 200, 400, 800, 1600],
+                    help="robots of the pair-task chain (the dense 'before' column only up to 400)")
+    ap.add_argument("--only-chain", action="store_true", help="only the scenario-build and chain tables")
     args = ap.parse_args()
     sizes = args.sizes or ([8, 16, 32, 64] if args.full else [8, 16, 32])
     lines = machine_info() + [f"load average at start: {os.getloadavg()[0]:.1f}"]
-    lines += ["", "## Antipodal crowd (Create 2, footprint r + b = 0.2695 m, 30 Hz)", "",
-                              "| method | N | contacts | min body clearance [m] | robots arrived | arrival [s] | "
-                              "largest Δcommand [m/s] | at Δt/2 [m/s] | wheel saturations | step median [ms] | "
-                              "step max [ms] |",
-                              "|---|---|---|---|---|---|---|---|---|---|---|"]
-    try:
-        import rps  # noqa: F401
-        have_rps = True
-    except ImportError as exc:
-        have_rps = False
-        lines.insert(0, f"rps not importable: {exc}")
-    jobs = [(n, m) for n in sizes
-            for m in ("teamstack", "teamstack 0.2 m/s") + (("rps",) if have_rps and n <= args.rps_max_n else ())]
-    for n, method in tqdm(jobs, desc="crowd runs"):
-        half = ""
-        if method == "teamstack":
-            (c, clr, arr, dv, narr), steps, sat, traj = run_teamstack(n)
-            half = f"{run_teamstack(n, control_period=0.0165)[0][3]:.4f}"
-        elif method == "teamstack 0.2 m/s":
-            (c, clr, arr, dv, narr), steps, sat, traj = run_teamstack(n, max_speed=0.2)
-        else:
-            (c, clr, arr, dv, narr), steps, sat, traj = run_rps(n)
-        if args.save:
-            slug = method.replace(" ", "_").replace("/", "")
-            figure({f"{method}, N = {n}": traj}, OUT / "crowd" / f"crowd{n}_{slug}.png")
-        arr_s = f"{arr:.1f}" if arr is not None else "not all"
-        lines.append(f"| {method} | {n} | {c} | {clr:.3f} | {narr}/{n} | {arr_s} | {dv:.4f} | {half} | {sat} | "
-                     f"{np.median(steps) * 1e3:.3f} | {np.max(steps) * 1e3:.3f} |")
-    lines += ["", "## Controller step of the crowd (one PairAvoidanceSet in barrier form, a goal per robot, "
-              "Create wheel and acceleration limits), closed loop, from Python", "",
-              "| N | start | steps | step median [ms] | step max [ms] | CPU median [ms] | CPU max [ms] | "
-              "rows kept / dropped (mean) | groups (mean) | fallbacks (why) |",
-              "|---|---|---|---|---|---|---|---|---|---|"]
-    for n in tqdm((100, 1000), desc="step timing"):
-        steps = 300 if n == 100 else 150
-        for label, r in step_timing(n, steps).items():
-            why = f" ({r['reasons']})" if r["fallbacks"] else ""
-            lines.append(f"| {n} | {label} | {steps} | {r['median'] * 1e3:.3f} | {r['max'] * 1e3:.3f} | "
-                         f"{r['cpu_median'] * 1e3:.3f} | {r['cpu_max'] * 1e3:.3f} | "
-                         f"{r['kept']:.0f} / {r['dropped']:.0f} | {r['groups']:.1f} | {r['fallbacks']}{why} |")
-    if have_rps:
-        med, mx = rps_step_timing(100, 30)
-        lines.append(f"\nrps `create_single_integrator_barrier_certificate` on the N = 100 ring start (30 steps): "
-                     f"median {med * 1e3:.1f} ms, max {mx * 1e3:.1f} ms. N = 1000 is not run: its QP is dense "
-                     "over all N(N-1)/2 pairs (a 499500 x 2000 constraint matrix, 8 GB).")
-    rows, slopes = chain_timing()
-    lines += ["", "## Chain of pair tasks over goals", "",
-              "| robots | equality pair tasks, structured path [s] | barrier pair tasks + speed limit, block QP [s] |",
-              "|---|---|---|"] + [f"| {n} | {a:.4f} | {b:.5f} |" for n, a, b in rows]
-    lines.append(f"\nexponent (log-log fit over the last three sizes): equality {slopes[0]:.2f}, "
-                 f"barrier {slopes[1]:.2f}")
+    if not args.only_chain:
+        lines += ["", "## Antipodal crowd (Create 2, footprint r + b = 0.2695 m, 30 Hz)", "",
+                                  "| method | N | contacts | min body clearance [m] | robots arrived | arrival [s] | "
+                                  "largest Δcommand [m/s] | at Δt/2 [m/s] | wheel saturations | step median [ms] | "
+                                  "step max [ms] |",
+                                  "|---|---|---|---|---|---|---|---|---|---|---|"]
+        try:
+            import rps  # noqa: F401
+            have_rps = True
+        except ImportError as exc:
+            have_rps = False
+            lines.insert(0, f"rps not importable: {exc}")
+        jobs = [(n, m) for n in sizes
+                for m in ("teamstack", "teamstack 0.2 m/s") + (("rps",) if have_rps and n <= args.rps_max_n else ())]
+        for n, method in tqdm(jobs, desc="crowd runs"):
+            half = ""
+            if method == "teamstack":
+                (c, clr, arr, dv, narr), steps, sat, traj = run_teamstack(n)
+                half = f"{run_teamstack(n, control_period=0.0165)[0][3]:.4f}"
+            elif method == "teamstack 0.2 m/s":
+                (c, clr, arr, dv, narr), steps, sat, traj = run_teamstack(n, max_speed=0.2)
+            else:
+                (c, clr, arr, dv, narr), steps, sat, traj = run_rps(n)
+            if args.save:
+                slug = method.replace(" ", "_").replace("/", "")
+                figure({f"{method}, N = {n}": traj}, OUT / "crowd" / f"crowd{n}_{slug}.png")
+            arr_s = f"{arr:.1f}" if arr is not None else "not all"
+            lines.append(f"| {method} | {n} | {c} | {clr:.3f} | {narr}/{n} | {arr_s} | {dv:.4f} | {half} | {sat} | "
+                         f"{np.median(steps) * 1e3:.3f} | {np.max(steps) * 1e3:.3f} |")
+        lines += ["", "## Controller step of the crowd (one PairAvoidanceSet in barrier form, a goal per robot, "
+                  "Create wheel and acceleration limits), closed loop, from Python", "",
+                  "| N | start | steps | step median [ms] | step max [ms] | CPU median [ms] | CPU max [ms] | "
+                  "rows kept / dropped (mean) | groups (mean) | fallbacks (why) |",
+                  "|---|---|---|---|---|---|---|---|---|---|"]
+        for n in tqdm((100, 1000), desc="step timing"):
+            steps = 300 if n == 100 else 150
+            for label, r in step_timing(n, steps).items():
+                why = f" ({r['reasons']})" if r["fallbacks"] else ""
+                lines.append(f"| {n} | {label} | {steps} | {r['median'] * 1e3:.3f} | {r['max'] * 1e3:.3f} | "
+                             f"{r['cpu_median'] * 1e3:.3f} | {r['cpu_max'] * 1e3:.3f} | "
+                             f"{r['kept']:.0f} / {r['dropped']:.0f} | {r['groups']:.1f} | {r['fallbacks']}{why} |")
+        if have_rps:
+            med, mx = rps_step_timing(100, 30)
+            lines.append(f"\nrps `create_single_integrator_barrier_certificate` on the N = 100 ring start (30 steps): "
+                         f"median {med * 1e3:.1f} ms, max {mx * 1e3:.1f} ms. N = 1000 is not run: its QP is dense "
+                         "over all N(N-1)/2 pairs (a 499500 x 2000 constraint matrix, 8 GB).")
+    build = build_timing(64)
+    lines += ["", "## Building the crowd64 scenario (median of 3, from Python)", "",
+              "| pair_avoidance over all robots as | tasks | parse + validate [s] | controller built [s] | "
+              "first step [s] |", "|---|---|---|---|---|"]
+    lines += [f"| {label} | {k} | {p:.3f} | {b:.3f} | {f:.4f} |" for label, (k, p, b, f) in build.items()]
+    rows, slopes = chain_timing(args.chain_sizes)
+    lines += ["", "## Chain of pair tasks over goals (median step, from Python)", "",
+              "| robots | equality pair tasks, structured path, dense component (before) [s] | "
+              "equality pair tasks, sparse component (now) [s] | max abs difference [m/s] | "
+              "barrier pair tasks + speed limit, block QP [s] |",
+              "|---|---|---|---|---|"]
+    lines += [f"| {n} | {'—' if math.isnan(a) else f'{a:.4f}'} | {b:.5f} | "
+              f"{'—' if math.isnan(d) else f'{d:.1e}'} | {c:.5f} |" for n, a, b, c, d in rows]
+    lines.append(f"\nexponent (log-log fit over the last three sizes measured): equality before {slopes[0]:.2f}, "
+                 f"equality now {slopes[1]:.2f}, barrier {slopes[2]:.2f}")
     report = "\n".join(lines) + "\n"
     print(report)
     if args.save:

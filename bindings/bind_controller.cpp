@@ -27,7 +27,11 @@ void bind_controller(nb::module_& m) {
       .def_ro("fast_fallbacks", &StepDiagnostics::fast_fallbacks,
               "Groups of that form that fell back to the lexicographic solver.")
       .def_ro("fast_fallback_reason", &StepDiagnostics::fast_fallback_reason,
-              "Why the last fallback of the step happened ('' if none).");
+              "Why the last fallback of the step happened ('' if none).")
+      .def_ro("sparse_components", &StepDiagnostics::sparse_components,
+              "Structured path: components factored sparsely this step (docs/design.md#structure).")
+      .def_ro("kkt_components", &StepDiagnostics::kkt_components,
+              "Structured path: components below a sparse one solved through its KKT system.");
   nb::class_<EntryStatus>(m, "TaskStatus", "State of one task of the stack at the last step.")
       .def_ro("name", &EntryStatus::name, "Name of the task.")
       .def_ro("kind", &EntryStatus::kind, "Kind of the task ('circle', 'obstacle', ...).")
@@ -52,19 +56,24 @@ void bind_controller(nb::module_& m) {
                          "num_robots: team size N. transition_cap: most tasks in transition at once (2^cap subsets "
                          "are solved). rank_tolerance, absolute_tolerance: the solver's rank decisions. "
                          "split_groups: solve independent robot groups apart. path: 'auto', 'dense' or "
-                         "'structured' (docs/design.md#structure).")
+                         "'structured' (docs/design.md#structure). sparse_rows: on the structured path, components "
+                         "of at least this many rows (a chain or crowd of pair tasks) are factored sparsely "
+                         "(0: never).")
       .def("__init__", [](Controller* self, int num_robots, int transition_cap, double rank_tolerance,
-                          double absolute_tolerance, bool split_groups, const std::string& path) {
+                          double absolute_tolerance, bool split_groups, const std::string& path, int sparse_rows) {
         ControllerOptions o;
         o.transition_cap = transition_cap;
         o.split_groups = split_groups;
         o.path = parse_path(path);
+        o.sparse_rows = sparse_rows;
         o.solver.rank_tolerance = rank_tolerance;
         o.solver.absolute_tolerance = absolute_tolerance;
         new (self) Controller(num_robots, o);
       }, "num_robots"_a, "transition_cap"_a = defaults::transition_cap,
          "rank_tolerance"_a = defaults::rank_tolerance, "absolute_tolerance"_a = defaults::absolute_tolerance,
-         "split_groups"_a = true, "path"_a = "auto")
+         "split_groups"_a = true, "path"_a = "auto", "sparse_rows"_a = ControllerOptions{}.sparse_rows)
+      .def_prop_ro("sparse_rows", [](const Controller& c) { return c.options().sparse_rows; },
+                   "Structured path: least rows of a component factored sparsely (0: never).")
       .def_prop_ro("split_groups", [](const Controller& c) { return c.options().split_groups; },
                    "Whether independent robot groups are solved apart.")
       .def_prop_ro("path", [](const Controller& c) { return path_name(c.options().path); },

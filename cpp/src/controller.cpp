@@ -32,6 +32,7 @@ void ControllerOptions::validate() const {
     s << "transition_cap: expected 1..20 (each step runs 2^cap solves at most), got " << transition_cap;
     throw_invalid(s.str());
   }
+  if (sparse_rows < 0) throw_invalid("sparse_rows: expected >= 0 (0: never), got " + std::to_string(sparse_rows));
   solver.validate();
 }
 
@@ -205,6 +206,8 @@ void Controller::step(double t, const double* q, double* qdot, const double* hea
   diag_.capped_levels = 0;
   diag_.fast_groups = 0;
   diag_.fast_fallbacks = 0;
+  diag_.sparse_components = 0;
+  diag_.kkt_components = 0;
   diag_.fast_fallback_reason.clear();
   int u_total = 0;
   level_norm_.assign(p, ScaledNorm{});

@@ -4,12 +4,51 @@
 #include <cmath>
 #include <sstream>
 
+#include <Eigen/SparseCholesky>
+#include <Eigen/SparseCore>
+
 #include "controller_internal.hpp"
 #include "teamstack/errors.hpp"
 
 namespace teamstack {
 
 using controller_detail::grow;
+
+// The factors of a Sparse or Fixed component (docs/design.md#structure). Sparse: the rows A
+// (mc x n, group columns) and the LDLᵀ of their Gram matrix A Aᵀ (its pivots are the squared
+// residuals of the rows, each projected off the rows before it, which is what the per-row
+// rank rule compares). Fixed: its rows R (single-robot rows on the columns of the Sparse
+// component `base` above), H⁻¹ = (RᵀR)⁻¹ (2 x 2 blocks) and the LDLᵀ of A H⁻¹ Aᵀ, for the
+// KKT system H Δ + Aᵀμ = Rᵀb, A Δ = 0 (minimize ‖R Δ − b‖ on the null space of A).
+struct Controller::SparseComp {
+  using SpMat = Eigen::SparseMatrix<double, Eigen::ColMajor, int>;
+  SpMat A, R, Hinv;
+  Eigen::SimplicialLDLT<SpMat> ldlt;  // Sparse: of A Aᵀ; Fixed: of A H⁻¹ Aᵀ
+  std::shared_ptr<SparseComp> base;   // Fixed: the Sparse component above
+  StructuredNode* base_node = nullptr;
+  int base_comp = -1;
+  std::vector<Eigen::Triplet<double, int>> trip;
+  Eigen::VectorXd t, y, x, g, h, r1, r2;
+};
+
+namespace {
+using SpMat = Eigen::SparseMatrix<double, Eigen::ColMajor, int>;
+// t = A v over the columns `cols` of v (A: mc x n column-major)
+void times_cols(const SpMat& A, const double* v, const std::vector<int>& cols, Eigen::VectorXd& t) {
+  t.setZero();
+  for (int c : cols) {
+    const double vc = v[c];
+    if (vc == 0.0) continue;
+    for (SpMat::InnerIterator it(A, c); it; ++it) t[it.row()] += it.value() * vc;
+  }
+}
+// (Aᵀ y)_c for column c
+double dot_col(const SpMat& A, int c, const Eigen::VectorXd& y) {
+  double s = 0.0;
+  for (SpMat::InnerIterator it(A, c); it; ++it) s += it.value() * y[it.row()];
+  return s;
+}
+}  // namespace
 
 // Structured factorization of a level: each row r is projected on the complement of the
 // row space of the levels above, r − Σ_b ⟨r, b⟩ b over the orthonormal blocks b whose
@@ -22,12 +61,104 @@ void Controller::factor_structured(Group& g, StructuredNode& node, const Structu
   grow(smark_, n);
   grow(spos_, n);
   grow(sroot_, nrob);
+  grow(sfix_robot_, nrob);
+  sn_ = n;
   node.parent = parent;
-  node.rank = 0;
-  node.m = project_level_rows(g, parent, s0, s1, mask);
-  split_components(node, nrob);
-  factor_components(node, damping);
+  for (int attempt = 0; attempt < 2; ++attempt) {
+    sfix_off_ = attempt > 0;  // a Fixed component failed its checks: factor the level as before
+    mark_fixed_rows(g, parent, s0, s1, mask, damping);
+    node.m = project_level_rows(g, parent, s0, s1, mask);
+    split_components(node, nrob);
+    if (factor_components(node, damping)) break;
+  }
+  sfix_off_ = false;
   index_components(node, n);
+}
+
+// Step 0 (sparse path): the level's rows that complete a Sparse component above into the
+// whole of its columns. A Sparse component is a candidate when no other component with
+// rank, on any level above, touches its robots (the row space above is then span(A) on
+// its columns); its rows are kept when the level is undamped, every row of the level that
+// touches its robots is a single-robot row, and those rows fix each of its robots
+// (H_r = Σ J_rᵀJ_r positive definite). Kept rows are not projected (srow_fix_[row] = candidate).
+void Controller::mark_fixed_rows(Group& g, const StructuredNode* parent, size_t s0, size_t s1, int mask,
+                                 double damping) {
+  auto present = [mask](const Entry& en) { return !en.member || ((mask >> en.bit) & 1); };
+  int m = 0;
+  for (size_t i = s0; i < s1; ++i)
+    if (present(entries_[g.entries[i]])) m += entries_[g.entries[i]].m;
+  srow_fix_.assign(static_cast<size_t>(m), -1);
+  sfix_.clear();
+  if (damping > 0.0 || options_.sparse_rows == 0 || sfix_off_ || !parent) return;
+  const int nrob = g.n / 2;
+  std::fill(sfix_robot_.begin(), sfix_robot_.begin() + nrob, -1);
+  for (const StructuredNode* p = parent; p; p = p->parent) {
+    for (int ci = 0; ci < p->ncomp; ++ci) {
+      const auto& comp = p->comps[ci];
+      if (comp.kind != StructuredNode::Comp::Kind::Sparse || comp.rank == 0) continue;
+      bool top = true;
+      int last = -1;
+      for (size_t t = 0; t < comp.cols.size() && top; ++t) {
+        const int rb = comp.cols[t] / 2;
+        if (rb == last) continue;
+        last = rb;
+        int count = 0;
+        for (const StructuredNode* q = parent; q; q = q->parent)
+          count += (q->robot_start[rb + 1] - q->robot_start[rb]) + static_cast<int>(q->dense.size());
+        top = count == 1;
+      }
+      if (!top) continue;
+      const int k = static_cast<int>(sfix_.size());
+      sfix_.push_back(FixCandidate{const_cast<StructuredNode*>(p), ci, true});
+      for (int c : comp.cols) sfix_robot_[c / 2] = k;
+    }
+  }
+  if (sfix_.empty()) return;
+  // per robot of a candidate: H_r (h00, h01, h11) from the level's single-robot rows
+  grow(sx_, 3 * static_cast<size_t>(nrob));
+  for (const auto& fc : sfix_)
+    for (int c : fc.node->comps[fc.comp].cols) std::fill(sx_.begin() + 3 * (c / 2), sx_.begin() + 3 * (c / 2) + 3, 0.0);
+  for (size_t i = s0; i < s1; ++i) {
+    const Entry& en = entries_[g.entries[i]];
+    if (!present(en)) continue;
+    const double* Je = J_.data() + en.off_J;
+    for (int j = 0; j < en.k; ++j) {
+      const int rl = local_of_[static_cast<size_t>(en.task->robot(j))];
+      const int k = sfix_robot_[rl];
+      if (k < 0) continue;
+      if (en.k > 1) {
+        sfix_[k].ok = false;  // a row coupling this component to other columns
+        continue;
+      }
+      double* h = sx_.data() + 3 * rl;
+      for (int ii = 0; ii < en.m; ++ii) {
+        const double a = Je[ii], b = Je[ii + en.m];
+        h[0] += a * a;
+        h[1] += a * b;
+        h[2] += b * b;
+      }
+    }
+  }
+  for (auto& fc : sfix_) {
+    if (!fc.ok) continue;
+    const auto& cols = fc.node->comps[fc.comp].cols;
+    for (size_t t = 0; t < cols.size() && fc.ok; ++t) {
+      const double* h = sx_.data() + 3 * (cols[t] / 2);
+      const double tr = h[0] + h[2], det = h[0] * h[2] - h[1] * h[1];
+      fc.ok = tr > 0.0 && det > 1e-8 * tr * tr;  // λ_min/λ_max above about 1e-8
+    }
+  }
+  int row = 0;
+  for (size_t i = s0; i < s1; ++i) {
+    const Entry& en = entries_[g.entries[i]];
+    if (!present(en)) continue;
+    int k = -1;
+    if (en.k == 1) {
+      k = sfix_robot_[local_of_[static_cast<size_t>(en.task->robot(0))]];
+      if (k >= 0 && !sfix_[k].ok) k = -1;
+    }
+    for (int ii = 0; ii < en.m; ++ii) srow_fix_[row++] = k;
+  }
 }
 
 // Step 1: the level's present rows, each projected off the row space of the levels above
@@ -60,8 +191,22 @@ int Controller::project_level_rows(Group& g, const StructuredNode* parent, size_
       grow(prow_norm_, m + 1);
       prow_norm_[m] = std::sqrt(norm2);
       auto project = [&](StructuredNode::Comp& comp) {
-        if (comp.stamp == sstamp_ || comp.F.rank() == 0) return;
+        if (comp.stamp == sstamp_ || comp.rank == 0) return;
         comp.stamp = sstamp_;
+        if (comp.kind == StructuredNode::Comp::Kind::Sparse) {
+          project_sparse(comp, sup);
+          return;
+        }
+        if (comp.kind == StructuredNode::Comp::Kind::Fixed) {
+          // with its Sparse component above, the whole of its columns: the row loses its part there
+          comp.sp->base_node->comps[comp.sp->base_comp].stamp = sstamp_;
+          for (int c : comp.cols)
+            if (smark_[c] == sstamp_) sw_[c] = 0.0;
+          sup.erase(std::remove_if(sup.begin(), sup.end(),
+                                   [&](int c) { return std::binary_search(comp.cols.begin(), comp.cols.end(), c); }),
+                    sup.end());
+          return;
+        }
         const double* Q = comp.F.range_basis();
         const int nc = static_cast<int>(comp.cols.size());
         for (int q = 0; q < comp.F.rank(); ++q) {
@@ -80,7 +225,7 @@ int Controller::project_level_rows(Group& g, const StructuredNode* parent, size_
           }
         }
       };
-      for (const StructuredNode* p = parent; p; p = p->parent) {
+      for (const StructuredNode* p = srow_fix_[static_cast<size_t>(m)] >= 0 ? nullptr : parent; p; p = p->parent) {
         auto* pn = const_cast<StructuredNode*>(p);
         for (int j = 0; j < en.k; ++j) {
           const int rl = local_of_[static_cast<size_t>(en.task->robot(j))];
@@ -109,6 +254,7 @@ void Controller::split_components(StructuredNode& node, int nrob) {
     return r;
   };
   for (int i = 0; i < m; ++i) {
+    if (srow_fix_[static_cast<size_t>(i)] >= 0) continue;  // its own component (mark_fixed_rows)
     const auto& sup = prow_cols_[i];
     const int r0 = root(sup[0] / 2);
     for (size_t t = 1; t < sup.size(); ++t) {
@@ -120,16 +266,32 @@ void Controller::split_components(StructuredNode& node, int nrob) {
   for (int i = 0; i < m; ++i) sroot_comp_[root(prow_cols_[i][0] / 2)] = -1;
   int nc = 0;
   grow(srow_comp_, m);
+  auto open = [&]() {
+    ++nc;
+    if (node.comps.size() < static_cast<size_t>(nc)) node.comps.resize(nc);
+    auto& c = node.comps[nc - 1];
+    c.rows.clear();
+    c.cols.clear();
+    c.stamp = -1;
+    c.kind = StructuredNode::Comp::Kind::Dense;
+    c.rank = 0;
+    return nc - 1;
+  };
+  std::vector<int>& fix_comp = sx_idx_;
+  fix_comp.assign(sfix_.size(), -1);
   for (int i = 0; i < m; ++i) {
-    const int rt = root(prow_cols_[i][0] / 2);
-    if (sroot_comp_[rt] < 0) {
-      sroot_comp_[rt] = nc++;
-      if (node.comps.size() < static_cast<size_t>(nc)) node.comps.resize(nc);
-      node.comps[nc - 1].rows.clear();
-      node.comps[nc - 1].cols.clear();
-      node.comps[nc - 1].stamp = -1;
+    const int k = srow_fix_[static_cast<size_t>(i)];
+    if (k >= 0) {
+      if (fix_comp[k] < 0) {
+        fix_comp[k] = open();
+        node.comps[fix_comp[k]].kind = StructuredNode::Comp::Kind::Fixed;
+      }
+      srow_comp_[i] = fix_comp[k];
+    } else {
+      const int rt = root(prow_cols_[i][0] / 2);
+      if (sroot_comp_[rt] < 0) sroot_comp_[rt] = open();
+      srow_comp_[i] = sroot_comp_[rt];
     }
-    srow_comp_[i] = sroot_comp_[rt];
     node.comps[srow_comp_[i]].rows.push_back(i);
   }
   node.ncomp = nc;
@@ -137,7 +299,9 @@ void Controller::split_components(StructuredNode& node, int nrob) {
 
 // Step 3: each component factored on its own columns (thin: range basis only), with the
 // per-row rank rule applied to the rows' norms before projection.
-void Controller::factor_components(StructuredNode& node, double damping) {
+bool Controller::factor_components(StructuredNode& node, double damping) {
+  node.rank = 0;
+  const int n = sn_;
   for (int ci = 0; ci < node.ncomp; ++ci) {
     auto& comp = node.comps[ci];
     ++sstamp_;
@@ -149,6 +313,20 @@ void Controller::factor_components(StructuredNode& node, double damping) {
         }
     std::sort(comp.cols.begin(), comp.cols.end());
     const int ncols = static_cast<int>(comp.cols.size()), mc = static_cast<int>(comp.rows.size());
+    if (comp.kind == StructuredNode::Comp::Kind::Fixed) {
+      if (!factor_fixed(comp, n)) return false;
+      node.rank += comp.rank;
+      continue;
+    }
+    if (damping == 0.0 && options_.sparse_rows > 0 && mc >= options_.sparse_rows) {
+      size_t nnz = 0;
+      for (int i : comp.rows) nnz += prow_cols_[i].size();
+      if (nnz <= 8 * static_cast<size_t>(mc) && factor_sparse(comp, n, damping)) {
+        node.rank += comp.rank;
+        continue;
+      }
+    }
+    comp.kind = StructuredNode::Comp::Kind::Dense;
     for (int t = 0; t < ncols; ++t) spos_[comp.cols[t]] = t;
     grow(Jlevel_, static_cast<size_t>(mc) * ncols);
     grow(sb_, mc);
@@ -161,8 +339,168 @@ void Controller::factor_components(StructuredNode& node, double damping) {
       sb_[rr] = prow_norm_[comp.rows[rr]];  // norms before projection: the rank rule is per row
     }
     comp.F.factor(nullptr, ncols, J, mc, mc, ncols, damping, options_.solver, /*thin=*/true, sb_.data());
-    node.rank += comp.F.rank();
+    comp.rank = comp.F.rank();
+    node.rank += comp.rank;
   }
+  return true;
+}
+
+// A Sparse component: its rows A and the LDLᵀ of A Aᵀ. Taken only when every pivot (the
+// squared residual of a row projected off the rows eliminated before it) is clearly above
+// the rank rule's threshold: at least max(κ·‖row‖, 100·absolute_tolerance)² with
+// κ = max(1e-5, 1e3·rank_tolerance), far above the pivots' round-off, so every row is
+// independent under the per-row rule and the component has full row rank. Otherwise the
+// component is factored densely (which applies the rule row by row).
+bool Controller::factor_sparse(StructuredNode::Comp& comp, int n, double) {
+  if (!comp.sp) comp.sp = std::make_shared<SparseComp>();
+  SparseComp& S = *comp.sp;
+  const int mc = static_cast<int>(comp.rows.size());
+  S.trip.clear();
+  for (int rr = 0; rr < mc; ++rr) {
+    const auto& sup = prow_cols_[comp.rows[rr]];
+    const auto& vals = prow_vals_[comp.rows[rr]];
+    for (size_t t = 0; t < sup.size(); ++t)
+      if (vals[t] != 0.0) S.trip.emplace_back(rr, sup[t], vals[t]);
+  }
+  S.A.resize(mc, n);
+  S.A.setFromTriplets(S.trip.begin(), S.trip.end());
+  const SpMat G = S.A * S.A.transpose();
+  S.ldlt.compute(G);
+  if (S.ldlt.info() != Eigen::Success) return false;
+  const auto& D = S.ldlt.vectorD();
+  const auto& P = S.ldlt.permutationP().indices();
+  const SolverOptions& o = options_.solver;
+  const double kappa = std::max(1e-5, 1e3 * o.rank_tolerance), floor = 100.0 * o.absolute_tolerance;
+  for (int j = 0; j < mc; ++j) {
+    const double th = std::max(kappa * prow_norm_[comp.rows[j]], floor);
+    if (!(D[P[j]] >= th * th)) return false;
+  }
+  S.t.resize(mc);
+  S.y.resize(mc);
+  S.x.resize(n);
+  comp.kind = StructuredNode::Comp::Kind::Sparse;
+  comp.rank = mc;
+  ++diag_.sparse_components;
+  return true;
+}
+
+// A Fixed component (mark_fixed_rows): with the Sparse component A above on the same columns,
+// the level's step minimizes ‖R Δ − b‖ over A Δ = 0, which has one solution (RᵀR positive
+// definite): H Δ + Aᵀμ = Rᵀb, A Δ = 0, with H = RᵀR block diagonal (one 2 x 2 block per
+// robot), so μ solves (A H⁻¹ Aᵀ) μ = A H⁻¹ Rᵀ b, a sparse positive definite system. The level
+// fixes the columns left after A: rank = columns − rank(A).
+bool Controller::factor_fixed(StructuredNode::Comp& comp, int n) {
+  const int k = srow_fix_[static_cast<size_t>(comp.rows[0])];
+  const FixCandidate& fc = sfix_[static_cast<size_t>(k)];
+  auto& base = fc.node->comps[fc.comp];
+  if (comp.cols != base.cols) return false;
+  if (!comp.sp) comp.sp = std::make_shared<SparseComp>();
+  SparseComp& S = *comp.sp;
+  S.base = base.sp;
+  S.base_node = fc.node;
+  S.base_comp = fc.comp;
+  const int mc = static_cast<int>(comp.rows.size());
+  S.trip.clear();
+  for (int rr = 0; rr < mc; ++rr) {
+    const auto& sup = prow_cols_[comp.rows[rr]];
+    const auto& vals = prow_vals_[comp.rows[rr]];
+    for (size_t t = 0; t < sup.size(); ++t)
+      if (vals[t] != 0.0) S.trip.emplace_back(rr, sup[t], vals[t]);
+  }
+  S.R.resize(mc, n);
+  S.R.setFromTriplets(S.trip.begin(), S.trip.end());
+  const SpMat H = S.R.transpose() * S.R;
+  S.trip.clear();
+  for (size_t t = 0; t + 1 < comp.cols.size(); t += 2) {
+    const int c = comp.cols[t];
+    if (comp.cols[t + 1] != c + 1 || c % 2 != 0) return false;
+    const double h00 = H.coeff(c, c), h01 = H.coeff(c, c + 1), h11 = H.coeff(c + 1, c + 1);
+    const double tr = h00 + h11, det = h00 * h11 - h01 * h01;
+    if (!(tr > 0.0 && det > 1e-8 * tr * tr)) return false;
+    S.trip.emplace_back(c, c, h11 / det);
+    S.trip.emplace_back(c, c + 1, -h01 / det);
+    S.trip.emplace_back(c + 1, c, -h01 / det);
+    S.trip.emplace_back(c + 1, c + 1, h00 / det);
+  }
+  if (comp.cols.size() % 2 != 0) return false;
+  S.Hinv.resize(n, n);
+  S.Hinv.setFromTriplets(S.trip.begin(), S.trip.end());
+  const SpMat& A = base.sp->A;
+  const SpMat AH = A * S.Hinv;
+  const SpMat M = AH * A.transpose();
+  S.ldlt.compute(M);
+  if (S.ldlt.info() != Eigen::Success) return false;
+  const auto& D = S.ldlt.vectorD();
+  double dmax = 0.0;
+  for (int j = 0; j < M.rows(); ++j) dmax = std::max(dmax, M.coeff(j, j));
+  for (int j = 0; j < D.size(); ++j)
+    if (!(D[j] > 1e-12 * dmax)) return false;
+  const int ma = static_cast<int>(A.rows());
+  S.t.resize(ma);
+  S.y.resize(ma);
+  S.x.resize(n);
+  S.g.resize(n);
+  S.h.resize(n);
+  S.r1.resize(n);
+  S.r2.resize(ma);
+  comp.kind = StructuredNode::Comp::Kind::Fixed;
+  comp.rank = static_cast<int>(comp.cols.size()) - base.rank;
+  ++diag_.kkt_components;
+  return true;
+}
+
+// A row r (sw_ on its support `sup`) projected off a Sparse component's row space:
+// r − Aᵀ(A Aᵀ)⁻¹ A r, twice (the second pass removes what round-off left).
+void Controller::project_sparse(StructuredNode::Comp& comp, std::vector<int>& sup) {
+  SparseComp& S = *comp.sp;
+  times_cols(S.A, sw_.data(), sup, S.t);
+  for (int pass = 0; pass < 2; ++pass) {
+    S.y = S.ldlt.solve(S.t);
+    for (int c : comp.cols) {
+      const double d = dot_col(S.A, c, S.y);
+      if (d == 0.0) continue;
+      if (smark_[c] != sstamp_) {
+        smark_[c] = sstamp_;
+        sw_[c] = 0.0;
+        sup.push_back(c);
+      }
+      sw_[c] -= d;
+    }
+    if (pass == 0) times_cols(S.A, sw_.data(), comp.cols, S.t);
+  }
+}
+
+// qdot += the step of a Sparse (minimum-norm solution of A x = b: x = Aᵀ(A Aᵀ)⁻¹ b, with one
+// refinement step) or Fixed (the KKT system, one refinement step) component.
+void Controller::solve_sparse(StructuredNode::Comp& comp, const double* b, double* out) {
+  SparseComp& S = *comp.sp;
+  const int mc = static_cast<int>(comp.rows.size());
+  if (comp.kind == StructuredNode::Comp::Kind::Sparse) {
+    for (int rr = 0; rr < mc; ++rr) S.t[rr] = b[comp.rows[rr]];
+    S.y = S.ldlt.solve(S.t);
+    S.x.setZero();
+    for (int c : comp.cols) S.x[c] = dot_col(S.A, c, S.y);
+    Eigen::VectorXd rho = S.t - S.A * S.x;
+    S.y += S.ldlt.solve(rho);
+    for (int c : comp.cols) out[c] += dot_col(S.A, c, S.y);
+    return;
+  }
+  const SpMat& A = S.base->A;
+  Eigen::VectorXd bb(mc);
+  for (int rr = 0; rr < mc; ++rr) bb[rr] = b[comp.rows[rr]];
+  S.g = S.R.transpose() * bb;           // Rᵀ b
+  S.h = S.Hinv * S.g;                    // H⁻¹ Rᵀ b
+  S.t = A * S.h;
+  S.y = S.ldlt.solve(S.t);               // μ
+  S.x = S.h - S.Hinv * (A.transpose() * S.y);  // Δ
+  // one refinement step on the KKT residuals (ρ1 = Rᵀb − HΔ − Aᵀμ, ρ2 = −AΔ)
+  S.r1 = S.g - S.R.transpose() * (S.R * S.x) - A.transpose() * S.y;
+  S.r2 = -(A * S.x);
+  S.h = S.Hinv * S.r1;
+  S.t = A * S.h - S.r2;
+  const Eigen::VectorXd dmu = S.ldlt.solve(S.t);
+  S.x += S.h - S.Hinv * (A.transpose() * dmu);
+  for (int c : comp.cols) out[c] += S.x[c];
 }
 
 // Step 4: the lookup used when projecting the rows of the levels below: per robot, the
@@ -173,7 +511,7 @@ void Controller::index_components(StructuredNode& node, int n) {
   node.robot_start.assign(nrob + 1, 0);
   for (int ci = 0; ci < nc; ++ci) {
     const auto& comp = node.comps[ci];
-    if (comp.F.rank() == 0) continue;
+    if (comp.rank == 0) continue;
     if (static_cast<int>(comp.cols.size()) == n) {
       node.dense.push_back(ci);
     } else {
@@ -188,7 +526,7 @@ void Controller::index_components(StructuredNode& node, int n) {
   for (int r = 0; r < nrob; ++r) fill[r] = node.robot_start[r];
   for (int ci = 0; ci < nc; ++ci) {
     const auto& comp = node.comps[ci];
-    if (comp.F.rank() == 0 || static_cast<int>(comp.cols.size()) == n) continue;
+    if (comp.rank == 0 || static_cast<int>(comp.cols.size()) == n) continue;
     int last = -1;
     for (int c : comp.cols)
       if (c / 2 != last) node.robot_list[fill[last = c / 2]++] = ci;
@@ -198,7 +536,11 @@ void Controller::index_components(StructuredNode& node, int n) {
 void Controller::solve_structured(StructuredNode& node, const double* b, double* out) {
   for (int ci = 0; ci < node.ncomp; ++ci) {
     auto& comp = node.comps[ci];
-    if (comp.F.rank() == 0) continue;
+    if (comp.rank == 0) continue;
+    if (comp.kind != StructuredNode::Comp::Kind::Dense) {
+      solve_sparse(comp, b, out);
+      continue;
+    }
     const int mc = static_cast<int>(comp.rows.size()), ncols = static_cast<int>(comp.cols.size());
     grow(sb_, mc);
     grow(sx_, ncols);

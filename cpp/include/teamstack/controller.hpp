@@ -81,6 +81,12 @@ struct ControllerOptions {
   /// blocks on the supports of the rows, so local tasks stay local and global tasks are a
   /// few dense rows (about linear in N). Auto: structured for groups of more than 8 robots.
   enum class Path { Auto, Dense, Structured } path = Path::Auto;
+  /// Structured path: a component of at least this many rows (undamped level, each row
+  /// touching a few robots, e.g. a chain or crowd of pair tasks) keeps its row space as the
+  /// sparse rows and an LDLᵀ factor of their Gram matrix, and a level below it of
+  /// single-robot rows that fix every column of the component is solved through the sparse
+  /// KKT system instead of densely (docs/design.md#structure). Same answer; 0: never.
+  int sparse_rows = 32;
   SolverOptions solver;
   /// Throws InvalidArgument naming the option unless every option is in range (called by
   /// the Controller constructor).
@@ -129,6 +135,11 @@ struct StepDiagnostics {
   int fast_groups = 0;
   int fast_fallbacks = 0;
   std::string fast_fallback_reason;  ///< why the last fallback of this step happened ("" if none)
+  /// Structured path (docs/design.md#structure): components factored this step as sparse rows
+  /// with the LDLᵀ of their Gram matrix, and levels' components solved through the KKT system
+  /// below them (every column fixed).
+  int sparse_components = 0;
+  int kkt_components = 0;
 };
 
 class Controller {
@@ -278,12 +289,19 @@ class Controller {
   // Structured factorization of one level given the levels above (its parent chain):
   // the level's rows projected on the complement of the row space above, split into
   // components of connected support, each factored on its own columns.
+  struct SparseComp;  // a sparse component's factors (controller_structured.cpp)
   struct StructuredNode {
     struct Comp {
       std::vector<int> rows;   // indices into the level's rows
       std::vector<int> cols;   // group columns (sorted)
       int stamp = -1;          // dedupe marker for candidate lookups
       LevelFactor F;
+      // Dense: F on its own columns. Sparse: its rows and the LDLᵀ of their Gram matrix.
+      // Fixed: single-robot rows that, with the Sparse component above on the same columns,
+      // fix every column (solved through the KKT system).
+      enum class Kind : unsigned char { Dense, Sparse, Fixed } kind = Kind::Dense;
+      int rank = 0;
+      std::shared_ptr<SparseComp> sp;
     };
     const StructuredNode* parent = nullptr;
     int m = 0, rank = 0, ncomp = 0;
@@ -363,6 +381,20 @@ class Controller {
   std::vector<int> srow_comp_, sroot_comp_;
   std::vector<double> sx_, sb_, prow_norm_;
   int sstamp_ = 0;
+  std::vector<int> srow_fix_, sfix_robot_, sx_idx_;     // sparse path: per level row / robot, its Fixed candidate
+  struct FixCandidate {
+    StructuredNode* node;
+    int comp;
+    bool ok;
+  };
+  std::vector<FixCandidate> sfix_;
+  bool sfix_off_ = false;
+  int sn_ = 0;                                // columns of the group being factored                     // retry of a node without Fixed components
+  void mark_fixed_rows(Group& g, const StructuredNode* parent, size_t s0, size_t s1, int mask, double damping);
+  bool factor_sparse(StructuredNode::Comp& comp, int n, double damping);
+  bool factor_fixed(StructuredNode::Comp& comp, int n);
+  void project_sparse(StructuredNode::Comp& comp, std::vector<int>& sup);
+  void solve_sparse(StructuredNode::Comp& comp, const double* b, double* out);
 
   Entry& find(const std::string& name);
   const Entry& find(const std::string& name) const;
@@ -399,7 +431,7 @@ class Controller {
                          int mask, double damping);
   int project_level_rows(Group& g, const StructuredNode* parent, size_t s0, size_t s1, int mask);
   void split_components(StructuredNode& node, int nrob);
-  void factor_components(StructuredNode& node, double damping);
+  bool factor_components(StructuredNode& node, double damping);
   void index_components(StructuredNode& node, int n);
   void solve_structured(StructuredNode& node, const double* b, double* out);
   void desired(const Group& g, const Entry& en, int mask, double* out) const;

@@ -1,0 +1,168 @@
+"""The structured path's sparse components (docs/design.md#structure): a chain or crowd of
+equality pair tasks (one component of many rows, each touching two robots) keeps its row
+space as sparse rows with an LDLᵀ factor of their Gram matrix, and a level of single-robot
+rows below it that fixes every robot is solved through the sparse KKT system.
+
+References: the dense path (``path="dense"``: a null-space basis over all columns), the
+structured path with the sparse factorization switched off (``sparse_rows=0``), and the
+numpy SVD hierarchy of tests/conftest.py. q̇ must agree to 1e-9 (times max(1, ‖q̇‖∞)) and
+every level's rank must be the same, including rank-deficient stacks (a duplicated pair
+task, a closed ring of robots on a line, goals on only some robots, a robot without a
+goal while its goal ramps in), damped levels and global rows between the levels.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import hierarchy_reference
+import teamstack as ts
+from teamstack import tasks as T
+from teamstack.gains import Constant
+
+TOL = 1e-9
+
+
+def _positions(n: int, rng: np.random.Generator, line: bool) -> np.ndarray:
+    x = np.arange(n) * 0.3
+    y = np.zeros(n) if line else rng.uniform(-0.1, 0.1, n)
+    return np.column_stack([x + (0.0 if line else rng.uniform(-0.05, 0.05, n)), y])
+
+
+class Stack:
+    """A stack built identically for every controller: (factory, level, alpha, options)."""
+
+    def __init__(self, n: int, levels: list[float]):
+        self.n = n
+        self.damping = levels
+        self.items: list[tuple] = []
+
+    def add(self, make, level: int, alpha: float = 1.0, **opts) -> None:
+        self.items.append((make, level, alpha, opts, f"t{len(self.items)}"))
+
+    def build(self, **copts) -> ts.Controller:
+        c = ts.Controller(self.n, **copts)
+        for d in self.damping:
+            c.add_level(damping=d)
+        for make, level, alpha, opts, name in self.items:
+            c.add_task(make(name), level, gain=Constant(alpha), **opts)
+        return c
+
+    def reference(self, c: ts.Controller, q: np.ndarray, t: float):
+        active = {s.name for s in c.status() if s.activation > 0.0}
+        by_level: dict[int, list] = {}
+        for make, level, alpha, _, name in self.items:
+            if name not in active:
+                continue
+            task = make(name)
+            by_level.setdefault(level, []).append((np.asarray(task.jacobian(q, t)),
+                                                   -alpha * np.asarray(task.value(q, t))))
+        levels = [(np.vstack([j for j, _ in by_level[k]]), np.concatenate([r for _, r in by_level[k]]),
+                   self.damping[k - 1]) for k in sorted(by_level)]
+        return hierarchy_reference(levels, 2 * self.n)
+
+
+def _chain(n: int, rng: np.random.Generator, *, line: bool = False, ring: bool = False, duplicate: bool = False,
+           goal_every: int = 1, damping: float = 0.0, mean: bool = False, circles: bool = False) -> Stack:
+    levels = [0.0, damping] + ([0.0] if mean else [])
+    s = Stack(n, levels)
+    for i in range(n - 1):
+        s.add(lambda name, i=i: T.PairAvoidance(i, i + 1, 0.2, name=name), 1)
+    if ring:
+        s.add(lambda name: T.PairAvoidance(0, n - 1, 0.2, name=name), 1)
+    if duplicate:
+        s.add(lambda name: T.PairAvoidance(3, 4, 0.2, name=name), 1)
+    goal_level = 3 if mean else 2
+    if mean:
+        s.add(lambda name: T.Mean((0.3 * n / 2, 0.5), name=name), 2)
+    for i in range(0, n, goal_every):
+        target = (0.3 * i + float(rng.uniform(-0.2, 0.2)), 1.0 + float(rng.uniform(-0.2, 0.2)))
+        s.add(lambda name, i=i, target=target: T.Goal(i, target, name=name), goal_level, float(rng.uniform(0.5, 2)))
+        if circles:
+            s.add(lambda name, i=i: T.Circle(i, (0.3 * i, 2.0), 1.0, name=name), goal_level)
+    return s
+
+
+# case: (options, whether the chain is factored sparsely, whether the goals below use the KKT system)
+CASES = {
+    "chain": (dict(), True, True),
+    "chain on a line": (dict(line=True), True, True),
+    "ring": (dict(ring=True), True, True),
+    "ring on a line (rank-deficient)": (dict(ring=True, line=True), False, False),
+    "duplicated pair task (rank-deficient)": (dict(duplicate=True), False, False),
+    "goals on every other robot": (dict(goal_every=2), True, False),
+    "damped goal level": (dict(damping=0.05), True, False),
+    "mean between pairs and goals": (dict(mean=True), True, False),
+    "circles and goals on one level": (dict(circles=True), True, True),
+}
+
+
+def _compare(stack: Stack, q: np.ndarray, times, *, edits=None, check_reference=True, used=None) -> dict:
+    ctrls = {"sparse": stack.build(path="structured"), "structured": stack.build(path="structured", sparse_rows=0),
+             "dense": stack.build(path="dense")}
+    assert ctrls["sparse"].sparse_rows == 32 and ctrls["structured"].sparse_rows == 0
+    for c in ctrls.values():
+        if edits:
+            edits(c)
+    ranks = {}
+    for t in times:
+        out = {k: np.asarray(c.step(t, q.ravel())).ravel() for k, c in ctrls.items()}
+        scale = max(1.0, float(np.abs(out["dense"]).max()))
+        for k in ("sparse", "structured"):
+            np.testing.assert_allclose(out[k], out["dense"], rtol=0, atol=TOL * scale, err_msg=f"{k} at t={t}")
+        ranks = {k: [lv.rank for lv in c.diagnostics.levels] for k, c in ctrls.items()}
+        d = ctrls["sparse"].diagnostics
+        if used is not None:
+            assert (d.sparse_components > 0, d.kkt_components > 0) == used, (t, d.sparse_components, d.kkt_components)
+        assert ctrls["structured"].diagnostics.sparse_components == 0
+        assert ctrls["dense"].diagnostics.sparse_components == 0
+        assert ranks["sparse"] == ranks["dense"] == ranks["structured"], (t, ranks)
+        if check_reference and not any(s.in_transition for s in ctrls["dense"].status()):
+            ref = stack.reference(ctrls["dense"], q, t)
+            np.testing.assert_allclose(out["sparse"], ref.qdot, rtol=0, atol=TOL * scale)
+            assert ranks["sparse"][:len(ref.ranks)] == ref.ranks
+    return ranks
+
+
+@pytest.mark.parametrize("case", list(CASES))
+@pytest.mark.parametrize("n", [40, 90])
+def test_sparse_components_equal_dense_and_the_reference(case: str, n: int) -> None:
+    rng = np.random.default_rng(hash((case, n)) % 2**32)
+    opts, sparse, kkt = CASES[case]
+    stack = _chain(n, rng, **opts)
+    q = _positions(n, rng, opts.get("line", False))
+    ranks = _compare(stack, q, [0.0, 0.5], used=(sparse, kkt))
+    # the rank the levels must have, from the structure
+    m1 = n - 1 + opts.get("ring", False) + opts.get("duplicate", False)
+    dependent = int(opts.get("duplicate", False)) + int(opts.get("ring", False) and opts.get("line", False))
+    assert ranks["dense"][0] == m1 - dependent
+
+
+def test_goal_ramping_in_under_a_chain() -> None:
+    """A goal in transition: the subset without it leaves its robot without a goal (not every
+    robot fixed: the level below the chain is projected densely there), the full one has all."""
+    n = 50
+    rng = np.random.default_rng(7)
+    stack = _chain(n, rng)
+    q = _positions(n, rng, False)
+
+    def edits(c):
+        c.insert(T.Goal(10, (5.0, -1.0), name="late"), 2, 1.0, gain=Constant(1.0), duration=1.0)
+        c.remove("t5", 1.0, duration=0.5)
+
+    _compare(stack, q, [0.0, 1.3, 1.6, 2.5], edits=edits, check_reference=False)
+
+
+def test_two_chains_and_free_robots_in_one_team() -> None:
+    """Two chains (two groups) and robots with only a goal: each chain's sparse component and
+    the goals below it, the free robots apart."""
+    n = 100
+    rng = np.random.default_rng(3)
+    s = Stack(n, [0.0, 0.0])
+    for i in list(range(0, 44)) + list(range(50, 94)):
+        s.add(lambda name, i=i: T.PairAvoidance(i, i + 1, 0.2, name=name), 1)
+    for i in range(n):
+        s.add(lambda name, i=i: T.Goal(i, (0.3 * i, 1.0), name=name), 2)
+    q = _positions(n, rng, False)
+    _compare(s, q, [0.0, 0.2], used=(True, True))
