@@ -2,10 +2,14 @@
 pair avoidance, beside the Robotarium's barrier certificates (package
 robotarium-python-simulator, module rps: create_single_integrator_barrier_certificate,
 a cvxopt QP, with its si_to_uni mapping) on the same crowd; controller step times at
-N = 100 and 1000; a chain of pair-avoidance tasks over goals (step time and exponent).
+N = 100 and 1000; the crowds with their pair avoidance as one PairAvoidanceSet and as
+one task per pair (scenario build time and run metrics); a chain of pair-avoidance tasks
+over goals (step time and exponent, the equality chain with and without the structured
+path's sparse components).
 
-    python3 bench/bench_crowd.py            # N = 8, 16, 32 (a few minutes)
-    python3 bench/bench_crowd.py --full     # also N = 64
+    python3 bench/bench_crowd.py               # N = 8, 16, 32 (a few minutes)
+    python3 bench/bench_crowd.py --full        # also N = 64
+    python3 bench/bench_crowd.py --only-chain  # only the set-versus-pairs and chain tables
 
 With --save, writes bench/results/crowd.txt and the figures bench/results/crowd/*.png.
 
@@ -258,37 +262,40 @@ def chain_timing(sizes=(50, 100, 200, 400), repeats=3, before_max=400):
     return rows, [slope(1), slope(2), slope(3)]
 
 
-def build_timing(n=64, repeats=3):
-    """Building the crowd<n> scenario (parse and validate, then the controller) with its
-    pair_avoidance entry as one PairAvoidanceSet (as bundled) and with every pair written out as
-    a task of its own (the expansion before): median seconds of each, and the first step."""
+def _written_out(text):
+    """The crowd's document with its pair_avoidance entry written out as one task per pair
+    (what a `robots: all` entry expanded to before it became one PairAvoidanceSet)."""
     import yaml
 
-    from teamstack.sim.simulate import build_controller
-
-    doc = yaml.safe_load(crowd_text(n))
+    doc = yaml.safe_load(text)
     names = [r["name"] for r in doc["robots"]]
     entry = next(t for t in doc["tasks"] if t["kind"] == "pair_avoidance")
     pairs = [{**entry, "name": f"{entry['name']}_{a}_{b}", "robots": [a, b]}
              for i, a in enumerate(names) for b in names[i + 1:]]
-    written = {**doc, "tasks": pairs + [t for t in doc["tasks"] if t is not entry]}
+    return yaml.safe_dump({**doc, "tasks": pairs + [t for t in doc["tasks"] if t is not entry]}, sort_keys=False)
+
+
+def set_vs_pairs(n, repeats=3):
+    """crowd<n> with its pair avoidance as one PairAvoidanceSet (as bundled) and as one task per
+    pair: building the scenario (parse and validate, then the controller; median of `repeats`)
+    and the run's contacts, clearance, arrival, largest command change and step time."""
+    from teamstack.sim.simulate import build_controller
+
     out = {}
-    for label, text in (("one set", crowd_text(n)), ("a task per pair", yaml.safe_dump(written, sort_keys=False))):
-        parse, build, first = [], [], []
+    for label, text in (("one set", crowd_text(n)), ("a task per pair", _written_out(crowd_text(n)))):
+        parse, build = [], []
         for _ in range(repeats):
             t0 = time.perf_counter()
             spec = ts.scenario.parse_scenario(text, name=f"crowd{n}")
             t1 = time.perf_counter()
-            ctrl, _robots, poses = build_controller(spec)
-            t2 = time.perf_counter()
-            b = poses[:, :2] + np.array([r.lookahead for r in spec.robots])[:, None] * np.column_stack(
-                [np.cos(poses[:, 2]), np.sin(poses[:, 2])])
-            ctrl.step(0.0, b.ravel(), headings=poses[:, 2])
-            t3 = time.perf_counter()
+            build_controller(spec)
             parse.append(t1 - t0)
-            build.append(t2 - t1)
-            first.append(t3 - t2)
-        out[label] = (len(spec.tasks), float(np.median(parse)), float(np.median(build)), float(np.median(first)))
+            build.append(time.perf_counter() - t1)
+        r = ts.simulate(spec)
+        goals = np.array([tk.params["target"] for tk in spec.tasks if tk.kind == "goal"])
+        m = crowd_metrics(r.t, r.q, r.pose[:, :, :2], goals, r.qdot, spec.robots[0].radius)
+        out[label] = (len(spec.tasks), float(np.median(parse)), float(np.median(build)), m,
+                      float(np.median(r.step_wall_time)))
     return out
 
 
@@ -320,7 +327,9 @@ def main() -> None:
     ap.add_argument("--rps-max-n", type=int, default=64, help="run rps only on crowds up to this size")
     ap.add_argument("--chain-sizes", type=int, nargs="*", default=[50, 100, 200, 400, 800, 1600],
                     help="robots of the pair-task chain (the dense 'before' column only up to 400)")
-    ap.add_argument("--only-chain", action="store_true", help="only the scenario-build and chain tables")
+    ap.add_argument("--set-sizes", type=int, nargs="*", default=[8, 16, 32, 64],
+                    help="crowds run with their pair avoidance as one set and as one task per pair")
+    ap.add_argument("--only-chain", action="store_true", help="only the set-versus-pairs and chain tables")
     args = ap.parse_args()
     sizes = args.sizes or ([8, 16, 32, 64] if args.full else [8, 16, 32])
     lines = machine_info() + [f"load average at start: {os.getloadavg()[0]:.1f}"]
@@ -370,11 +379,15 @@ def main() -> None:
             lines.append(f"\nrps `create_single_integrator_barrier_certificate` on the N = 100 ring start (30 steps): "
                          f"median {med * 1e3:.1f} ms, max {mx * 1e3:.1f} ms. N = 1000 is not run: its QP is dense "
                          "over all N(N-1)/2 pairs (a 499500 x 2000 constraint matrix, 8 GB).")
-    build = build_timing(64)
-    lines += ["", "## Building the crowd64 scenario (median of 3, from Python)", "",
-              "| pair_avoidance over all robots as | tasks | parse + validate [s] | controller built [s] | "
-              "first step [s] |", "|---|---|---|---|---|"]
-    lines += [f"| {label} | {k} | {p:.3f} | {b:.3f} | {f:.4f} |" for label, (k, p, b, f) in build.items()]
+    lines += ["", "## The crowds with pair avoidance as one set and as one task per pair", "",
+              "| N | pair avoidance as | tasks | parse + validate [s] | controller built [s] | contacts | "
+              "min body clearance [m] | arrived | arrival [s] | largest Δcommand [m/s] | step median [ms] |",
+              "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for n in tqdm(args.set_sizes, desc="set vs pairs"):
+        for label, (k, p, b, (c, clr, arr, dv, narr), step) in set_vs_pairs(n).items():
+            arr_s = f"{arr:.2f}" if arr is not None else "not all"
+            lines.append(f"| {n} | {label} | {k} | {p:.3f} | {b:.3f} | {c} | {clr:.5f} | {narr}/{n} | {arr_s} | "
+                         f"{dv:.4f} | {step * 1e3:.3f} |")
     rows, slopes = chain_timing(args.chain_sizes)
     lines += ["", "## Chain of pair tasks over goals (median step, from Python)", "",
               "| robots | equality pair tasks, structured path, dense component (before) [s] | "

@@ -315,7 +315,54 @@ static void test_options() {
   CHECK(!c.has_task("a") && !c.has_task("b"), "abrupt removal under a full transition cap");
 }
 
+// The structured path's sparse components (docs/design.md#structure) against the dense path:
+// a chain of equality pair tasks over goals (sparse chain, goals through the KKT system), with
+// a mean below the goals (its row projected off both), a closed ring on a line (rank-deficient:
+// factored densely) and a goal ramping in (subsets without it).
+static void test_sparse_components() {
+  for (int variant = 0; variant < 3; ++variant) {
+    const int N = 40;
+    auto build = [&](ControllerOptions::Path path) {
+      ControllerOptions o;
+      o.path = path;
+      Controller c(N, o);
+      for (int l = 0; l < 3; ++l) c.add_level();
+      TaskOptions t;
+      for (int i = 0; i + 1 < N; ++i)
+        c.add_task(std::make_shared<PairAvoidanceTask>(i, i + 1, 0.2, "p" + std::to_string(i)), 1, t);
+      if (variant == 1) c.add_task(std::make_shared<PairAvoidanceTask>(0, N - 1, 0.2, "ring"), 1, t);
+      for (int i = 0; i < N; ++i)
+        c.add_task(std::make_shared<GoalTask>(i, Path::fixed({0.3 * i + 0.1 * std::sin(i), 1.0}), "g" + std::to_string(i)),
+                   2, t);
+      c.add_task(std::make_shared<MeanTask>(Path::fixed({1.0, 2.0}), std::vector<int>{}, "mean"), 3, t);
+      if (variant == 2) {
+        TaskOptions ins;
+        ins.duration = 1.0;
+        c.insert(std::make_shared<GoalTask>(7, Path::fixed({-1.0, 0.5}), "late"), 2, 0.5, ins);
+      }
+      return c;
+    };
+    Controller sp = build(ControllerOptions::Path::Structured), de = build(ControllerOptions::Path::Dense);
+    Eigen::VectorXd q(2 * N);
+    for (int i = 0; i < N; ++i) {
+      q[2 * i] = 0.3 * i;
+      q[2 * i + 1] = variant == 1 ? 0.0 : 0.05 * std::cos(1.7 * i);
+    }
+    for (double t : {0.0, 0.8, 1.2, 2.0}) {
+      const Eigen::VectorXd a = sp.step(t, q), b = de.step(t, q);
+      const double err = (a - b).cwiseAbs().maxCoeff() / std::max(1.0, b.cwiseAbs().maxCoeff());
+      CHECK(err < 1e-9, "sparse components vs dense path, variant " + std::to_string(variant) + " err " +
+                            std::to_string(err));
+      for (int l = 0; l < 3; ++l)
+        CHECK(sp.diagnostics().levels[l].rank == de.diagnostics().levels[l].rank, "sparse components: ranks");
+      CHECK((sp.diagnostics().sparse_components > 0) == (variant != 1), "sparse component used unless dependent");
+      CHECK(de.diagnostics().sparse_components == 0, "dense path: no sparse component");
+    }
+  }
+}
+
 int main() {
+  test_sparse_components();
   test_level_numbering();
   test_options();
   test_solver();
