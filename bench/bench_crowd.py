@@ -262,40 +262,34 @@ def chain_timing(sizes=(50, 100, 200, 400), repeats=3, before_max=400):
     return rows, [slope(1), slope(2), slope(3)]
 
 
-def _written_out(text):
-    """The crowd's document with its pair_avoidance entry written out as one task per pair
-    (what a `robots: all` entry expanded to before it became one PairAvoidanceSet)."""
-    import yaml
-
-    doc = yaml.safe_load(text)
-    names = [r["name"] for r in doc["robots"]]
-    entry = next(t for t in doc["tasks"] if t["kind"] == "pair_avoidance")
-    pairs = [{**entry, "name": f"{entry['name']}_{a}_{b}", "robots": [a, b]}
-             for i, a in enumerate(names) for b in names[i + 1:]]
-    return yaml.safe_dump({**doc, "tasks": pairs + [t for t in doc["tasks"] if t is not entry]}, sort_keys=False)
-
-
 def set_vs_pairs(n, repeats=3):
     """crowd<n> with its pair avoidance as one PairAvoidanceSet (as bundled) and as one task per
-    pair: building the scenario (parse and validate, then the controller; median of `repeats`)
-    and the run's contacts, clearance, arrival, largest command change and step time."""
+    pair (the loader's expansion before, forced here by turning its set rule off): building the
+    scenario (parse and validate, then the controller; median of `repeats`) and the run's
+    contacts, clearance, arrival, largest command change and step time."""
+    from teamstack.scenario import validate
     from teamstack.sim.simulate import build_controller
 
+    rule = validate._one_pair_set
     out = {}
-    for label, text in (("one set", crowd_text(n)), ("a task per pair", _written_out(crowd_text(n)))):
-        parse, build = [], []
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            spec = ts.scenario.parse_scenario(text, name=f"crowd{n}")
-            t1 = time.perf_counter()
-            build_controller(spec)
-            parse.append(t1 - t0)
-            build.append(time.perf_counter() - t1)
-        r = ts.simulate(spec)
-        goals = np.array([tk.params["target"] for tk in spec.tasks if tk.kind == "goal"])
-        m = crowd_metrics(r.t, r.q, r.pose[:, :, :2], goals, r.qdot, spec.robots[0].radius)
-        out[label] = (len(spec.tasks), float(np.median(parse)), float(np.median(build)), m,
-                      float(np.median(r.step_wall_time)))
+    try:
+        for label, as_set in (("one set", True), ("a task per pair", False)):
+            validate._one_pair_set = rule if as_set else (lambda *args: False)
+            parse, build = [], []
+            for _ in range(repeats):
+                t0 = time.perf_counter()
+                spec = ts.scenario.parse_scenario(crowd_text(n), name=f"crowd{n}")
+                t1 = time.perf_counter()
+                build_controller(spec)
+                parse.append(t1 - t0)
+                build.append(time.perf_counter() - t1)
+            r = ts.simulate(spec)
+            goals = np.array([tk.params["target"] for tk in spec.tasks if tk.kind == "goal"])
+            m = crowd_metrics(r.t, r.q, r.pose[:, :, :2], goals, r.qdot, spec.robots[0].radius)
+            out[label] = (len(spec.tasks), float(np.median(parse)), float(np.median(build)), m,
+                          float(np.median(r.step_wall_time)))
+    finally:
+        validate._one_pair_set = rule
     return out
 
 
