@@ -193,6 +193,58 @@ def test_study_file_and_wildcards():
         assert np.all(np.abs(offset) <= 0.05)
 
 
+def test_local_overrides_equal_the_full_parse():
+    """Poses, obstacle positions and seeds are applied entry by entry; the scenario is the one
+    Scenario.with_overrides parses (the whole document again), and what an entry refuses gets the
+    loader's own message."""
+    from teamstack.scenario import parse_scenario
+    from teamstack.sweep.overrides import _local_overrides, apply_overrides
+
+    study = load_study("exp1_montecarlo")
+    for spec in plan_runs(study, limit=60):
+        assert set(spec.overrides) == {"robots.R1.pose", "robots.R2.pose", "robots.R3.pose",
+                                       "obstacles.O1.position", "simulation.seed"}
+        fast = _local_overrides(study.scenario, spec.overrides)
+        assert fast is not None and fast == study.scenario.with_overrides(spec.overrides)
+        assert apply_overrides(study.scenario, spec.overrides) == fast
+        assert fast.robots[0].pose[:2] == tuple(spec.overrides["robots.R1.pose"][:2])
+    # an obstacle on waypoints: its path starts at the new position (the waypoint times stay:
+    # Scenario.to_dict writes a speed as the times it gives)
+    text = SMALL.read_text().split("\nsweep:")[0].replace(
+        "{name: O1, position: [1.0, 0.08], safety_distance: 0.25}",
+        "{name: O1, position: [1.0, 0.08], safety_distance: 0.25, waypoints: [[1.5, 0.5]], speed: 0.5}")
+    base = parse_scenario(text, name="small")
+    change = {"obstacles.O1.position": [0.9, 0.1], "robots.R1.pose": [0.01, -0.02], "simulation.seed": 11}
+    fast = _local_overrides(base, change)
+    assert fast is not None and fast == base.with_overrides(change)
+    o = fast.obstacle("O1")
+    assert o.waypoints == ((0.9, 0.1), (1.5, 0.5)) and o.times == base.obstacle("O1").times
+    assert base.obstacle("O1").times[1] == pytest.approx(np.hypot(0.5, 0.42) / 0.5, rel=1e-12)
+    # other paths take the full parse
+    assert _local_overrides(base, {"tasks.reach.gain.tf": 1.5}) is None
+    # refused values: the same error as the full parse
+    for bad in ({"robots.R1.pose": [0.0, "x"]}, {"robots.R9.pose": [0.0, 0.0]}, {"simulation.seed": -1},
+                {"obstacles.O1.position": [1.0]}, {"robots.R1.pose": None}):
+        assert _local_overrides(base, bad) is None
+        with pytest.raises(ScenarioError) as full:
+            base.with_overrides(bad)
+        with pytest.raises(ScenarioError) as ours:
+            apply_overrides(base, bad)
+        assert str(ours.value) == str(full.value)
+
+
+def test_summary_is_a_fresh_copy_each_time():
+    study = load_study(SMALL)
+    result = ts.simulate(study.scenario)
+    first = result.summary
+    expected = json.loads(json.dumps(first))
+    assert first == expected  # plain JSON: lists, not tuples
+    first["tasks"]["reach"]["level"] = 99
+    first["obstacles"].clear()
+    again = result.summary
+    assert again == expected and again is not first
+
+
 # ---------------------------------------------------------------------------
 # running
 # ---------------------------------------------------------------------------

@@ -154,9 +154,28 @@ def _optional_floats(field: str, value: Any, n: int) -> List[Optional[float]]:
 def _jsonable(value: Any, where: str) -> Any:
     """Plain-Python, JSON-able copy of ``value`` (numpy scalars/arrays become
     numbers/lists, tuples become lists, non-finite floats become None)."""
-    if value is None or isinstance(value, (bool, str)):
+    return _json_copy(value, (where,))
+
+
+def _json_copy(value: Any, where: Tuple[Any, ...]) -> Any:
+    # ``where`` holds the path's parts (a str key, an int index), joined only for an error message
+    t = type(value)
+    if t is float:  # the plain types first: a result's scenario is mostly these
+        return value if math.isfinite(value) else None
+    if value is None or t is str or t is bool or t is int:
         return value
-    if isinstance(value, (np.bool_,)):
+    if t is dict or isinstance(value, Mapping):
+        out = {}
+        for k, v in value.items():
+            if not isinstance(k, str):
+                raise InvalidArgumentError(f"{_where(where)}: mapping keys must be strings, got {k!r}")
+            out[k] = _json_copy(v, where + (k,))
+        return out
+    if t is list or t is tuple or isinstance(value, (list, tuple)):
+        return [_json_copy(v, where + (i,)) for i, v in enumerate(value)]
+    if isinstance(value, str):
+        return value
+    if isinstance(value, (np.bool_, bool)):
         return bool(value)
     if isinstance(value, (int, np.integer)):
         return int(value)
@@ -164,19 +183,14 @@ def _jsonable(value: Any, where: str) -> Any:
         f = float(value)
         return f if math.isfinite(f) else None
     if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist(), where)
-    if isinstance(value, Mapping):
-        out = {}
-        for k, v in value.items():
-            if not isinstance(k, str):
-                raise InvalidArgumentError(f"{where}: mapping keys must be strings, got {k!r}")
-            out[k] = _jsonable(v, f"{where}.{k}")
-        return out
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v, f"{where}[{i}]") for i, v in enumerate(value)]
+        return _json_copy(value.tolist(), where)
     if isinstance(value, os.PathLike):
         return os.fspath(value)
-    raise InvalidArgumentError(f"{where}: value of type {type(value).__name__} is not JSON-able")
+    raise InvalidArgumentError(f"{_where(where)}: value of type {type(value).__name__} is not JSON-able")
+
+
+def _where(parts: Tuple[Any, ...]) -> str:
+    return "".join(f"[{p}]" if isinstance(p, int) else p if i == 0 else f".{p}" for i, p in enumerate(parts))
 
 
 def _point(value: Any, where: str) -> List[float]:
@@ -581,7 +595,8 @@ class SimulationResult:
             arr.setflags(write=False)
             self.extra[key] = arr
         self.extra_summary = {} if extra_summary is None else _jsonable(extra_summary, "extra_summary")
-        self._summary: Optional[Dict[str, Any]] = None
+        self._summary: Optional[str] = None  # the summary as JSON text, once computed
+        self._half_step: Optional[float] = None
 
     # ------------------------------------------------------------------ tasks
     def task(self, name: str) -> TaskRecord:
@@ -674,16 +689,17 @@ class SimulationResult:
         """Whether task ``index`` has a prescribed-time (TBG) gain."""
         return self.tbg_tf[index] is not None
 
-    def tbg_residual(self, index: int) -> Optional[float]:
+    def tbg_residual(self, index: int, norm: Optional[np.ndarray] = None) -> Optional[float]:
         """Predicted error norm at tf: ‖e(t0)‖·exp(−α0·T)·δ/(1+δ), or None.
 
         ‖e(t0)‖ is the error norm at the sample nearest t0 (the first sample
         where the task is active if that one is not finite).
         """
-        tf, t0, d, a0 = self.tbg_tf[index], self.tbg_t0[index], self.delta[index], self.tbg_alpha0[index]
+        tf, t0, d, a0 = self._tbg[1][index], self._tbg[0][index], self._tbg[2][index], self._tbg[3][index]
         if tf is None or t0 is None or d is None:
             return None
-        norm = self.error_norm(self.task_names[index])
+        if norm is None:
+            norm = self.tasks[index].error_norm()
         e0 = float(norm[_nearest_index(self.t, t0)])
         if not math.isfinite(e0):
             e0 = float(norm[self._start_index(index)])
@@ -696,11 +712,13 @@ class SimulationResult:
         return int(active[0]) if active.size else 0
 
     def _tf_index(self, index: int) -> Optional[int]:
-        tf = self.tbg_tf[index]
+        tf = self._tbg[1][index]
         if tf is None:
             return None
         # A tf outside the simulated interval has no sample "at tf".
-        half = 0.5 * float(np.median(np.diff(self.t))) if self.n_samples > 1 else 0.0
+        if self._half_step is None:
+            self._half_step = 0.5 * float(np.median(np.diff(self.t))) if self.n_samples > 1 else 0.0
+        half = self._half_step
         if tf < self.t[0] - half or tf > self.t[-1] + half:
             return None
         return _nearest_index(self.t, tf)
@@ -737,29 +755,33 @@ class SimulationResult:
         ``n_robots``, ``n_tasks``, ``n_levels``. Non-finite numbers are null.
         """
         if self._summary is None:
-            self._summary = self._compute_summary()
-        return json.loads(json.dumps(self._summary))  # a fresh copy each time
+            summary = self._compute_summary()
+            self._summary = json.dumps(summary)
+            return summary  # the first caller gets the computed dict: nothing else refers to it
+        return json.loads(self._summary)  # a fresh copy each time
 
     def _compute_summary(self) -> Dict[str, Any]:
         t = self.t
         tasks: Dict[str, Any] = {}
-        for i, name in enumerate(self.task_names):
-            norm = self.error_norm(name)
+        t0s, tfs, deltas, alpha0s = self._tbg
+        for i, record in enumerate(self.tasks):
+            name = record.name
+            norm = record.error_norm()
             k0 = self._start_index(i)
             kf = self._tf_index(i)
-            residual = self.tbg_residual(i)
+            residual = self.tbg_residual(i, norm)
             e_tf = None if kf is None else _finite_or_none(norm[kf])
             ratio = None
             if e_tf is not None and residual is not None and residual > 0:
                 ratio = e_tf / residual
             tasks[name] = {
-                "level": self.task_levels[i],
-                "kind": self.task_kinds[i],
-                "robots": list(self.task_robots[i]),
-                "t0": self.tbg_t0[i],
-                "tf": self.tbg_tf[i],
-                "delta": self.delta[i],
-                "alpha0": self.tbg_alpha0[i],
+                "level": record.level,
+                "kind": record.kind,
+                "robots": list(record.robots),
+                "t0": t0s[i],
+                "tf": tfs[i],
+                "delta": deltas[i],
+                "alpha0": alpha0s[i],
                 "t_start": float(t[k0]),
                 "error_start": _finite_or_none(norm[k0]),
                 "t_at_tf": None if kf is None else float(t[kf]),
@@ -879,7 +901,8 @@ class SimulationResult:
             "body_contacts": contacts,
             "saturation": saturation,
             "step_wall_time_us": timing,
-            **{k: v for k, v in self.extra_summary.items() if k not in _SUMMARY_KEYS},
+            **{k: _json_copy(v, ("extra_summary", k)) for k, v in self.extra_summary.items()
+               if k not in _SUMMARY_KEYS},
         }
 
     # ---------------------------------------------------------------- files

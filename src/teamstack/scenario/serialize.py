@@ -10,7 +10,7 @@ from typing import Any, Mapping, NoReturn
 
 from ..errors import ScenarioError
 from .registry import GAINS, ROBOT_MODELS
-from .spec import EventSpec, ObstacleSpec, RobotSpec, Scenario, TaskSpec
+from .spec import EventSpec, ObstacleSpec, RobotSpec, Scenario, SimulationSpec, TaskSpec
 from .yamltree import describe, did_you_mean
 
 
@@ -85,6 +85,11 @@ def _event_dict(e: EventSpec) -> dict[str, Any]:
     return out
 
 
+def _simulation_dict(sim: SimulationSpec) -> dict[str, Any]:
+    return {"duration": sim.duration, "dt": sim.dt, "control_period": sim.control_period,
+            "integrator": sim.integrator, "seed": sim.seed, "transition_cap": sim.transition_cap}
+
+
 def _to_dict(s: Scenario) -> dict[str, Any]:
     sim = s.simulation
     out: dict[str, Any] = {
@@ -93,8 +98,7 @@ def _to_dict(s: Scenario) -> dict[str, Any]:
         "robots": [_robot_dict(r) for r in s.robots],
         "obstacles": [_obstacle_dict(o) for o in s.obstacles],
         "tasks": [_task_dict(t) for t in s.tasks],
-        "simulation": {"duration": sim.duration, "dt": sim.dt, "control_period": sim.control_period,
-                       "integrator": sim.integrator, "seed": sim.seed, "transition_cap": sim.transition_cap},
+        "simulation": _simulation_dict(sim),
         "levels": {str(lv.level): {"damping": lv.damping} for lv in s.levels},
     }
     if s.events:
