@@ -4,15 +4,22 @@ serial loop in this process against the embedded Dask local cluster.
     python bench/bench_sweep.py [--runs 1000] [--workers 2] [--rounds 1] [--save]
 
 Each round runs the study once serially (``teamstack.sweep(..., serial=True)``)
-and once on a local cluster (processes, one thread each); rounds alternate the
-two so that load from other processes on the machine affects both alike. The
-cluster's start-up is timed apart from the sweep itself, and both speed-ups
-are given (with and without it). The load average is printed before each
-measurement, since the numbers only mean something next to each other on the
-same machine at the same time, and the CPU time per run of the serial loop, of
-the workers (summed) and of this process while the cluster runs (client,
-scheduler, part files): on a loaded machine the CPU times still compare. The two result tables are compared (every
-column except the wall-time ones must be identical).
+and once as ``teamstack sweep`` does by default (``teamstack.sweep(...,
+workers=N)``: it starts its local cluster of N processes of one thread each,
+runs the study and stops the cluster, all inside the timed call). Rounds
+alternate which of the two goes first, so that load from other processes on
+the machine affects both alike. The speed-up is serial wall time over the
+cluster's wall time, start and stop included; the cluster's start (in a thread,
+while the runs are drawn), how long the sweep still waited for it, its stop (in
+a thread, while the part files are merged) and how long the sweep waited for
+that are given too. The load average is printed before each measurement, since the
+numbers only mean something next to each other on the same machine at the same
+time. CPU times per run compare on a loaded machine too: each run's own CPU
+time (``cpu_time_s``, the thread that runs it: the same code in the serial loop
+and on a worker), the worker processes' total CPU time (their imports and Dask's
+own work included) and this process's during the cluster sweep (the client, the
+scheduler, the nannies, the part files). The two result tables are compared
+(every column except the timing ones must be identical).
 """
 
 from __future__ import annotations
@@ -20,6 +27,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import os
+import statistics
 import sys
 import tempfile
 import time
@@ -44,11 +52,10 @@ def main() -> int:
     ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "results" / "sweep.md")
     args = ap.parse_args()
 
-    import distributed
+    import pyarrow.parquet as pq
 
-    import teamstack as ts
+    from teamstack.sweep import sweep
     from teamstack.sweep.metrics import TIMING_COLUMNS
-    from teamstack.sweep.run import local_cluster
     from teamstack.sweep.spec import load_study
 
     study = load_study("exp1_montecarlo")
@@ -56,70 +63,74 @@ def main() -> int:
     lines = machine_info()
     try:
         import dask
+        import distributed
         lines.append(f"dask: {dask.__version__}, distributed: {distributed.__version__}")
     except ImportError:  # pragma: no cover
         pass
     lines += [f"study: exp1_montecarlo, {args.runs} runs, {args.workers} workers, {args.rounds} round(s)", ""]
     print("\n".join(lines))
+    n = args.runs
     rows = []
-    tables = {}
+    identical = True
     with tempfile.TemporaryDirectory(prefix="bench-sweep-") as tmp:
         for r in range(args.rounds):
-            load = _load()
-            t0 = time.perf_counter()
-            c0 = time.process_time()
-            ts.sweep(study, Path(tmp) / f"serial{r}", serial=True, progress=False)
-            serial = time.perf_counter() - t0
-            serial_cpu = time.process_time() - c0
-            tables["serial"] = Path(tmp) / f"serial{r}"
+            measured = {}
+            for kind in (("serial", "cluster") if r % 2 == 0 else ("cluster", "serial")):
+                load = _load()
+                out = Path(tmp) / f"{kind}{r}"
+                c0 = time.process_time()
+                t0 = time.perf_counter()
+                if kind == "serial":
+                    outcome = sweep(study, out, serial=True, progress=False)
+                else:
+                    outcome = sweep(study, out, workers=args.workers, progress=False)
+                wall = time.perf_counter() - t0
+                cpu = time.process_time() - c0
+                table = pq.read_table(out / "runs.parquet")
+                run_cpu = table.column("cpu_time_s").to_pylist()
+                run_wall = table.column("wall_time_s").to_pylist()
+                measured[kind] = dict(load=load, wall=wall, cpu=cpu, outcome=outcome, table=table,
+                                      run_cpu=sum(run_cpu) / n, run_cpu_median=statistics.median(run_cpu),
+                                      run_wall_median=statistics.median(run_wall))
+                extra = ""
+                if kind == "cluster":
+                    tm = outcome.timings
+                    extra = (f" (cluster start {tm.get('cluster_start', 0):.2f} s, waited for "
+                             f"{tm.get('cluster_wait', 0):.2f} s, stop {tm.get('cluster_stop', 0):.2f} s, waited for "
+                             f"{tm.get('cluster_stop_wait', 0):.2f} s)")
+                print(f"round {r}: {kind} {wall:.2f} s{extra}, load {load}", flush=True)
+            a, b = measured["serial"]["table"], measured["cluster"]["table"]
+            keep = [c for c in a.column_names if c not in TIMING_COLUMNS]
+            identical = identical and a.column_names == b.column_names and a.select(keep).equals(b.select(keep))
+            rows.append(measured)
 
-            load2 = _load()
-            t0 = time.perf_counter()
-            cluster = local_cluster(args.workers)  # the cluster 'teamstack sweep' starts
-            client = distributed.Client(cluster)
-            startup = time.perf_counter() - t0
-            cpu0 = sum(client.run(time.process_time).values())
-            m0 = time.process_time()
-            t1 = time.perf_counter()
-            ts.sweep(study, Path(tmp) / f"dask{r}", client=client, progress=False)
-            work = time.perf_counter() - t1
-            main_cpu = time.process_time() - m0  # this process: the client, the scheduler, part files
-            worker_cpu = sum(client.run(time.process_time).values()) - cpu0
-            t2 = time.perf_counter()
-            client.close()
-            cluster.close()
-            shutdown = time.perf_counter() - t2
-            tables["dask"] = Path(tmp) / f"dask{r}"
-            rows.append((r, load, serial, serial_cpu, load2, startup, work, shutdown, worker_cpu, main_cpu))
-            print(f"round {r}: serial {serial:.1f} s (load {load}); cluster start {startup:.1f} s, "
-                  f"sweep {work:.1f} s, stop {shutdown:.1f} s (load {load2})", flush=True)
-
-        import pyarrow.parquet as pq
-
-        a = pq.read_table(tables["serial"] / "runs.parquet")
-        b = pq.read_table(tables["dask"] / "runs.parquet")
-        keep = [c for c in a.column_names if c not in TIMING_COLUMNS]
-        identical = a.column_names == b.column_names and a.select(keep).equals(b.select(keep))
-        per_run = sorted(a.column("wall_time_s").to_pylist())
-        median_run = per_run[len(per_run) // 2]
-
-    n = args.runs
-    out = ["", "| round | load (1/5/15 min) | serial loop | per run | local cluster, start + sweep + stop | "
-           "per run | speed-up (sweep only) | speed-up (with start/stop) | CPU per run, serial / workers / "
-           "client+scheduler |",
-           "|---:|---|---:|---:|---:|---:|---:|---:|---:|"]
-    for r, load, serial, cpu, load2, startup, work, shutdown, wcpu, mcpu in rows:
-        total = startup + work + shutdown
-        out.append(f"| {r} | {load} / {load2} | {serial:.1f} s (CPU {cpu:.1f} s) | {1e3 * serial / n:.1f} ms | "
-                   f"{startup:.1f} + {work:.1f} + {shutdown:.1f} = {total:.1f} s | {1e3 * work / n:.1f} ms | "
-                   f"{serial / work:.2f}x | {serial / total:.2f}x | {1e3 * cpu / n:.1f} / {1e3 * wcpu / n:.1f} / "
-                   f"{1e3 * mcpu / n:.1f} ms |")
-    out += ["", f"median wall time of one run inside the serial loop: {1e3 * median_run:.1f} ms",
-            f"results of the serial loop and the cluster identical (all columns but wall times): "
-            f"{'yes' if identical else 'NO'}"]
-    print("\n".join(out))
+    out_lines = ["", "| round | load (1/5/15 min) serial / cluster | serial loop | per run | local cluster, "
+                 "start and stop included | per run | speed-up | sweep without the wait for the start and the "
+                 "stop | CPU per run: serial loop's runs / serial process / workers' runs / worker processes / "
+                 "this process (cluster) |",
+                 "|---:|---|---:|---:|---:|---:|---:|---:|---:|"]
+    for r, m in enumerate(rows):
+        s, c = m["serial"], m["cluster"]
+        tm = c["outcome"].timings
+        inner = c["wall"] - tm.get("cluster_wait", 0.0) - tm.get("cluster_stop_wait", 0.0)
+        wcpu = c["outcome"].worker_cpu_time
+        out_lines.append(
+            f"| {r} | {s['load']} / {c['load']} | {s['wall']:.2f} s | {1e3 * s['wall'] / n:.2f} ms | "
+            f"{c['wall']:.2f} s (start {tm.get('cluster_start', 0):.2f} s, waited {tm.get('cluster_wait', 0):.2f} s, "
+            f"stop {tm.get('cluster_stop', 0):.2f} s, waited {tm.get('cluster_stop_wait', 0):.2f} s) | "
+            f"{1e3 * c['wall'] / n:.2f} ms | "
+            f"{s['wall'] / c['wall']:.2f}x | {inner:.2f} s ({s['wall'] / inner:.2f}x) | "
+            f"{1e3 * s['run_cpu']:.2f} / {1e3 * s['cpu'] / n:.2f} / {1e3 * c['run_cpu']:.2f} / "
+            f"{'-' if wcpu is None else f'{1e3 * wcpu / n:.2f}'} / {1e3 * c['cpu'] / n:.2f} ms |")
+    last = rows[-1]
+    out_lines += ["", f"median CPU time of one run: serial loop {1e3 * last['serial']['run_cpu_median']:.2f} ms, "
+                  f"workers {1e3 * last['cluster']['run_cpu_median']:.2f} ms; median wall time of one run in the "
+                  f"serial loop {1e3 * last['serial']['run_wall_median']:.2f} ms",
+                  f"results of the serial loop and the cluster identical (all columns but the timing ones): "
+                  f"{'yes' if identical else 'NO'}"]
+    print("\n".join(out_lines))
     if args.save:
-        save_report("\n".join(lines + out) + "\n", args.out)
+        save_report("\n".join(lines + out_lines) + "\n", args.out)
     return 0 if identical else 1
 
 

@@ -361,6 +361,19 @@ def test_local_cluster_1_and_2_workers_identical_to_serial(tmp_path, reference_s
     assert one.workers == 1 and two.workers == 2
     for out in (one, two):
         assert _comparable(out.table()).equals(_comparable(reference_small))
+        # the embedded cluster's start, the wait for it, its stop and the wait for that, timed
+        tm = out.timings
+        assert set(tm) == {"cluster_start", "cluster_wait", "cluster_stop", "cluster_stop_wait"}
+        assert all(v >= 0 for v in tm.values()) and tm["cluster_wait"] <= tm["cluster_start"]
+        assert tm["cluster_stop_wait"] <= tm["cluster_stop"] + 0.05
+        assert out.wall_time >= tm["cluster_wait"] + tm["cluster_stop_wait"]
+        # the worker processes' CPU time covers at least their runs' own
+        cpu = out.table().column("cpu_time_s").to_pylist()
+        wall = out.table().column("wall_time_s").to_pylist()
+        assert all(0 < c <= w + 1e-3 for c, w in zip(cpu, wall))
+        assert out.worker_cpu_time >= sum(cpu)
+    serial = ts.sweep(study, tmp_path / "s", serial=True, progress=False)
+    assert serial.timings == {} and serial.worker_cpu_time is None
 
 
 def test_external_cluster_killed_worker_and_lost_scheduler(tmp_path):
@@ -487,6 +500,10 @@ def test_local_cluster_workers_run_without_the_dask_profiler():
         # the rest of the user's dask configuration reaches the workers too
         (saturation,) = client.run(lambda: dask.config.get("distributed.scheduler.worker-saturation")).values()
         (tick,) = client.run(lambda dask_worker: dask_worker.periodic_callbacks["tick"].callback_time).values()
+        # the worker imported what a batch needs while it started (the preload hook), before any task
+        (warm,) = client.run(lambda: {"teamstack.sweep.metrics", "teamstack.sweep.overrides",
+                                      "numpy.ma"} <= set(sys.modules)).values()
+    assert warm
     assert enabled is False and "profile-cycle" not in callbacks
     assert saturation == dask.config.get("distributed.scheduler.worker-saturation")
     assert tick == 1000  # ms: the event-loop tick of the workers, 20 ms by default

@@ -47,8 +47,8 @@ __all__ = ["metrics_row", "TIMING_COLUMNS"]
 _KNOWN = {"n_robots", "n_tasks", "n_levels", "simulated_time", "n_control_steps", "solve_count_max", "tasks",
           "max_velocity_jump", "obstacles", "robot_pairs", "step_wall_time_us"}
 
-TIMING_COLUMNS = ("step_time_us.median", "step_time_us.max", "wall_time_s")
-"""Columns that measure wall time: the only ones that differ between repeated runs."""
+TIMING_COLUMNS = ("step_time_us.median", "step_time_us.max", "wall_time_s", "cpu_time_s")
+"""Columns that measure time (wall or CPU): the only ones that differ between repeated runs."""
 
 
 def _num(x: Any) -> Optional[float]:

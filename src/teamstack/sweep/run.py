@@ -23,6 +23,7 @@ import math
 import os
 import platform
 import sys
+import threading
 import time
 import uuid
 from pathlib import Path
@@ -46,8 +47,9 @@ MAX_BATCH = 50
 """At most this many runs per task (so that a part file is written at least every MAX_BATCH runs)."""
 BATCHES_PER_WORKER = 4
 """Guided batch sizes: each batch takes about 1/(BATCHES_PER_WORKER * workers) of the runs still to
-plan, at most MAX_BATCH and at least 1/(8 * BATCHES_PER_WORKER * workers) of all of them, so the
-batches shrink towards the end and the workers finish together."""
+plan, at most MAX_BATCH and at least 1/(32 * BATCHES_PER_WORKER * workers) of all of them, so the
+batches shrink towards the end and the workers finish together (1,000 runs on 2 workers: 38
+batches, the last eight of 4 runs)."""
 WORKER_CONFIG = {"distributed.worker.profile.enabled": False, "distributed.worker.memory.monitor-interval": "1s",
                  "distributed.admin.tick.interval": "1s", "distributed.admin.system-monitor.interval": "5s"}
 """Dask configuration of the embedded cluster (scheduler, nannies and workers). Dask's statistical
@@ -63,7 +65,8 @@ class SweepOutcome:
     """What :func:`run_sweep` did: counts, wall time and where the results are."""
 
     def __init__(self, directory: Path, total: int, done: int, failed: int, new: int, wall_time: float,
-                 workers: Optional[int]) -> None:
+                 workers: Optional[int], timings: Optional[Dict[str, float]] = None,
+                 worker_cpu_time: Optional[float] = None) -> None:
         self.directory = directory
         self.total = total
         self.done = done
@@ -71,6 +74,15 @@ class SweepOutcome:
         self.new = new
         self.wall_time = wall_time
         self.workers = workers
+        self.timings: Dict[str, float] = dict(timings or {})
+        """Wall times [s] of the embedded cluster: ``cluster_start`` (from its start, in a
+        thread, to its workers' being ready), ``cluster_wait`` (how long the sweep waited for
+        it after drawing the runs), ``cluster_stop`` (its stop, in a thread, while the sweep
+        merges its part files) and ``cluster_stop_wait`` (how long the sweep waited for the
+        stop after the merge); empty without one."""
+        self.worker_cpu_time = worker_cpu_time
+        """CPU time [s] of the embedded cluster's worker processes, summed, from their start
+        (imports included) to the end of the sweep; None without one."""
 
     @property
     def complete(self) -> bool:
@@ -119,6 +131,7 @@ def run_batch(scenario: Any, runs: Sequence[RunSpec], success: Dict[str, float],
             if path != "simulation.seed":
                 row.update(flatten_value(path, value))
         start = time.perf_counter()
+        cpu = time.thread_time()
         result = None
         try:
             sc = apply_overrides(scenario, spec.overrides)
@@ -129,9 +142,30 @@ def run_batch(scenario: Any, runs: Sequence[RunSpec], success: Dict[str, float],
             row["error"] = (f"run {spec.run} ({_describe(spec.overrides)}): {type(exc).__name__}: {exc}")
             result = None
         row["wall_time_s"] = time.perf_counter() - start
+        row["cpu_time_s"] = time.thread_time() - cpu
         rows.append(row)
         results.append(result if save_trajectories else None)
     return rows, results
+
+
+def warm() -> None:
+    """Import what :func:`run_batch` needs, so that a worker's first batch runs at full speed.
+
+    The embedded cluster's workers call it while they start (``dask_setup``, the
+    preload hook below); about 0.3 s of CPU per worker, paid once, otherwise paid by
+    the first batch.
+    """
+    import numpy.ma  # noqa: F401 - np.median (the summaries) imports it on first use
+
+    import teamstack  # noqa: F401 - the compiled core, the scenario models
+
+    from . import metrics, overrides  # noqa: F401
+
+
+def dask_setup(worker: Any = None) -> None:
+    """Dask's preload hook: ``dask worker --preload teamstack.sweep.run`` warms a worker
+    as it starts (:func:`warm`); the embedded cluster preloads it."""
+    warm()
 
 
 # --------------------------------------------------------------------------
@@ -358,7 +392,7 @@ def _batches(todo: List[RunSpec], n_workers: int, batch_size: Optional[int]) -> 
     out: List[List[RunSpec]] = []
     start = 0
     share = BATCHES_PER_WORKER * max(n_workers, 1)
-    smallest = min(MAX_BATCH, math.ceil(len(todo) / (8 * share)))
+    smallest = min(MAX_BATCH, math.ceil(len(todo) / (32 * share)))
     while start < len(todo):
         size = max(smallest, min(MAX_BATCH, math.ceil((len(todo) - start) / share)))
         out.append(todo[start:start + size])
@@ -387,6 +421,25 @@ def run_sweep(study: Union[Study, str, os.PathLike], out: Union[str, os.PathLike
     directory = Path(out)
     doc = _prepare(directory, study)
     start = time.perf_counter()
+    starting: Optional[_Starting] = None
+    if not serial and client is None and scheduler is None and not (doc.get("status") or {}).get("complete"):
+        # the embedded cluster starts (and its workers warm up) while the runs are drawn
+        starting = _Starting(workers, dashboard)
+    try:
+        return _run_sweep(study, directory, doc, start, starting, client=client, scheduler=scheduler,
+                          workers=workers, serial=serial, batch_size=batch_size,
+                          save_trajectories=save_trajectories, dashboard=dashboard, progress=progress)
+    except BaseException:
+        if starting is not None:
+            with contextlib.suppress(Exception):  # the sweep's own error is the one to report
+                starting.close()
+        raise
+
+
+def _run_sweep(study: Study, directory: Path, doc: Dict[str, Any], start: float, starting: Optional[_Starting], *,
+               client: Any, scheduler: Optional[str], workers: Optional[int], serial: bool,
+               batch_size: Optional[int], save_trajectories: bool, dashboard: bool,
+               progress: bool) -> SweepOutcome:
     done, _ = _finished(directory)
     plan = study.plan()
     todo = [r for r in plan if r.run not in done]
@@ -421,6 +474,7 @@ def run_sweep(study: Union[Study, str, os.PathLike], out: Union[str, os.PathLike
             bar.update(len(rows))
             bar.set_postfix(failed=failed_now[0], refresh=False)
 
+    worker_cpu: Optional[float] = None
     try:
         if todo:
             if serial:
@@ -428,9 +482,9 @@ def run_sweep(study: Union[Study, str, os.PathLike], out: Union[str, os.PathLike
                 for batch in _batches(todo, 1, batch_size):
                     record(*run_batch(study.scenario, batch, success, save_trajectories))
             else:
-                n_workers, lost = _run_dask(study, todo, success, save_trajectories, record, client=client,
-                                            scheduler=scheduler, workers=workers, batch_size=batch_size,
-                                            dashboard=dashboard)
+                n_workers, lost, worker_cpu = _run_dask(study, todo, success, save_trajectories, record,
+                                                        client=client, scheduler=scheduler, starting=starting,
+                                                        batch_size=batch_size, dashboard=dashboard)
     finally:
         if bar is not None:
             bar.close()
@@ -439,12 +493,94 @@ def run_sweep(study: Union[Study, str, os.PathLike], out: Union[str, os.PathLike
                          "last_wall_time_s": round(time.perf_counter() - start, 3),
                          "last_workers": n_workers, "updated": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
         _write_json(directory / SWEEP_FILE, doc)
-    outcome = SweepOutcome(directory, len(plan), total_done, failed, new, time.perf_counter() - start, n_workers)
+    if starting is not None:
+        starting.close()  # stopped here, so that the sweep's wall time includes the stop
+    outcome = SweepOutcome(directory, len(plan), total_done, failed, new, time.perf_counter() - start, n_workers,
+                           timings=starting.timings if starting is not None else None, worker_cpu_time=worker_cpu)
     if lost:
         raise SweepError(f"{len(plan) - total_done} of {len(plan)} runs did not finish: {lost[0]}"
                          + (f" (and {len(lost) - 1} more batches)" if len(lost) > 1 else "")
                          + f"; the {total_done} finished runs are saved; rerun the same command to run the rest")
     return outcome
+
+
+class _Starting:
+    """The embedded cluster, started in a thread (so that the client draws the runs meanwhile)."""
+
+    def __init__(self, workers: Optional[int], dashboard: bool) -> None:
+        import importlib.util
+
+        if importlib.util.find_spec("distributed") is None:
+            raise SweepError("sweeps run on Dask: install it with pip install 'teamstack[sweep]' "
+                             "(dask[distributed], pyarrow), or run in this process with --serial")
+        self.cluster: Any = None
+        self.client: Any = None
+        self.error: Optional[BaseException] = None
+        self.timings: Dict[str, float] = {}
+        self._t0 = time.perf_counter()
+        self._closed = False
+        self._stopping: Optional[threading.Thread] = None
+        self._stop_error: Optional[BaseException] = None
+        self._thread = threading.Thread(target=self._start, args=(workers, dashboard),
+                                        name="teamstack-sweep-cluster", daemon=True)
+        self._thread.start()
+
+    def _start(self, workers: Optional[int], dashboard: bool) -> None:
+        try:
+            import distributed
+
+            cluster = local_cluster(workers, dashboard=dashboard)
+            try:
+                self.client = distributed.Client(cluster)
+            except BaseException:
+                cluster.close()
+                raise
+            self.cluster = cluster
+        except BaseException as exc:  # noqa: BLE001 - handed to the sweep's thread by wait()
+            self.error = exc
+        self.timings["cluster_start"] = time.perf_counter() - self._t0
+
+    def wait(self) -> Any:
+        """The client of the started cluster (raises what its start raised)."""
+        t = time.perf_counter()
+        self._thread.join()
+        self.timings["cluster_wait"] = time.perf_counter() - t
+        if self.error is not None:
+            raise self.error
+        return self.client
+
+    def stop_in_background(self) -> None:
+        """Start stopping the cluster (in a thread: the sweep merges its parts meanwhile)."""
+        if self._stopping is None and not self._closed:
+            self._stopping = threading.Thread(target=self._stop, name="teamstack-sweep-cluster-stop", daemon=True)
+            self._stopping.start()
+
+    def close(self) -> None:
+        """Stop the cluster (or wait for :meth:`stop_in_background` to have stopped it)."""
+        t = time.perf_counter()
+        if self._stopping is not None:
+            self._stopping.join()
+        elif not self._closed:
+            self._stop()
+        if self._stop_error is not None:
+            error, self._stop_error = self._stop_error, None
+            raise error
+        self.timings.setdefault("cluster_stop_wait", time.perf_counter() - t)
+
+    def _stop(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        self._thread.join()
+        t = time.perf_counter()
+        try:
+            if self.client is not None:
+                self.client.close()
+            if self.cluster is not None:
+                self.cluster.close()
+        except BaseException as exc:  # noqa: BLE001 - raised by close() in the sweep's thread
+            self._stop_error = exc
+        self.timings["cluster_stop"] = time.perf_counter() - t
 
 
 def local_cluster(workers: Optional[int] = None, *, dashboard: bool = False) -> Any:  # a distributed.LocalCluster
@@ -464,19 +600,19 @@ def local_cluster(workers: Optional[int] = None, *, dashboard: bool = False) -> 
             # without the dashboard the scheduler's small HTTP server takes any free port
             scheduler_kwargs=None if dashboard else {"dashboard_address": "127.0.0.1:0"},
             # each worker's nanny gives its worker this configuration (it replaces top-level keys: a full copy)
-            config=config)
+            config=config,
+            preload=["teamstack.sweep.run"])  # dask_setup: imports what a batch needs while the worker starts
 
 
 def _run_dask(study: Study, todo: List[RunSpec], success: Dict[str, float], save_trajectories: bool,
-              record: Callable[..., Any], *, client: Any, scheduler: Optional[str], workers: Optional[int],
-              batch_size: Optional[int], dashboard: bool) -> Tuple[int, List[str]]:
+              record: Callable[..., Any], *, client: Any, scheduler: Optional[str], starting: Optional[_Starting],
+              batch_size: Optional[int], dashboard: bool) -> Tuple[int, List[str], Optional[float]]:
     try:
         import distributed
     except ImportError:
         raise SweepError("sweeps run on Dask: install it with pip install 'teamstack[sweep]' "
                          "(dask[distributed], pyarrow), or run in this process with --serial") from None
 
-    own_cluster = None
     own_client = None
     try:
         if client is None:
@@ -485,12 +621,12 @@ def _run_dask(study: Study, todo: List[RunSpec], success: Dict[str, float], save
                     own_client = distributed.Client(scheduler, timeout="20s")
                 except (OSError, TimeoutError) as exc:
                     raise SweepError(f"cannot connect to the Dask scheduler at {scheduler}: {exc}") from None
+                client = own_client
             else:
-                own_cluster = local_cluster(workers, dashboard=dashboard)
-                own_client = distributed.Client(own_cluster)
+                assert starting is not None  # run_sweep starts the embedded cluster
+                client = starting.wait()
                 if dashboard:
-                    print(f"Dask dashboard: {own_client.dashboard_link}", file=sys.stderr)
-            client = own_client
+                    print(f"Dask dashboard: {client.dashboard_link}", file=sys.stderr)
         n_workers = max(1, len(client.scheduler_info(n_workers=-1).get("workers", {})))
         batches = _batches(todo, n_workers, batch_size)
         tag = study.fingerprint()[:10]
@@ -501,6 +637,7 @@ def _run_dask(study: Study, todo: List[RunSpec], success: Dict[str, float], save
                                   pure=False)] = batch
         lost: List[str] = []
         try:
+            # as_completed waits on a condition: this process stays idle between batches
             for future in distributed.as_completed(list(futures)):
                 batch = futures.pop(future)
                 try:
@@ -525,12 +662,15 @@ def _run_dask(study: Study, todo: List[RunSpec], success: Dict[str, float], save
         finally:
             for f in futures:
                 f.cancel()
-        return n_workers, lost
+        worker_cpu = None
+        if starting is not None:  # the embedded cluster's workers: their CPU time, imports included
+            with contextlib.suppress(Exception):
+                worker_cpu = float(sum(client.run(time.process_time).values()))
+            starting.stop_in_background()
+        return n_workers, lost, worker_cpu
     finally:
         if own_client is not None:
             own_client.close()
-        if own_cluster is not None:
-            own_cluster.close()
 
 
 def _cluster_gone(exc: BaseException) -> bool:
