@@ -376,6 +376,26 @@ def test_local_cluster_1_and_2_workers_identical_to_serial(tmp_path, reference_s
     assert serial.timings == {} and serial.worker_cpu_time is None
 
 
+def test_local_cluster_started_both_ways_identical_to_serial(tmp_path, reference_small, monkeypatch):
+    """teamstack sweep in a fresh process forks its workers; where it cannot (here: forced), Dask's
+    nannies start them. Both give the serial results and stop every worker."""
+    pytest.importorskip("distributed")
+    proc = _cli("sweep", str(SMALL), "--out", str(tmp_path / "fork"), "--workers", "2", "--batch-size", "3",
+                "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    assert "24/24 runs (0 failed)" in proc.stdout and "Traceback" not in proc.stderr
+    doc = json.loads((tmp_path / "fork" / "sweep.json").read_text())
+    assert doc["status"]["last_worker_start"] == "fork" and doc["status"]["last_workers"] == 2
+    assert _comparable(pq.read_table(tmp_path / "fork" / "runs.parquet")).equals(_comparable(reference_small))
+
+    import teamstack.sweep.run as run
+
+    monkeypatch.setattr(run, "_fork_workers", lambda n: None)
+    out = ts.sweep(load_study(SMALL), tmp_path / "nanny", workers=2, batch_size=5, progress=False)
+    assert out.worker_start == "nanny" and out.workers == 2
+    assert _comparable(out.table()).equals(_comparable(reference_small))
+
+
 def test_external_cluster_killed_worker_and_lost_scheduler(tmp_path):
     """A real scheduler and two workers (separate processes on 127.0.0.1); one worker is
     killed while the sweep runs; the sweep completes with exactly the serial results.

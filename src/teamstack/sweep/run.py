@@ -22,6 +22,7 @@ import json
 import math
 import os
 import platform
+import signal
 import sys
 import threading
 import time
@@ -66,7 +67,7 @@ class SweepOutcome:
 
     def __init__(self, directory: Path, total: int, done: int, failed: int, new: int, wall_time: float,
                  workers: Optional[int], timings: Optional[Dict[str, float]] = None,
-                 worker_cpu_time: Optional[float] = None) -> None:
+                 worker_cpu_time: Optional[float] = None, worker_start: Optional[str] = None) -> None:
         self.directory = directory
         self.total = total
         self.done = done
@@ -81,6 +82,9 @@ class SweepOutcome:
         merges its part files) and ``cluster_stop_wait`` (how long the sweep waited for the
         stop after the merge); empty without one."""
         self.worker_cpu_time = worker_cpu_time
+        self.worker_start = worker_start
+        """How the embedded cluster's workers started: ``"fork"`` (forked from this process) or
+        ``"nanny"`` (fresh processes started by Dask's nannies); None without one."""
         """CPU time [s] of the embedded cluster's worker processes, summed, from their start
         (imports included) to the end of the sweep; None without one."""
 
@@ -492,11 +496,14 @@ def _run_sweep(study: Study, directory: Path, doc: Dict[str, Any], start: float,
         doc["status"] = {"done": total_done, "failed": failed, "complete": total_done == len(plan),
                          "last_wall_time_s": round(time.perf_counter() - start, 3),
                          "last_workers": n_workers, "updated": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())}
+        if starting is not None:
+            doc["status"]["last_worker_start"] = starting.worker_start  # "fork" or "nanny"
         _write_json(directory / SWEEP_FILE, doc)
     if starting is not None:
         starting.close()  # stopped here, so that the sweep's wall time includes the stop
     outcome = SweepOutcome(directory, len(plan), total_done, failed, new, time.perf_counter() - start, n_workers,
-                           timings=starting.timings if starting is not None else None, worker_cpu_time=worker_cpu)
+                           timings=starting.timings if starting is not None else None, worker_cpu_time=worker_cpu,
+                           worker_start=starting.worker_start if starting is not None else None)
     if lost:
         raise SweepError(f"{len(plan) - total_done} of {len(plan)} runs did not finish: {lost[0]}"
                          + (f" (and {len(lost) - 1} more batches)" if len(lost) > 1 else "")
@@ -505,7 +512,20 @@ def _run_sweep(study: Study, directory: Path, doc: Dict[str, Any], start: float,
 
 
 class _Starting:
-    """The embedded cluster, started in a thread (so that the client draws the runs meanwhile)."""
+    """The embedded cluster, started in a thread (so that the client draws the runs meanwhile).
+
+    Its ``n`` workers are processes of one thread each. Where this process can
+    fork safely (Linux, no other Python thread running yet: what ``teamstack
+    sweep`` is when it starts), they are forked from it first, before any
+    thread exists, and wait on a pipe for the scheduler's address: they start
+    with teamstack, numpy and the study already imported and laid out, in
+    about 0.05 s of CPU each instead of the 0.7 s a fresh interpreter needs to
+    import Dask and teamstack. Then a scheduler without workers
+    (``LocalCluster(n_workers=0)``) starts in a thread and the workers connect
+    to it as ``dask worker`` processes do. Otherwise (another platform, threads
+    already running, e.g. in a process that ran Dask before) Dask's nannies
+    start the workers as fresh processes (:func:`local_cluster`), preloaded.
+    """
 
     def __init__(self, workers: Optional[int], dashboard: bool) -> None:
         import importlib.util
@@ -513,6 +533,7 @@ class _Starting:
         if importlib.util.find_spec("distributed") is None:
             raise SweepError("sweeps run on Dask: install it with pip install 'teamstack[sweep]' "
                              "(dask[distributed], pyarrow), or run in this process with --serial")
+        self.n_workers = workers or _cores()
         self.cluster: Any = None
         self.client: Any = None
         self.error: Optional[BaseException] = None
@@ -521,24 +542,64 @@ class _Starting:
         self._closed = False
         self._stopping: Optional[threading.Thread] = None
         self._stop_error: Optional[BaseException] = None
-        self._thread = threading.Thread(target=self._start, args=(workers, dashboard),
+        self.forked = _fork_workers(self.n_workers)
+        """(pid, pipe) of each forked worker, or None when the nannies start them."""
+        self.worker_start = "nanny" if self.forked is None else "fork"
+        self._thread = threading.Thread(target=self._start, args=(dashboard,),
                                         name="teamstack-sweep-cluster", daemon=True)
         self._thread.start()
 
-    def _start(self, workers: Optional[int], dashboard: bool) -> None:
+    def _start(self, dashboard: bool) -> None:
         try:
             import distributed
 
-            cluster = local_cluster(workers, dashboard=dashboard)
+            cluster = _local_cluster(0 if self.forked is not None else self.n_workers, dashboard=dashboard)
             try:
                 self.client = distributed.Client(cluster)
+                if self.forked is not None:
+                    address = (cluster.scheduler_address + "\n").encode()
+                    for _, pipe in self.forked:
+                        os.write(pipe, address)
+                    try:
+                        self.client.wait_for_workers(self.n_workers, timeout=60)
+                    except TimeoutError:
+                        raise SweepError(f"the local cluster's {self.n_workers} workers did not connect within "
+                                         "60 s; try --serial or --scheduler") from None
             except BaseException:
+                if self.client is not None:
+                    self.client.close()
                 cluster.close()
+                self._reap()
                 raise
             self.cluster = cluster
         except BaseException as exc:  # noqa: BLE001 - handed to the sweep's thread by wait()
             self.error = exc
         self.timings["cluster_start"] = time.perf_counter() - self._t0
+
+    def _reap(self) -> None:
+        """Wait for the forked workers to exit (the scheduler's close tells them to), at most
+        a few seconds, then kill what is left; close their pipes."""
+        if not self.forked:
+            return
+        deadline = time.perf_counter() + 5.0
+        for pid, pipe in self.forked:
+            with contextlib.suppress(OSError):
+                os.close(pipe)  # a worker that never got the address exits on this
+            while True:
+                try:
+                    done, _ = os.waitpid(pid, os.WNOHANG)
+                except ChildProcessError:
+                    break
+                if done:
+                    break
+                if time.perf_counter() > deadline:
+                    with contextlib.suppress(OSError):
+                        os.kill(pid, signal.SIGKILL)
+                    with contextlib.suppress(ChildProcessError):
+                        os.waitpid(pid, 0)
+                    break
+                time.sleep(0.005)
+        self.forked = []
 
     def wait(self) -> Any:
         """The client of the started cluster (raises what its start raised)."""
@@ -577,16 +638,23 @@ class _Starting:
             if self.client is not None:
                 self.client.close()
             if self.cluster is not None:
-                self.cluster.close()
+                self.cluster.close()  # the scheduler tells every worker to close, forked ones too
         except BaseException as exc:  # noqa: BLE001 - raised by close() in the sweep's thread
             self._stop_error = exc
+        finally:
+            self._reap()
         self.timings["cluster_stop"] = time.perf_counter() - t
 
 
 def local_cluster(workers: Optional[int] = None, *, dashboard: bool = False) -> Any:  # a distributed.LocalCluster
-    """The embedded cluster of ``teamstack sweep``: ``workers`` processes (default:
-    one per core) of one thread each, on 127.0.0.1; the dashboard (on
-    127.0.0.1:8787) only when asked."""
+    """A local cluster as ``teamstack sweep`` starts it when it cannot fork its
+    workers (see :class:`_Starting`): ``workers`` processes (default: one per
+    core) of one thread each, started by Dask's nannies, on 127.0.0.1; the
+    dashboard (on 127.0.0.1:8787) only when asked."""
+    return _local_cluster(workers or _cores(), dashboard=dashboard)
+
+
+def _local_cluster(n_workers: int, *, dashboard: bool) -> Any:  # a distributed.LocalCluster
     import logging
 
     import dask.config
@@ -595,13 +663,86 @@ def local_cluster(workers: Optional[int] = None, *, dashboard: bool = False) -> 
     with dask.config.set(WORKER_CONFIG):  # the scheduler and the nannies read it when they start
         config = dask.config.merge(dask.config.config)
         return distributed.LocalCluster(
-            n_workers=workers or _cores(), threads_per_worker=1, processes=True, host="127.0.0.1",
+            n_workers=n_workers, threads_per_worker=1, processes=True, host="127.0.0.1",
             dashboard_address="127.0.0.1:8787" if dashboard else None, silence_logs=logging.ERROR,
             # without the dashboard the scheduler's small HTTP server takes any free port
             scheduler_kwargs=None if dashboard else {"dashboard_address": "127.0.0.1:0"},
             # each worker's nanny gives its worker this configuration (it replaces top-level keys: a full copy)
             config=config,
             preload=["teamstack.sweep.run"])  # dask_setup: imports what a batch needs while the worker starts
+
+
+def _fork_workers(n: int) -> Optional[List[Tuple[int, int]]]:
+    """``n`` worker processes forked from this one, each waiting for the scheduler's address
+    on a pipe; None where forking is not safe: not Linux, or other Python threads running
+    (a thread holding a lock at the fork would leave it locked in the child forever). The
+    native threads of numpy's BLAS handle a fork themselves (pthread_atfork)."""
+    if sys.platform != "linux" or not hasattr(os, "fork") or threading.active_count() > 1:
+        return None
+    import warnings
+
+    for stream in (sys.stdout, sys.stderr):  # nothing buffered is written twice
+        with contextlib.suppress(Exception):
+            stream.flush()
+    children: List[Tuple[int, int]] = []
+    with warnings.catch_warnings():
+        # Python >= 3.12 warns on a fork while any thread runs; the BLAS threads are fork-safe
+        warnings.simplefilter("ignore", DeprecationWarning)
+        for _ in range(n):
+            read_end, write_end = os.pipe()
+            pid = os.fork()
+            if pid == 0:  # the worker
+                code = 1
+                try:
+                    os.close(write_end)
+                    for _, pipe in children:
+                        os.close(pipe)
+                    _forked_worker(read_end)
+                    code = 0
+                except BaseException:  # noqa: BLE001 - reported, then this process ends
+                    import traceback
+
+                    traceback.print_exc()
+                finally:
+                    os._exit(code)  # never the client's atexit handlers, nor its buffers
+            os.close(read_end)
+            children.append((pid, write_end))
+    return children
+
+
+def _forked_worker(pipe: int) -> None:
+    """The body of a forked worker: read the scheduler's address, run a Dask worker of one
+    thread (the embedded cluster's configuration) until the scheduler closes it."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the client's: it stops the cluster
+    data = b""
+    while not data.endswith(b"\n"):
+        chunk = os.read(pipe, 4096)
+        if not chunk:
+            return  # the client stopped before its scheduler started
+        data += chunk
+    address = data.decode().strip()
+
+    def parent_gone() -> None:  # the pipe's other end closes with the client process: exit at once
+        with contextlib.suppress(OSError):
+            os.read(pipe, 1)
+        os._exit(1)
+
+    threading.Thread(target=parent_gone, daemon=True).start()
+    import asyncio
+    import logging
+
+    import dask.config
+    import distributed
+
+    logging.getLogger("distributed").setLevel(logging.ERROR)
+    dask.config.set(WORKER_CONFIG)
+    warm()
+
+    async def serve() -> None:
+        async with distributed.Worker(address, nthreads=1, host="127.0.0.1", dashboard=False) as worker:
+            await worker.finished()
+
+    asyncio.run(serve())
 
 
 def _run_dask(study: Study, todo: List[RunSpec], success: Dict[str, float], save_trajectories: bool,
