@@ -295,14 +295,34 @@ def run_live(scenario: Any, source: PoseSource, links: Mapping[str, RobotLink], 
     Returns a :class:`LiveRun`; never leaves a robot without a stop command.
     """
     from ..scenario import Scenario, load_scenario
-    from ..sim import build_controller
 
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
     safety = safety or Safety()
     safety.validate()
+    names = _robot_names(scenario, source)
+    ordered = _ordered_links(scenario, names, links, dry_run)
+    loop = _LiveLoop(scenario, source, names, ordered, duration, safety, dry_run, recorder, on_frame, log_every)
+    try:
+        loop.open_links()
+        frame, t0 = loop.acquire()
+        loop.run(frame, t0)
+    except KeyboardInterrupt as exc:
+        loop.end("interrupted", "interrupted (Ctrl-C): every robot stopped", exc)
+    except EOFError as exc:
+        loop.end("source_ended", f"pose source ended: {exc}")
+    except BaseException as exc:  # noqa: BLE001 - every failure ends in stops, then propagates
+        loop.fail(exc)
+    finally:
+        stopped = loop.stop_and_close()
+    if loop.error is not None and not isinstance(loop.error, KeyboardInterrupt) and loop.status != "link_failure":
+        raise loop.error  # after every robot was sent stop
+    return loop.outcome(stopped)
+
+
+def _robot_names(scenario: Any, source: PoseSource) -> List[str]:
+    """The scenario's robot names, checked against what the live loop can drive and the source measures."""
     names = [r.name for r in scenario.robots]
-    N = len(names)
     for spec in scenario.robots:
         if spec.model != "unicycle":
             raise LabError(f"robot {spec.name}: the live loop drives differential-drive robots "
@@ -310,184 +330,251 @@ def run_live(scenario: Any, source: PoseSource, links: Mapping[str, RobotLink], 
     src_names = getattr(source, "names", None)
     if src_names is not None and list(src_names) != names:
         raise LabError(f"pose source measures robots {list(src_names)}, the scenario has {names} (same order)")
-    links = dict(links)
-    unknown = sorted(set(links) - set(names))
+    return names
+
+
+def _ordered_links(scenario: Any, names: Sequence[str], links: Mapping[str, RobotLink],
+                   dry_run: bool) -> List[RobotLink]:
+    """One link per robot in the scenario's order (a :class:`DryRunLink` for a missing one in a dry run)."""
+    by_name = dict(links)
+    unknown = sorted(set(by_name) - set(names))
     if unknown:
         raise LabError(f"robot links for {unknown}: no such robots in scenario {scenario.name!r} (robots: {names})")
-    missing = [n for n in names if n not in links]
+    missing = [n for n in names if n not in by_name]
     if missing and not dry_run:
         raise LabError(f"no robot link for {missing}: give one per robot (--robot NAME=PORT) or use dry-run")
     for n in missing:
-        links[n] = DryRunLink(n)
-    ordered = [links[n] for n in names]
+        by_name[n] = DryRunLink(n)
+    return [by_name[n] for n in names]
 
-    ctrl, params, _ = build_controller(scenario)
-    dur = float(scenario.simulation.duration if duration is None else duration)
-    if not (math.isfinite(dur) and dur > 0):
-        raise LabError(f"duration: expected a time > 0 in s, got {duration!r}")
-    task_names = [tk.name for tk in scenario.tasks]
 
-    # per-frame records
-    rec: Dict[str, List[Any]] = {k: [] for k in (
-        "t", "index", "q", "qdot", "pose", "status", "age", "wheels", "stopping", "send_time",
-        "activation", "gain", "error", "solve", "saturated", *STAGES)}
-    events: List[Tuple[float, str, str]] = []
-    status, reason = "completed", ""
-    error: Optional[BaseException] = None
-    opened: List[RobotLink] = []
-    start_unix_ns = 0
+class _LiveLoop:
+    """The state of one live run and its steps: open the links, acquire every robot,
+    then per frame read → safety → control → send → record; at the end stop every
+    robot, close everything and build the :class:`LiveRun`."""
 
-    def event(t: float, robot: str, msg: str, level: int = logging.WARNING) -> None:
-        events.append((float(t), robot, msg))
+    def __init__(self, scenario: Any, source: PoseSource, names: List[str], ordered: List[RobotLink],
+                 duration: Optional[float], safety: Safety, dry_run: bool, recorder: Any,
+                 on_frame: Optional[Callable[[int, float], Any]], log_every: float) -> None:
+        from ..sim import build_controller
+
+        self.scenario, self.source, self.names, self.ordered = scenario, source, names, ordered
+        self.safety, self.dry_run, self.recorder, self.on_frame, self.log_every = (
+            safety, dry_run, recorder, on_frame, log_every)
+        self.N = N = len(names)
+        self.ctrl, self.params, _ = build_controller(scenario)
+        self.duration = float(scenario.simulation.duration if duration is None else duration)
+        if not (math.isfinite(self.duration) and self.duration > 0):
+            raise LabError(f"duration: expected a time > 0 in s, got {duration!r}")
+        self.task_names = [tk.name for tk in scenario.tasks]
+        # per-frame records
+        self.rec: Dict[str, List[Any]] = {k: [] for k in (
+            "t", "index", "q", "qdot", "pose", "status", "age", "wheels", "stopping", "send_time",
+            "activation", "gain", "error", "solve", "saturated", *STAGES)}
+        self.events: List[Tuple[float, str, str]] = []
+        self.status, self.reason = "completed", ""
+        self.error: Optional[BaseException] = None
+        self.opened: List[RobotLink] = []
+        self.start_unix_ns = 0
+        # what is known of every robot: its last accepted pose and the frame it came in
+        self.last_pose = np.full((N, 3), np.nan)
+        self.last_index = np.full(N, -1, dtype=np.int64)
+        self.wheels = np.zeros((N, 2))
+        self.stopping = np.zeros(N, dtype=bool)
+        self.team_stop = False
+        self.period_est: Optional[float] = None
+
+    def event(self, t: float, robot: str, msg: str, level: int = logging.WARNING) -> None:
+        self.events.append((float(t), robot, msg))
         log.log(level, "t=%.3f s %s%s", t, f"{robot}: " if robot else "", msg)
 
-    try:
-        if not dry_run:
-            for link in ordered:
+    def _last_t(self) -> float:
+        return self.rec["t"][-1] if self.rec["t"] else 0.0
+
+    # ---- the steps
+
+    def open_links(self) -> None:
+        if not self.dry_run:
+            for link in self.ordered:
                 link.open()
-                opened.append(link)
-        # ---- acquisition: wait until every robot is seen once
-        last_pose = np.full((N, 3), np.nan)
-        last_index = np.full(N, -1, dtype=np.int64)
-        t0: Optional[float] = None
-        for _attempt in range(safety.acquire_frames):
-            frame = source.read()
-            ok = frame.status == OK
-            last_pose[ok] = frame.poses[ok]
-            last_index[ok] = frame.index
-            if np.all(last_index >= 0):
-                t0 = frame.t
-                start_unix_ns = time.time_ns()
-                break
-        if t0 is None:
-            never = [n for n, i in zip(names, last_index) if i < 0]
-            raise LabError(f"robots {never} not seen in the first {safety.acquire_frames} frames; "
-                           "check their marker ids and the calibration")
-        wheels = np.zeros((N, 2))
-        stopping = np.zeros(N, dtype=bool)
-        team_stop = False
+                self.opened.append(link)
+
+    def read(self) -> PoseFrame:
+        """The next frame; its accepted poses update what is known of the robots."""
+        frame = self.source.read()
+        ok = frame.status == OK
+        self.last_pose[ok] = frame.poses[ok]
+        self.last_index[ok] = frame.index
+        return frame
+
+    def acquire(self) -> Tuple[PoseFrame, float]:
+        """Wait until every robot is seen once: (that frame, its time: the origin of the run's time)."""
+        for _attempt in range(self.safety.acquire_frames):
+            frame = self.read()
+            if np.all(self.last_index >= 0):
+                self.start_unix_ns = time.time_ns()
+                return frame, frame.t
+        never = [n for n, i in zip(self.names, self.last_index) if i < 0]
+        raise LabError(f"robots {never} not seen in the first {self.safety.acquire_frames} frames; "
+                       "check their marker ids and the calibration")
+
+    def run(self, frame: PoseFrame, t0: float) -> None:
+        """The loop, from the acquisition frame until the duration has passed (or the team has stopped)."""
         last_log = -math.inf
+        prev_t: Optional[float] = None
         first = True
-        period_est = None
-        prev_t = None
         while True:
             if not first:
-                frame = source.read()
-                ok = frame.status == OK
-                last_pose[ok] = frame.poses[ok]
-                last_index[ok] = frame.index
+                frame = self.read()
             first = False
             t = frame.t - t0
-            if t > dur + 1e-9:
+            if t > self.duration + 1e-9:
                 break
             dt = (t - prev_t) if prev_t is not None else None
             if dt is not None and dt > 0:
-                period_est = dt if period_est is None else min(period_est, dt)
+                self.period_est = dt if self.period_est is None else min(self.period_est, dt)
             prev_t = t
-            age = frame.index - last_index
+            age = frame.index - self.last_index
             # ---- control: held (flagged) positions of robots not measured in this frame
             c0 = time.perf_counter()
-            q = np.array([_core.controlled_point(params[i], last_pose[i]) for i in range(N)])
-            qdot = np.asarray(ctrl.step(t, q), dtype=float)
-            for i in range(N):
-                if age[i] > safety.stale_frames:
-                    if not stopping[i]:
-                        event(t, names[i], f"pose {int(age[i])} frames old ({STATUS[int(frame.status[i])]}): stopping")
-                    stopping[i] = True
-                elif stopping[i] and not team_stop:
-                    stopping[i] = False
-                    event(t, names[i], "pose back: resuming", logging.INFO)
-                if age[i] > safety.lost_frames and safety.on_lost == "stop_team" and not team_stop:
-                    team_stop = True
-                    status, reason = "team_stop", f"{names[i]} lost for {int(age[i])} frames: team stopped"
-                    event(t, names[i], reason)
-            decel_step = safety.decel * (period_est if period_est is not None else 1.0 / 30.0)
-            saturated = 0
-            for i in range(N):
-                if stopping[i] or team_stop:
-                    wheels[i] = _ramp_down(wheels[i], decel_step)
-                else:
-                    wheels[i] = np.asarray(_core.wheel_speeds(params[i], float(last_pose[i, 2]), qdot[i]), float)
-                    # the core scales a saturated command so that its faster wheel runs at the limit
-                    saturated += int(np.max(np.abs(wheels[i])) >= params[i].max_wheel_speed * (1 - 1e-12))
+            q, qdot = self.command(t)
+            self.apply_safety(t, frame, age)
+            saturated = self.wheel_speeds(qdot)
             control = time.perf_counter() - c0
             # ---- send
             s0 = time.perf_counter()
-            send_times = np.full(N, np.nan)
-            sent = np.round(wheels * 1000.0) / 1000.0
-            if not dry_run:
-                for i, link in enumerate(ordered):
-                    try:
-                        link.send(float(wheels[i, 0]), float(wheels[i, 1]))
-                    except RobotLinkError as exc:
-                        status, reason = "link_failure", str(exc)
-                        event(t, names[i], f"link failed: {exc}")
-                        raise
-                    send_times[i] = getattr(link, "last_send_time", np.nan)
-                    last = getattr(link, "last_sent", None)
-                    if last is not None:
-                        sent[i] = np.asarray(last, float) / 1000.0
-            else:
-                for i, link in enumerate(ordered):
-                    link.send(float(wheels[i, 0]), float(wheels[i, 1]))
+            send_times, sent = self.send(t)
             send = time.perf_counter() - s0
-            # ---- record
-            measured = np.where((frame.status == OK)[:, None], frame.poses, np.nan)
-            rec["t"].append(t)
-            rec["index"].append(frame.index)
-            rec["q"].append(q)
-            rec["qdot"].append(qdot)
-            rec["pose"].append(measured)
-            rec["status"].append(np.asarray(frame.status, np.int8).copy())
-            rec["age"].append(age.copy())
-            rec["wheels"].append(sent)
-            rec["stopping"].append(stopping | team_stop)
-            rec["send_time"].append(send_times)
-            st = {s.name: s for s in ctrl.status()}
-            rec["activation"].append([st[n].activation if n in st else 0.0 for n in task_names])
-            rec["gain"].append([st[n].alpha if n in st else np.nan for n in task_names])
-            rec["error"].append([np.asarray(ctrl.error(n), float).copy() if ctrl.has_task(n) else None
-                                 for n in task_names])
-            rec["solve"].append(ctrl.diagnostics.solve_count)
-            rec["saturated"].append(saturated)
-            for name, value in zip(STAGES, (frame.grab, frame.localize, control, send)):
-                rec[name].append(value)
-            if recorder is not None:
-                recorder.write_frame(t, names, measured, qdot, task_names, rec["error"][-1], rec["activation"][-1])
-            if on_frame is not None:
-                on_frame(len(rec["t"]) - 1, t)
-            if t - last_log >= log_every:
+            self.record(t, frame, age, q, qdot, sent, send_times, saturated, control, send)
+            if t - last_log >= self.log_every:
                 last_log = t
                 log.info("t=%.2f s frame %d: grab %.1f ms, localize %.1f ms, control %.2f ms, send %.2f ms",
                          t, frame.index, frame.grab * 1e3, frame.localize * 1e3, control * 1e3, send * 1e3)
-            if team_stop and not np.any(wheels):
+            if self.team_stop and not np.any(self.wheels):
                 break
-    except KeyboardInterrupt as exc:
-        status, reason, error = "interrupted", "interrupted (Ctrl-C): every robot stopped", exc
-        event(rec["t"][-1] if rec["t"] else 0.0, "", reason)
-    except EOFError as exc:
-        status, reason = "source_ended", f"pose source ended: {exc}"
-        event(rec["t"][-1] if rec["t"] else 0.0, "", reason)
-    except BaseException as exc:  # noqa: BLE001 - every failure ends in stops, then propagates
-        if status != "link_failure":
-            status, reason = "error", f"{type(exc).__name__}: {exc}"
-        error = exc
-    finally:
+
+    def command(self, t: float) -> Tuple[np.ndarray, np.ndarray]:
+        """The controlled points of the last known poses and the controller's velocities for them."""
+        q = np.array([_core.controlled_point(self.params[i], self.last_pose[i]) for i in range(self.N)])
+        qdot = np.asarray(self.ctrl.step(t, q), dtype=float)
+        return q, qdot
+
+    def apply_safety(self, t: float, frame: PoseFrame, age: np.ndarray) -> None:
+        """Stop a robot whose pose is stale (resume it when its pose is back), stop the team when one is lost."""
+        safety, names = self.safety, self.names
+        for i in range(self.N):
+            if age[i] > safety.stale_frames:
+                if not self.stopping[i]:
+                    self.event(t, names[i], f"pose {int(age[i])} frames old ({STATUS[int(frame.status[i])]}): stopping")
+                self.stopping[i] = True
+            elif self.stopping[i] and not self.team_stop:
+                self.stopping[i] = False
+                self.event(t, names[i], "pose back: resuming", logging.INFO)
+            if age[i] > safety.lost_frames and safety.on_lost == "stop_team" and not self.team_stop:
+                self.team_stop = True
+                self.status, self.reason = "team_stop", f"{names[i]} lost for {int(age[i])} frames: team stopped"
+                self.event(t, names[i], self.reason)
+
+    def wheel_speeds(self, qdot: np.ndarray) -> int:
+        """The wheel speeds of this frame (ramped down for a stopping robot); how many are saturated."""
+        decel_step = self.safety.decel * (self.period_est if self.period_est is not None else 1.0 / 30.0)
+        saturated = 0
+        for i in range(self.N):
+            if self.stopping[i] or self.team_stop:
+                self.wheels[i] = _ramp_down(self.wheels[i], decel_step)
+            else:
+                p = self.params[i]
+                self.wheels[i] = np.asarray(_core.wheel_speeds(p, float(self.last_pose[i, 2]), qdot[i]), float)
+                # the core scales a saturated command so that its faster wheel runs at the limit
+                saturated += int(np.max(np.abs(self.wheels[i])) >= p.max_wheel_speed * (1 - 1e-12))
+        return saturated
+
+    def send(self, t: float) -> Tuple[np.ndarray, np.ndarray]:
+        """Send the wheel speeds to every link: (send time per robot, the speeds as sent [m/s])."""
+        wheels = self.wheels
+        send_times = np.full(self.N, np.nan)
+        sent = np.round(wheels * 1000.0) / 1000.0
+        if not self.dry_run:
+            for i, link in enumerate(self.ordered):
+                try:
+                    link.send(float(wheels[i, 0]), float(wheels[i, 1]))
+                except RobotLinkError as exc:
+                    self.status, self.reason = "link_failure", str(exc)
+                    self.event(t, self.names[i], f"link failed: {exc}")
+                    raise
+                send_times[i] = getattr(link, "last_send_time", np.nan)
+                last = getattr(link, "last_sent", None)
+                if last is not None:
+                    sent[i] = np.asarray(last, float) / 1000.0
+        else:
+            for i, link in enumerate(self.ordered):
+                link.send(float(wheels[i, 0]), float(wheels[i, 1]))
+        return send_times, sent
+
+    def record(self, t: float, frame: PoseFrame, age: np.ndarray, q: np.ndarray, qdot: np.ndarray,
+               sent: np.ndarray, send_times: np.ndarray, saturated: int, control: float, send: float) -> None:
+        """Append the frame to the records, the recorder and ``on_frame``."""
+        rec, ctrl, task_names = self.rec, self.ctrl, self.task_names
+        measured = np.where((frame.status == OK)[:, None], frame.poses, np.nan)
+        rec["t"].append(t)
+        rec["index"].append(frame.index)
+        rec["q"].append(q)
+        rec["qdot"].append(qdot)
+        rec["pose"].append(measured)
+        rec["status"].append(np.asarray(frame.status, np.int8).copy())
+        rec["age"].append(age.copy())
+        rec["wheels"].append(sent)
+        rec["stopping"].append(self.stopping | self.team_stop)
+        rec["send_time"].append(send_times)
+        st = {s.name: s for s in ctrl.status()}
+        rec["activation"].append([st[n].activation if n in st else 0.0 for n in task_names])
+        rec["gain"].append([st[n].alpha if n in st else np.nan for n in task_names])
+        rec["error"].append([np.asarray(ctrl.error(n), float).copy() if ctrl.has_task(n) else None
+                             for n in task_names])
+        rec["solve"].append(ctrl.diagnostics.solve_count)
+        rec["saturated"].append(saturated)
+        for name, value in zip(STAGES, (frame.grab, frame.localize, control, send)):
+            rec[name].append(value)
+        if self.recorder is not None:
+            self.recorder.write_frame(t, self.names, measured, qdot, task_names, rec["error"][-1],
+                                      rec["activation"][-1])
+        if self.on_frame is not None:
+            self.on_frame(len(rec["t"]) - 1, t)
+
+    # ---- the end of the run
+
+    def end(self, status: str, reason: str, error: Optional[BaseException] = None) -> None:
+        """The run ended by an interruption or the end of the source (stops follow)."""
+        self.status, self.reason = status, reason
+        if error is not None:
+            self.error = error
+        self.event(self._last_t(), "", reason)
+
+    def fail(self, exc: BaseException) -> None:
+        """The run ended by an exception (stops follow; it propagates unless a link failed)."""
+        if self.status != "link_failure":
+            self.status, self.reason = "error", f"{type(exc).__name__}: {exc}"
+        self.error = exc
+
+    def stop_and_close(self) -> Dict[str, bool]:
+        """Send stop to every robot, close the recorder and the source; whether each robot got its stop."""
         with _sigint_held() as held:  # a second Ctrl-C must not cut the stops short
-            stopped = _stop_all(names, ordered, opened, dry_run, events)
-            for closer in ([recorder.close] if recorder is not None else []) + [source.close]:
+            stopped = _stop_all(self.names, self.ordered, self.opened, self.dry_run, self.events)
+            for closer in ([self.recorder.close] if self.recorder is not None else []) + [self.source.close]:
                 try:
                     closer()
                 except Exception as exc:  # noqa: BLE001
-                    events.append((0.0, "", f"closing: {exc}"))
+                    self.events.append((0.0, "", f"closing: {exc}"))
         if held.pending:
-            events.append((math.nan, "", "Ctrl-C while stopping the robots: held until every stop was sent"))
-    if error is not None and not isinstance(error, KeyboardInterrupt) and status != "link_failure":
-        raise error  # after every robot was sent stop
-    result = (_result(scenario, names, task_names, rec, events, status, reason, dry_run, safety, start_unix_ns)
-              if rec["t"] else None)
-    return LiveRun(result=result, status=status, reason=reason or "ran to the end", events=events, stopped=stopped,
-                   error=error)
+            self.events.append((math.nan, "", "Ctrl-C while stopping the robots: held until every stop was sent"))
+        return stopped
+
+    def outcome(self, stopped: Dict[str, bool]) -> LiveRun:
+        result = (_result(self.scenario, self.names, self.task_names, self.rec, self.events, self.status,
+                          self.reason, self.dry_run, self.safety, self.start_unix_ns)
+                  if self.rec["t"] else None)
+        return LiveRun(result=result, status=self.status, reason=self.reason or "ran to the end", events=self.events,
+                       stopped=stopped, error=self.error)
 
 
 class _sigint_held:
