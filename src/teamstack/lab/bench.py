@@ -24,7 +24,7 @@ import os
 import time
 import tty
 from dataclasses import dataclass
-from typing import Any, Callable, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple
+from typing import Any, Callable, Dict, Iterable, List, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
@@ -96,6 +96,10 @@ class Effects:
     gradient: float = 0.0         # brightness change from left to right edge (fraction)
     hidden: Sequence[int] = ()    # marker ids not drawn (fully occluded)
     occluders: Sequence[Tuple[float, float, float]] = ()  # dark discs on the marker plane: (x, y, radius) [m]
+
+
+EffectsArg = Union[Effects, Callable[[int, float], Effects], None]
+"""The image degradations of a bench: one :class:`Effects` for every frame, or ``effects(k, t)`` per frame."""
 
 
 class MarkerRenderer:
@@ -389,7 +393,8 @@ class BenchWorld:
     fps : camera rate [Hz]
     realtime : wait for the wall clock between frames (and drop the frames the
         caller was too slow to take) instead of running on a simulated clock
-    effects : ``effects(k, t) -> Effects`` per frame (blur, noise, occlusion ...)
+    effects : ``effects(k, t) -> Effects`` per frame (blur, noise, occlusion ...), or one
+        :class:`Effects` for every frame
     latency : delay [s] between a frame and the moment the commands sent in
         reply to it take effect on the robots (simulated clock only)
     """
@@ -397,7 +402,7 @@ class BenchWorld:
     def __init__(self, robots: Mapping[str, Tuple[FakeCreate, RobotMarker]], *, references: Sequence[ReferenceMarker],
                  camera: Optional[PinholeCamera] = None, renderer: Optional[MarkerRenderer] = None,
                  fps: float = 30.0, realtime: bool = False,
-                 effects: Optional[Callable[[int, float], Effects]] = None, latency: float = 0.0,
+                 effects: EffectsArg = None, latency: float = 0.0,
                  body_radius: float = 0.17, dictionary_name: str = "DICT_4X4_50") -> None:
         self.robots = dict(robots)
         self.references = list(references)
@@ -496,7 +501,7 @@ class Bench:
 
 
 def build_bench(scenario: Any, *, width: int = 1280, height: int = 720, fps: float = 30.0, realtime: bool = False,
-                effects: Optional[Callable[[int, float], Effects]] = None, marker_size: float = 0.2,
+                effects: EffectsArg = None, marker_size: float = 0.2,
                 model: str = "create1", latency: float = 0.0,
                 camera: Optional[PinholeCamera] = None, seed: int = 0) -> Bench:
     """A test bench for a scenario: one fake Create per robot at its initial pose
