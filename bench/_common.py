@@ -14,9 +14,16 @@ import platform
 import time
 from importlib import metadata
 from pathlib import Path
-from typing import Callable, Dict, Hashable, List, Sequence, Tuple
+from typing import Callable, Dict, Hashable, List, Mapping, Sequence, Tuple, TypeVar, Union
 
 import numpy as np
+
+K = TypeVar("K", bound=Hashable)  # the name of a timed method
+# One timed batch, called without arguments: ``fn() -> ns per call``. Typed ``Callable[..., float]``
+# because the scripts bind loop variables as lambda defaults (``lambda c=c: ...``), which mypy
+# does not match to ``Callable[[], float]``.
+Batch = Callable[..., float]
+Samples = Union[Sequence[float], np.ndarray]  # per-batch values
 
 # --------------------------------------------------------------------------
 # machine / report
@@ -111,8 +118,8 @@ def py_batch(fn: Callable[[], object], steps: int) -> float:
     return (time.perf_counter_ns() - t0) / steps
 
 
-def interleaved(runs: Dict[Hashable, Callable[[], float]], batches: int,
-                warmup: int = 1) -> Dict[Hashable, List[float]]:
+def interleaved(runs: Mapping[K, Batch], batches: int,
+                warmup: int = 1) -> Dict[K, List[float]]:
     """runs: {name: fn() -> ns per call of one batch}; ``warmup`` untimed rounds,
     then ``batches`` rounds in rotating order (reversed every other round), GC off
     -> {name: [ns per call, one per batch]}."""
@@ -120,7 +127,7 @@ def interleaved(runs: Dict[Hashable, Callable[[], float]], batches: int,
     for _ in range(warmup):
         for n in names:
             runs[n]()
-    out: Dict[Hashable, List[float]] = {n: [] for n in names}
+    out: Dict[K, List[float]] = {n: [] for n in names}
     gc_was = gc.isenabled()
     gc.disable()
     try:
@@ -142,20 +149,20 @@ def interleaved(runs: Dict[Hashable, Callable[[], float]], batches: int,
 # --------------------------------------------------------------------------
 
 
-def med(v: Sequence[float]) -> float:
+def med(v: Samples) -> float:
     return float(np.median(np.asarray(v, dtype=float)))
 
 
-def p90(v: Sequence[float]) -> float:
+def p90(v: Samples) -> float:
     return float(np.percentile(np.asarray(v, dtype=float), 90))
 
 
-def med_p90(v: Sequence[float]) -> Tuple[float, float]:
+def med_p90(v: Samples) -> Tuple[float, float]:
     """(median, p90) of the per-batch values."""
     return med(v), p90(v)
 
 
-def timed(runs: Dict[Hashable, Callable[[], float]], batches: int,
-          warmup: int) -> Dict[Hashable, Tuple[float, float]]:
+def timed(runs: Mapping[K, Batch], batches: int,
+          warmup: int) -> Dict[K, Tuple[float, float]]:
     """``interleaved`` reduced to {name: (median, p90)}."""
     return {n: med_p90(v) for n, v in interleaved(runs, batches, warmup).items()}

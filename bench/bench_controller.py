@@ -33,6 +33,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from typing import Any, Dict, List, Tuple, cast
 from pathlib import Path
 
 import numpy as np
@@ -105,7 +106,7 @@ def scaling_controller(ts, n_tr, q, x_o, targets):
     T, G = ts.tasks, ts.gains
     c = experiment_stack(ts, q, x_o, targets)
     rng = np.random.default_rng(1000 + n_tr)
-    edits = [  # (kind, level or name, task factory)
+    edits: List[Tuple[str, Any, Any]] = [  # (kind, level or name, task factory)
         ("remove", "goal_R3", None),
         ("remove", "circle_R2", None),
         ("insert", 1, lambda: T.PairAvoidance(0, 1, 0.4, name="pair_R1R2")),
@@ -188,7 +189,7 @@ def main(argv=None):
         cases[n_tr] = (c, d, qdot)
     # sanity: with no transition the step is the plain hierarchy
     c0, d0, qd0 = cases[0]
-    levels = {}
+    levels: Dict[int, List[Tuple[np.ndarray, np.ndarray]]] = {}
     check = "n/a"
     try:
         T, G = ts.tasks, ts.gains
@@ -197,7 +198,7 @@ def main(argv=None):
                  + [(T.Goal(i, targets[i]), 2, G.TBG(0.0, 20.0)) for i in range(N_ROBOTS)])
         for task, lv, g in tasks:
             J = np.asarray(task.jacobian(q, T_BENCH))
-            r = -g.alpha(T_BENCH) * np.asarray(task.value(q, T_BENCH))
+            r = -cast(float, g.alpha(T_BENCH)) * np.asarray(task.value(q, T_BENCH))
             levels.setdefault(lv, []).append((J, r))
         lvl = [ts.Level(np.vstack([j for j, _ in levels[k]]), np.concatenate([r for _, r in levels[k]]))
                for k in sorted(levels)]

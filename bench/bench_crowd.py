@@ -85,6 +85,7 @@ def run_rps(n, duration=None):
     spec = ts.scenario.parse_scenario(crowd_text(n), name=f"crowd{n}")
     rob = spec.robots[0]
     b, L, w, rad = rob.lookahead, rob.axle_length, rob.max_wheel_speed, rob.radius
+    assert L is not None and w is not None  # a unicycle with wheel limits
     poses = np.array([r.pose for r in spec.robots], float)          # (N, 3) axle centres
     goals = np.array([tk.params["target"] for tk in spec.tasks if tk.kind == "goal"])
     cert = create_single_integrator_barrier_certificate(barrier_gain=100, safety_radius=2 * (rad + b) + 0.05,

@@ -34,6 +34,7 @@ import sys
 import tempfile
 import time
 import types
+from typing import Dict, List
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -53,6 +54,7 @@ def baseline_module() -> types.ModuleType:
                  "run from a clone with its history")
     name = "teamstack.viz._plots_v01"
     spec = importlib.util.spec_from_loader(name, loader=None)
+    assert spec is not None
     mod = importlib.util.module_from_spec(spec)
     mod.__package__ = "teamstack.viz"
     sys.modules[name] = mod
@@ -103,8 +105,8 @@ def main() -> None:
     lines = machine_info() + [f"worker processes: {plots.default_jobs()}{load}", ""]
     for scen in args.scenarios:
         results = runs_of(scen)
-        times = {m: [] for m in methods}
-        cpus = {m: [] for m in methods}
+        times: Dict[str, List[float]] = {m: [] for m in methods}
+        cpus: Dict[str, List[float]] = {m: [] for m in methods}
         counts = {}
         tmp = Path(tempfile.mkdtemp(prefix="bench_figures_"))
         try:

@@ -48,6 +48,7 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import Any, Dict
 
 import numpy as np
 
@@ -67,6 +68,7 @@ def speed_rows(N):
 
 
 def barrier_rows(p, obstacles=()):
+    i: Any  # a numpy index of the pairs, then a robot
     N = len(p)
     d = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=2)
     ii, jj = np.nonzero(np.triu(GAMMA * (d - DS) <= 2 * VMAX, 1))
@@ -220,7 +222,7 @@ def main():
     lines += ["| problem | n | rows (speed/barrier/goal) | path | prepared µs | p90 | warm µs | general µs "
               "| cold µs | DAQP µs | p90 | DAQP / prepared | iterations (warm, cold) | max Δ‖w_k‖ vs DAQP |",
               "|---|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|"]
-    fam_t = {"crowd": {}, "packed": {}}
+    fam_t: Dict[str, Dict[int, float]] = {"crowd": {}, "packed": {}}
     notes = []
     problems = [("3 robots", problem_three(args.seed))]
     for N in sizes:

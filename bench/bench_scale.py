@@ -54,6 +54,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any, Callable, Dict, List, Tuple
 
 # Single-threaded BLAS for the numpy / DAQP peers, as the teamstack core is single-threaded;
 # on a loaded 2-CPU machine multi-threaded OpenBLAS was 4-15x slower and erratic for these
@@ -160,7 +161,7 @@ def build(ts, stack, N, seed, **options):
 
 def numpy_levels(tasks, q):
     """The stack's levels [(J, rate, 0.0)] from the tasks' .jacobian / .value (α = 1)."""
-    by = {}
+    by: Dict[int, List[Any]] = {}
     for task, level in tasks:
         by.setdefault(level, []).append((np.asarray(task.jacobian(q, 0.0)), -np.asarray(task.value(q, 0.0))))
     return [(np.vstack([j for j, _ in by[k]]), np.concatenate([r for _, r in by[k]]), 0.0) for k in sorted(by)]
@@ -184,7 +185,7 @@ def part_a(ts, args, lines):
                       args.batches_a, warmup=3)
     # the whole closed-loop run, interleaved with a run on a pre-loaded scenario
     scen = ts.load_scenario("exp1")
-    wall = {"name": [], "pre": []}
+    wall: Dict[str, List[float]] = {"name": [], "pre": []}
 
     def run_name():
         t0 = time.perf_counter()
@@ -232,7 +233,8 @@ def part_a(ts, args, lines):
 # (b) scaling with N
 # --------------------------------------------------------------------------
 
-CTRL_METHODS = [  # (key, label, controller options, stacks, limit [s] for one call)
+CTRL_METHODS: List[Tuple[str, str, Dict[str, Any], Tuple[str, ...], float]] = [
+    # (key, label, controller options, stacks, limit [s] for one call)
     ("default", "default (auto path, split groups)", {}, ("exp2", "local"), 10.0),
     ("dense", 'path="dense"', {"path": "dense"}, ("exp2", "local"), 1.0),
     ("nosplit", "split_groups=False", {"split_groups": False}, ("exp2", "local"), 10.0),
@@ -273,8 +275,9 @@ def daqp_runner(levels):
 
 
 def part_b(ts, args, lines, log):
+    v: Any  # a batch's samples, then a median
     results = {}  # stack -> key -> {N: ns}
-    extra = {}    # stack -> N -> dict
+    extra: Dict[Any, Any] = {}    # stack -> N -> dict
     have_daqp = True
     try:
         import daqp  # noqa: F401, PLC0415
@@ -282,10 +285,10 @@ def part_b(ts, args, lines, log):
         have_daqp = False
         lines.append(f"- DAQP unavailable: {exc}")
     for stack in ("exp2", "local"):
-        res = {k: {} for k in LABELS}
+        res: Dict[str, Dict[int, float]] = {k: {} for k in LABELS}
         info = {}
         alive = {k: True for k in LABELS}
-        last = {}  # key -> (N, seconds per call)
+        last: Dict[str, Tuple[int, float]] = {}  # key -> (N, seconds per call)
         for N in args.sizes:
             log(f"(b) {stack} N = {N}")
 
@@ -300,7 +303,7 @@ def part_b(ts, args, lines, log):
                 return True
 
             ctrls, tasks, q = {}, None, None
-            row = {"build_s": {}, "delta": {}, "groups": None}
+            row: Dict[str, Any] = {"build_s": {}, "delta": {}, "groups": None}
             qd_ref = None
             for key, _label, opts, stacks, limit in CTRL_METHODS:
                 if stack not in stacks or not allowed(key, limit):
@@ -323,7 +326,7 @@ def part_b(ts, args, lines, log):
                     del c
                     continue
                 ctrls[key] = (c, t1)
-            runs = {}
+            runs: Dict[str, Callable[..., float]] = {}
             for key, (c, t1) in ctrls.items():
                 steps = max(1, int(args.batch_ns / max(t1 * 1e9, 1.0)))
                 runs[key] = (lambda c=c, s=steps: cpp_batch(c, q, s, 0.0))
@@ -343,7 +346,7 @@ def part_b(ts, args, lines, log):
                     t0 = time.perf_counter()
                     x = solve_hierarchy_numpy(levels)
                     t1 = time.perf_counter() - t0
-                    fn = (lambda lv=levels: solve_hierarchy_numpy(lv))
+                    fn: Callable[..., Any] = (lambda lv=levels: solve_hierarchy_numpy(lv))
                 elif key == "numpy_eval":
                     x, t1 = None, t_eval
                     fn = (lambda: numpy_levels(tasks, q))
@@ -602,12 +605,12 @@ def mem_child(spec):
 
 
 def part_d(args, lines, log):
-    configs = [("exp2", {}, "default"), ("local", {}, "default")]
+    configs: List[Tuple[str, Dict[str, Any], str]] = [("exp2", {}, "default"), ("local", {}, "default")]
     if not args.quick:
         configs += [("local", {"split_groups": False}, "split_groups=False"),
                     ("exp2", {"path": "dense"}, 'path="dense"')]
     sizes = [1000, 10000]
-    rows = []
+    rows: List[Tuple[str, str, int, Any, Any]] = []
     for stack, opts, label in configs:
         for N in sizes:
             if opts.get("path") == "dense" and N > 1000:
@@ -631,7 +634,7 @@ def part_d(args, lines, log):
               "| stack | controller | N | RSS before | RSS growth, built | RSS growth, stepped | peak growth "
               "| bytes / robot (peak) | Python-side | ru_maxrss before → after | build s | step s |",
               "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
-    per_robot = {}
+    per_robot: Dict[Any, Any] = {}
     for stack, label, N, r, err in rows:
         if r is None:
             lines.append(f"| {stack} | {label} | {N} | failed: {err} | | | | | | | | |")
@@ -710,7 +713,10 @@ def main(argv=None):
     lines.append("")
     # (d) runs first, while this process is still small: a child's ru_maxrss starts from the
     # parent's RSS at spawn time (Linux carries the high-water mark across fork + exec)
-    lines_a, lines_b, lines_c, lines_d = [], [], [], []
+    lines_a: List[str] = []
+    lines_b: List[str] = []
+    lines_c: List[str] = []
+    lines_d: List[str] = []
     part_d(args, lines_d, log)
     log("(a) Experiment 1")
     part_a(ts, args, lines_a)
