@@ -4,6 +4,8 @@ artists appearing only when the task switches on."""
 
 from __future__ import annotations
 
+from typing import cast
+
 import numpy as np
 import pytest
 from matplotlib.colors import to_rgb
@@ -140,14 +142,15 @@ simulation: {duration: 3.0, control_period: 0.05}
 
 def test_gif_frames_have_the_legend_beside_the_map(run, tmp_path):
     from PIL import Image
+    from PIL.GifImagePlugin import GifImageFile
 
     result, _ = run
     done: list = []
     out = animate_result(result, tmp_path / "a.gif", fps=5, max_frames=8, progress=done.append)
     with Image.open(out) as im:
-        assert im.size == (960, 640) and im.n_frames == 8
+        assert im.size == (960, 640) and cast(GifImageFile, im).n_frames == 8
         # the shared palette holds the colours of tasks that are off in the last frame
-        palette = np.array(im.getpalette()[: 3 * 256]).reshape(-1, 3)
+        palette = np.array(cast("list[int]", im.getpalette())[: 3 * 256]).reshape(-1, 3)
     assert result.activation[-1, result.task_names.index("avoid")] == 0.0
     avoid = np.array(to_rgb(task_colors(result)["avoid"])) * 255
     assert np.min(np.max(np.abs(palette - avoid), axis=1)) < 12

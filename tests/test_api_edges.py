@@ -7,6 +7,7 @@ Python are in cpp/tests/test_edges.cpp (also run under the sanitizers)."""
 from __future__ import annotations
 
 import math
+from typing import Any, cast
 
 import numpy as np
 import pytest
@@ -91,7 +92,7 @@ def test_unset_options_are_the_defaults():
 def test_window_edge_nan_refused(key):
     c = ts.Controller(1)
     c.add_level()
-    refused(lambda: c.add_task(T.Goal(0, (1.0, 1.0)), 1, **{key: NAN}), key, "nan")
+    refused(lambda: c.add_task(T.Goal(0, (1.0, 1.0)), 1, **cast("dict[str, Any]", {key: NAN})), key, "nan")
 
 
 # ---------------------------------------------------------------------------
@@ -167,7 +168,8 @@ def test_tbg_shift_that_empties_or_overflows_the_window_refused():
     refused(lambda: TBG(0.0, 1.0).shifted(1.7e308), "dt")
     g = TBG(0.0, 1.0, 0.1, 0.01)
     t = np.linspace(-0.5, 1.5, 41)
-    np.testing.assert_allclose(g.shifted(2.5).alpha(t + 2.5), g.alpha(t), rtol=1e-12)
+    np.testing.assert_allclose(cast(np.ndarray, g.shifted(2.5).alpha(t + 2.5)), cast(np.ndarray, g.alpha(t)),
+                               rtol=1e-12)
 
 
 def test_tbg_window_overflow_refused():

@@ -2,6 +2,7 @@
 inequalities and infeasible stacks, in the controller and in closed loop."""
 
 import math
+from typing import Any
 from pathlib import Path
 
 import numpy as np
@@ -223,6 +224,7 @@ def test_swap_with_a_barrier_level_is_continuous():
     c.add_task(_core.Goal(0, (1.0, 0.0), name="g0"), 2, gain=_core.Constant(1.0))
     c.add_task(_core.Goal(1, (-1.0, 0.05), name="g1"), 2, gain=_core.Constant(1.0))
     q = np.array([[-1.0, 0.0], [1.0, 0.0]])
+    out: Any
     dt, out = 0.01, []
     for k in range(300):
         t = k * dt
@@ -266,6 +268,7 @@ simulation: {duration: 0.1, control_period: 0.01}
 def test_scenario_limits_and_barrier_keys():
     s = ts.scenario.parse_scenario(BASE)
     a, b = s.robots
+    assert a.limits is not None and b.limits is not None
     assert (a.limits.max_speed, a.limits.sides) == (0.3, 12)     # the robot's key overrides
     assert (b.limits.max_speed, b.limits.sides, b.limits.wheels) == (0.5, 12, True)
     apart, trig = s.tasks[0], s.tasks[1]

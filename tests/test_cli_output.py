@@ -10,6 +10,7 @@ import os
 import subprocess
 import sys
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 import pytest
@@ -60,7 +61,7 @@ def test_scenario_warning_names_the_file_and_line_of_the_key(tmp_path, command):
 def test_scenario_warning_carries_its_location():
     with pytest.warns(teamstack.ScenarioWarning) as record:
         teamstack.scenario.parse_scenario(SHARP, source="here.yaml")
-    w = record[0].message
+    w = cast(teamstack.ScenarioWarning, record[0].message)
     assert (w.path, w.line, w.key) == ("here.yaml", GAIN_LINE, "tasks[0].gain")
     assert str(w) == f"here.yaml:{GAIN_LINE}: tasks[0].gain: {w.message}"
     assert warning_text(w, type(w)) == f"here.yaml:{GAIN_LINE}: warning: tasks[0].gain: {w.message}"

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 import time
+from typing import Any, Dict, Tuple
 
 import numpy as np
 import pytest
@@ -30,7 +31,7 @@ import pytest
 from conftest import hierarchy_ref  # the shared numpy reference of the strict hierarchy
 import teamstack as ts
 from teamstack import tasks as T
-from teamstack.gains import TBG, Constant
+from teamstack.gains import TBG, Constant, Gain
 
 TOL = 1e-9
 
@@ -67,7 +68,7 @@ def transition_ref(tasks, n, damping=None):
     Returns (q̇, number of distinct subsets solved)."""
     damping = damping or {}
     present = frozenset(i for i, tk in enumerate(tasks) if tk.a > 0.0)
-    memo = {}
+    memo: dict[frozenset[int], np.ndarray] = {}
 
     def S(Tset):
         if Tset in memo:
@@ -105,7 +106,7 @@ def start_for(a, t, D):
 
 def plain_levels(tasks, q, t):
     """Stack fully active tasks into teamstack.Level objects (level -> rows)."""
-    by_level = {}
+    by_level: dict[int, list[tuple[np.ndarray, np.ndarray]]] = {}
     for task, level, gain in tasks:
         J = np.asarray(task.jacobian(q, t))
         rate = -gain.alpha(t) * np.asarray(task.value(q, t)) - np.asarray(task.time_derivative(q, t))
@@ -262,9 +263,10 @@ def test_qdot_continuous_and_linear_in_activation_near_zero():
 
     # derivative at 0+: (q̇(a) − q̇(0))/a converges (Lipschitz, no jump at a = 0)
     slopes = [(qdot_at(a) - q0) / a for a in (1e-6, 1e-5, 1e-4)]
+    scale = float(np.linalg.norm(slopes[0]))
     assert np.linalg.norm(slopes[0]) > 1e-3
-    np.testing.assert_allclose(slopes[0], slopes[1], rtol=0, atol=1e-3 * np.linalg.norm(slopes[0]))
-    np.testing.assert_allclose(slopes[1], slopes[2], rtol=0, atol=1e-2 * np.linalg.norm(slopes[0]))
+    np.testing.assert_allclose(slopes[0], slopes[1], rtol=0, atol=1e-3 * scale)
+    np.testing.assert_allclose(slopes[1], slopes[2], rtol=0, atol=1e-2 * scale)
 
     # over the whole ramp: the largest change between neighbouring activations halves
     # when the grid is refined (no jump anywhere in (0, 1)), and every sample matches
@@ -302,7 +304,8 @@ def test_fully_active_equals_plain_hierarchy():
     qdot = c.step(t, Q3).ravel()
     assert c.diagnostics.n_transition == 0
     assert all(s.activation == 1.0 for s in c.status())
-    stack = [(obstacle(), 0, Constant(1.3))] + [(circle(i), 1, Constant(0.7)) for i in range(3)]
+    stack: list[tuple[Any, int, Gain]] = [(obstacle(), 0, Constant(1.3))]
+    stack += [(circle(i), 1, Constant(0.7)) for i in range(3)]
     stack += [(goal(i), 2, g) for i in range(3)]
     res = ts.solve_hierarchy(plain_levels(stack, Q3, t))
     np.testing.assert_allclose(qdot, res.qdot, rtol=0, atol=1e-12)
@@ -432,8 +435,11 @@ def run_experiment(dt, smooth):
     return times, qdots, clearance, c
 
 
+Runs = Dict[Tuple[float, bool], Tuple[np.ndarray, np.ndarray, np.ndarray, ts.Controller]]
+
+
 @pytest.fixture(scope="module")
-def experiment_runs():
+def experiment_runs() -> Runs:
     return {(dt, smooth): run_experiment(dt, smooth) for dt in (0.01, 0.005) for smooth in (True, False)}
 
 
@@ -445,7 +451,7 @@ def window_max_jump(times, qdots, lo, hi):
 
 
 @pytest.mark.parametrize("edit", ["insert", "remove", "swap", "whole run"])
-def test_smooth_edits_velocity_changes_scale_with_dt(experiment_runs, edit):
+def test_smooth_edits_velocity_changes_scale_with_dt(experiment_runs: Runs, edit):
     lo, hi = {"insert": (T_INSERT - 0.02, T_INSERT + EDIT_D + 0.05),
               "remove": (T_REMOVE - 0.02, T_REMOVE + EDIT_D + 0.05),
               "swap": (T_SWAP - 0.02, T_SWAP + EDIT_D + 0.05),
@@ -456,7 +462,7 @@ def test_smooth_edits_velocity_changes_scale_with_dt(experiment_runs, edit):
 
 
 @pytest.mark.parametrize("edit", ["insert", "remove", "swap"])
-def test_abrupt_edits_jump_regardless_of_dt(experiment_runs, edit):
+def test_abrupt_edits_jump_regardless_of_dt(experiment_runs: Runs, edit):
     te = {"insert": T_INSERT, "remove": T_REMOVE, "swap": T_SWAP}[edit]
     coarse = window_max_jump(*experiment_runs[(0.01, False)][:2], te - 0.02, te + 0.02)
     fine = window_max_jump(*experiment_runs[(0.005, False)][:2], te - 0.02, te + 0.02)
@@ -503,7 +509,7 @@ def run_tbg_insertion(with_obstacle, dt=0.01, t0=1.0, tf=5.0, delta=0.01):
         qd = c.step(t, q)
         if k >= k0:
             rows.append((t, np.linalg.norm(qd), np.linalg.norm(c.error("goal"))))
-        min_clearance = min(min_clearance, np.linalg.norm(q[0] - obst) - 0.4)
+        min_clearance = min(min_clearance, float(np.linalg.norm(q[0] - obst)) - 0.4)
         q = q + dt * qd
     return np.array(rows), c, min_clearance
 
@@ -601,6 +607,7 @@ def test_swap_moves_task_below_and_flips_residuals():
 
     c.swap("A", "B", 1.0, duration=1.0)
     assert c.task_names.count("A") == 1
+    qs: Any
     qs, ts_ = [], np.arange(0.0, 2.5001, 0.01)
     for t in ts_:
         qs.append(c.step(t, q).ravel())
@@ -797,7 +804,7 @@ def _components(tasks, n_robots):
         rs = tk.robots if tk.robots is not None else list(range(n_robots))
         for r in rs[1:]:
             comp[root(r)] = root(rs[0])
-    groups = {}
+    groups: dict[Any, list[Any]] = {}
     for tk in tasks:
         rs = tk.robots if tk.robots is not None else list(range(n_robots))
         groups.setdefault(root(rs[0]), []).append(tk)

@@ -33,6 +33,7 @@ def test_crowd_swaps_without_contact_within_limits(n):
     assert s["saturation"]["robot_ticks"] == 0
     # commands within the wheel limits, recomputed from the logged headings
     rob = spec.robots[0]
+    assert rob.max_wheel_speed is not None
     th = r.pose[:, :, 2]
     u = r.qdot
     v = np.cos(th) * u[..., 0] + np.sin(th) * u[..., 1]

@@ -5,6 +5,8 @@ solver's answer (an independent implementation, itself checked against scipy in
 tests/test_inequality.py) to round-off, fall back to it when the barriers cannot all
 hold, and give the same answer whether the team is split into groups or not."""
 
+from typing import Any
+
 import numpy as np
 import pytest
 
@@ -17,7 +19,7 @@ FR = CREATE.footprint_radius
 def spread_crowd(rng, n, gap=0.62, side=None):
     """n robots uniformly in a square, centres at least `gap` apart (bodies 0.539 m)."""
     side = side or np.sqrt(n) * 0.75
-    pts = []
+    pts: list[Any] = []
     while len(pts) < n:
         c = rng.uniform(-side / 2, side / 2, 2)
         if all(np.hypot(*(c - p)) > gap for p in pts):

@@ -114,6 +114,7 @@ def test_result_residual_is_the_core_closed_form():
         if not res.is_tbg(i):
             continue
         t0, tf, d, a0 = res.tbg_t0[i], res.tbg_tf[i], res.delta[i], res.tbg_alpha0[i] or 0.0
+        assert t0 is not None and tf is not None and d is not None  # a TBG task
         k = int(np.argmin(np.abs(res.t - t0)))
         e0 = float(np.linalg.norm(res.task_error[name][k]))
         if math.isfinite(e0):

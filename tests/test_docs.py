@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
+from typing import Any
 
 import teamstack as ts
 
@@ -25,7 +26,7 @@ def test_design_anchors_cited_exist():
     anchors = set(re.findall(r'<a id="([a-z0-9-]+)"></a>', (ROOT / "docs" / "design.md").read_text()))
     assert {"tasks", "levels", "hierarchy", "gains", "transitions", "switching", "structure",
             "robot-models", "errors"} <= anchors
-    cited = {}
+    cited: dict[str, Any] = {}
     for f in _files():
         if f.name == "test_docs.py":
             continue
@@ -53,14 +54,14 @@ def _anchors(doc: Path) -> set:
 def test_every_cited_document_anchor_exists():
     """``docs/<file>.md#anchor`` cited anywhere (code, scripts, documents) names an anchor
     of that document: a section renamed or removed shows up here."""
-    cited = {}
+    cited: dict[tuple[str, str], set[str]] = {}
     for f in _files():
         if f.name == "test_docs.py":
             continue
         for doc, anchor in re.findall(r"(?<![\w.-])([a-z_]+)\.md#([A-Za-z0-9_-]+)", f.read_text(errors="replace")):
             cited.setdefault((doc, anchor), set()).add(str(f.relative_to(ROOT)))
     assert any(doc != "design" for doc, _ in cited)
-    anchors = {}
+    anchors: dict[str, set[str]] = {}
     missing = {}
     for (doc, anchor), files in cited.items():
         path = ROOT / "docs" / f"{doc}.md"
@@ -112,7 +113,7 @@ def _doc_text(obj) -> str:
 def test_api_reference_lists_the_public_api():
     """Every public name has an autodoc entry in docs/api (so the reference cannot drift)."""
     pages = "\n".join(p.read_text() for p in (ROOT / "docs" / "api").glob("*.rst"))
-    current = {}
+    current: dict[str, Any] = {}
     for m in re.finditer(r"^\.\. (currentmodule|auto\w+):: (\S+)", pages, re.M):
         if m.group(1) == "currentmodule":
             current["mod"] = m.group(2)

@@ -124,11 +124,11 @@ CASES = [
     ("custom_empty_subset", lambda: good_custom(robots=[]), E.InvalidArgumentError, ["robots", "expected"]),
     # --- custom tasks ----------------------------------------------------------
     ("custom_dim_zero", lambda: T.Custom(0, lambda q, t: [], lambda q, t: np.zeros((0, q.size))), E.InvalidArgumentError, ["dim", "expected"]),
-    ("custom_value_not_callable", lambda: T.Custom(1, 3.0, lambda q, t: np.zeros((1, q.size))), E.InvalidArgumentError, ["value", "callable"]),
-    ("custom_jacobian_not_callable", lambda: T.Custom(1, lambda q, t: [0.0], None), E.InvalidArgumentError, ["jacobian", "callable"]),
+    ("custom_value_not_callable", lambda: T.Custom(1, 3.0, lambda q, t: np.zeros((1, q.size))), E.InvalidArgumentError, ["value", "callable"]),  # type: ignore[arg-type]
+    ("custom_jacobian_not_callable", lambda: T.Custom(1, lambda q, t: [0.0], None), E.InvalidArgumentError, ["jacobian", "callable"]),  # type: ignore[arg-type]
     (
         "custom_time_derivative_not_callable",
-        lambda: T.Custom(1, lambda q, t: [0.0], lambda q, t: np.zeros((1, q.size)), time_derivative=5),
+        lambda: T.Custom(1, lambda q, t: [0.0], lambda q, t: np.zeros((1, q.size)), time_derivative=5),  # type: ignore[arg-type]
         E.InvalidArgumentError,
         ["time_derivative", "callable"],
     ),

@@ -8,6 +8,8 @@ period halves), while an abrupt edit jumps by the same amount at any period.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 
@@ -110,7 +112,7 @@ def test_events_run_from_the_cli(tmp_path, capsys) -> None:
 
 def test_on_step_edits_from_python() -> None:
     s = ts.load_scenario(EVENTS)
-    seen = []
+    seen: list[Any] = []
 
     def edit(t, editor):
         if abs(t - 5.0) < 1e-9:
@@ -191,7 +193,7 @@ def test_new_lowest_level_and_levels_after_a_swap() -> None:
     assert s.events[2].anchor == ("circle_R1",)
     with pytest.raises(ScenarioError, match=r"\(2, 1, 3\) or 4 for a new lowest level, got 5"):
         parse_scenario(text.replace("target: [0, 0], level: 1", "target: [0, 0], level: 5"))
-    levels = {}
+    levels: dict[str, int] = {}
 
     def look(t, editor):
         if t >= 7.0 and not levels:

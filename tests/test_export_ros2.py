@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any, cast
 from pathlib import Path
 
 import numpy as np
@@ -30,23 +31,26 @@ def _read_mcap(path):
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
 
-    out = {}
+    out: dict[str, list[Any]] = {}
     with open(path, "rb") as fh:
         reader = make_reader(fh, decoder_factories=[DecoderFactory()])
         for schema, channel, message, msg in reader.iter_decoded_messages():
+            assert schema is not None
             out.setdefault(channel.topic, []).append((message.log_time, schema.name, msg))
     return out
 
 
 def _read_bag(path):
+    from rosbags.interfaces import ConnectionExtRosbag2
     from rosbags.rosbag2 import Reader
     from rosbags.typesys import Stores, get_typestore
 
     store = get_typestore(Stores.ROS2_HUMBLE)
-    out, qos = {}, {}
+    out: dict[str, list[Any]] = {}
+    qos: dict[str, Any] = {}
     with Reader(path) as reader:
         for conn in reader.connections:
-            qos[conn.topic] = conn.ext.offered_qos_profiles
+            qos[conn.topic] = cast(ConnectionExtRosbag2, conn.ext).offered_qos_profiles
         for conn, stamp, raw in reader.messages():
             out.setdefault(conn.topic, []).append((stamp, conn.msgtype, store.deserialize_cdr(raw, conn.msgtype)))
     return out, qos

@@ -4,6 +4,8 @@ figures (task colours, signed distances, legends beside the data)."""
 
 from __future__ import annotations
 
+from typing import cast
+
 
 import matplotlib
 
@@ -165,10 +167,10 @@ def test_distance_tasks_plotted_signed_with_the_safety_distance_at_zero():
     r = ts.simulate(sc.variant("long"))
     i = r.task_names.index("avoid")
     fig = plots.fig_errors(r, True)
-    ax = next(a for a in fig.axes if any(ln.get_label().startswith("avoid") for ln in a.get_lines()))
+    ax = next(a for a in fig.axes if any(str(ln.get_label()).startswith("avoid") for ln in a.get_lines()))
     assert ax.get_yscale() == "linear"
-    ln = next(ln for ln in ax.get_lines() if ln.get_label().startswith("avoid"))
-    x, y = ln.get_data()
+    ln = next(ln for ln in ax.get_lines() if str(ln.get_label()).startswith("avoid"))
+    x, y = cast("tuple[np.ndarray, np.ndarray]", ln.get_data())
     d = np.linalg.norm(r.q[:, 0, :] - r.obstacle_position[:, 0, :], axis=1)
     expected = d - r.obstacle_safety[0]
     on = r.activation[:, i] > 0
@@ -177,7 +179,7 @@ def test_distance_tasks_plotted_signed_with_the_safety_distance_at_zero():
     assert np.all(on[k])
     # a zero line (the safety distance) is drawn
     assert any(np.allclose(ln.get_ydata(), 0.0) and ln.get_linestyle() == "--" for ln in ax.get_lines()
-               if ln.get_label().startswith("_") and len(ln.get_ydata()) == 2)
+               if str(ln.get_label()).startswith("_") and len(cast(np.ndarray, ln.get_ydata())) == 2)
 
 
 @pytest.mark.parametrize("builder", ["fig_birdseye", "fig_velocities", "fig_wheels", "fig_errors",
@@ -200,16 +202,16 @@ def test_legends_beside_the_data(exp1, builder):
 
 def test_every_dashed_or_dotted_line_has_a_legend_entry(exp1):
     for fig in (plots.fig_errors(exp1, True), plots.fig_gains(exp1)):
-        entries = [t.get_text() for ax in fig.axes if ax.get_legend() for t in ax.get_legend().get_texts()]
+        entries = [t.get_text() for ax in fig.axes if (lg := ax.get_legend()) for t in lg.get_texts()]
         styles = {ln.get_linestyle() for ax in fig.axes for ln in ax.get_lines()
-                  if ln.get_label().startswith("_") and len(ln.get_xdata()) == 2}
+                  if str(ln.get_label()).startswith("_") and len(cast(np.ndarray, ln.get_xdata())) == 2}
         if "--" in styles:
             assert any("t_f" in e or "safety distance" in e for e in entries)
         assert any("t_f" in e for e in entries)
         if fig is not None and any(len(ax.patches) for ax in fig.axes):
             assert any("rejoin" in e for e in entries)
     err = plots.fig_errors(exp1, True)
-    entries = [t.get_text() for ax in err.axes if ax.get_legend() for t in ax.get_legend().get_texts()]
+    entries = [t.get_text() for ax in err.axes if (lg := ax.get_legend()) for t in lg.get_texts()]
     assert any("residual" in e and "undisturbed" in e for e in entries)
 
 
@@ -219,7 +221,8 @@ def test_birdseye_of_global_tasks_draws_the_formation_reached():
     ax = fig.axes[0]
     assert not [p for p in ax.patches if type(p).__name__ == "Polygon"]  # no prescribed polygon
     final = r.q[-1]
-    rings = [ln for ln in ax.get_lines() if ln.get_marker() == "o" and len(ln.get_xdata()) == r.n_robots]
+    rings = [ln for ln in ax.get_lines()
+             if ln.get_marker() == "o" and len(cast(np.ndarray, ln.get_xdata())) == r.n_robots]
     assert rings and np.allclose(np.column_stack(rings[0].get_data()), final)
     text = " ".join(t.get_text() for t in fig.texts)
     assert "regulated" in text and "5 of the 12 coordinates" in text
@@ -290,7 +293,9 @@ simulation: {duration: 1.0, control_period: 0.05}
         circles = [p for p in ax.patches if isinstance(p, Circle) and abs(p.get_radius() - radius) < 1e-12]
         assert len(circles) == 1, task
         assert circles[0].get_edgecolor() == pytest.approx(to_rgba(colours[task]))
-    entries = [t.get_text() for t in ax.get_legend().get_texts()]
+    legend = ax.get_legend()
+    assert legend is not None
+    entries = [t.get_text() for t in legend.get_texts()]
     assert any("ring_A" in e for e in entries) and any("ring_B" in e for e in entries)
     targets = [ln for ln in ax.get_lines() if np.allclose(np.column_stack(ln.get_data()), [[0.0, 0.7]])]
     assert targets and to_rgba(targets[0].get_markeredgecolor()) == pytest.approx(to_rgba(colours["goal_A"]))

@@ -5,6 +5,7 @@ here, and construction-time validation."""
 from __future__ import annotations
 
 import math
+from typing import cast
 
 import numpy as np
 import pytest
@@ -46,7 +47,7 @@ def test_integrated_error_matches_eq29(t0, tf, alpha0, delta):
     g = TBG(t0, tf, alpha0=alpha0, delta=delta)
     times = np.linspace(t0, tf + 0.5 * (tf - t0), 61)
     sol = scipy_integrate.solve_ivp(
-        lambda t, e: -g.alpha(float(t)) * e,
+        lambda t, e: -cast(float, g.alpha(float(t))) * e,
         (t0, times[-1]),
         [1.0],
         t_eval=times,
@@ -59,7 +60,7 @@ def test_integrated_error_matches_eq29(t0, tf, alpha0, delta):
     expected = closed_form_ratio(times, t0, tf, alpha0, delta)
     np.testing.assert_allclose(sol.y[0], expected, rtol=1e-6, atol=0)
     # the library's own closed form too
-    np.testing.assert_allclose(g.error_ratio(times), expected, rtol=1e-10)  # 1 − ζ cancels near tf
+    np.testing.assert_allclose(cast(np.ndarray, g.error_ratio(times)), expected, rtol=1e-10)  # 1 − ζ cancels near tf
 
 
 def rk4_final(g, e0, t0, t1, steps):
@@ -96,15 +97,16 @@ def test_alpha_endpoints_and_after_tf():
         assert g.alpha(t0) == pytest.approx(alpha0, abs=1e-15)
         assert g.zeta_dot(t0) == 0.0
         after = np.linspace(tf, tf + 10, 50)
-        np.testing.assert_allclose(g.alpha(after), alpha0, atol=1e-15)
+        np.testing.assert_allclose(cast(np.ndarray, g.alpha(after)), alpha0, atol=1e-15)
         before = np.linspace(t0 - 5, t0, 20)
-        np.testing.assert_allclose(g.alpha(before), alpha0, atol=1e-15)
+        np.testing.assert_allclose(cast(np.ndarray, g.alpha(before)), alpha0, atol=1e-15)
         np.testing.assert_array_equal(g.zeta(after), 1.0)
         np.testing.assert_array_equal(g.zeta(before), 0.0)
         # α(t) = α0 + ζ̇ / (1 − ζ + δ) everywhere
         t = np.linspace(t0 - 1, tf + 1, 401)
         np.testing.assert_allclose(
-            g.alpha(t), alpha0 + quintic_dot(t, t0, tf) / (1 - quintic(t, t0, tf) + delta), rtol=1e-9, atol=1e-12
+            cast(np.ndarray, g.alpha(t)), alpha0 + quintic_dot(t, t0, tf) / (1 - quintic(t, t0, tf) + delta),
+            rtol=1e-9, atol=1e-12
         )
         assert g.t0 == t0 and g.tf == tf and g.alpha0 == alpha0 and g.delta == delta
         assert g.is_tbg
@@ -117,20 +119,21 @@ def test_zeta_and_zeta_dot_against_quintic():
         tf = t0 + float(rng.uniform(0.1, 20))
         g = TBG(t0, tf)
         t = np.sort(rng.uniform(t0 - 1, tf + 1, 300))
-        np.testing.assert_allclose(g.zeta(t), quintic(t, t0, tf), rtol=1e-12, atol=1e-14)
-        np.testing.assert_allclose(g.zeta_dot(t), quintic_dot(t, t0, tf), rtol=1e-9, atol=1e-12 / (tf - t0))
+        np.testing.assert_allclose(cast(np.ndarray, g.zeta(t)), quintic(t, t0, tf), rtol=1e-12, atol=1e-14)
+        np.testing.assert_allclose(cast(np.ndarray, g.zeta_dot(t)), quintic_dot(t, t0, tf), rtol=1e-9,
+                                   atol=1e-12 / (tf - t0))
         # ζ̇ against central finite differences of ζ
         h = 1e-6 * (tf - t0)
         inner = t[(t > t0 + 2 * h) & (t < tf - 2 * h)]
-        fd = (g.zeta(inner + h) - g.zeta(inner - h)) / (2 * h)
-        np.testing.assert_allclose(g.zeta_dot(inner), fd, rtol=1e-6, atol=1e-6 / (tf - t0))
+        fd = (cast(np.ndarray, g.zeta(inner + h)) - cast(np.ndarray, g.zeta(inner - h))) / (2 * h)
+        np.testing.assert_allclose(cast(np.ndarray, g.zeta_dot(inner)), fd, rtol=1e-6, atol=1e-6 / (tf - t0))
         # float and array inputs agree; shape is kept
         for x in inner[:5]:
-            assert g.zeta(float(x)) == pytest.approx(float(g.zeta(np.array([x]))[0]), rel=0, abs=0)
+            assert g.zeta(float(x)) == pytest.approx(float(cast(np.ndarray, g.zeta(np.array([x])))[0]), rel=0, abs=0)
         grid = inner[:6].reshape(2, 3)
-        assert np.shape(g.alpha(grid)) == (2, 3)
+        assert np.shape(cast(np.ndarray, g.alpha(grid))) == (2, 3)
         # ζ monotone in [0, 1]
-        z = g.zeta(np.linspace(t0, tf, 1001))
+        z = cast(np.ndarray, g.zeta(np.linspace(t0, tf, 1001)))
         assert np.all(np.diff(z) >= 0) and z[0] == 0.0 and z[-1] == pytest.approx(1.0, abs=1e-15)
 
 
@@ -138,7 +141,7 @@ def test_zeta_and_zeta_dot_against_quintic():
 def test_peak_alpha_against_dense_sampling(T, delta, alpha0):
     g = TBG(1.0, 1.0 + T, alpha0=alpha0, delta=delta)
     t = np.linspace(1.0, 1.0 + T, 400001)
-    sampled = float(np.max(g.alpha(t)))
+    sampled = float(np.max(cast(np.ndarray, g.alpha(t))))
     # independent: sample the formula written here
     mine = float(np.max(alpha0 + quintic_dot(t, 1.0, 1.0 + T) / (1 - quintic(t, 1.0, 1.0 + T) + delta)))
     assert sampled == pytest.approx(mine, rel=1e-8)
@@ -148,7 +151,7 @@ def test_peak_alpha_against_dense_sampling(T, delta, alpha0):
     if delta <= 1e-4:
         assert g.peak_alpha - alpha0 == pytest.approx(3.42 / (T * delta ** (1 / 3)), rel=0.05)
     # peak shortly before tf
-    t_peak = t[int(np.argmax(g.alpha(t)))]
+    t_peak = t[int(np.argmax(cast(np.ndarray, g.alpha(t))))]
     assert 1.0 + 0.5 * T < t_peak < 1.0 + T
 
 
@@ -157,17 +160,17 @@ def test_constant_gain():
     assert g.value == 2.5
     assert not g.is_tbg
     t = np.linspace(0, 3, 31)
-    np.testing.assert_allclose(g.alpha(t), 2.5)
+    np.testing.assert_allclose(cast(np.ndarray, g.alpha(t)), 2.5)
     assert g.alpha(1.0) == 2.5
     assert g.peak_alpha == 2.5
-    np.testing.assert_allclose(g.error_ratio(t), np.exp(-2.5 * t), rtol=1e-13)
+    np.testing.assert_allclose(cast(np.ndarray, g.error_ratio(t)), np.exp(-2.5 * t), rtol=1e-13)
 
 
 def test_shifted_moves_the_window():
     g = TBG(0.0, 2.0, alpha0=0.1, delta=0.02)
     s = g.shifted(3.0)
     t = np.linspace(-1, 6, 71)
-    np.testing.assert_allclose(s.alpha(t + 3.0), g.alpha(t), rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(cast(np.ndarray, s.alpha(t + 3.0)), cast(np.ndarray, g.alpha(t)), rtol=1e-12, atol=1e-15)
     assert s.residual_ratio == pytest.approx(g.residual_ratio, rel=1e-14)
 
 

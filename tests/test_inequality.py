@@ -18,6 +18,8 @@ degenerate, rank-deficient, mixed equality/inequality, damped):
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 from scipy.optimize import lsq_linear
@@ -145,13 +147,15 @@ def reference(levels):
     n = levels[0][0].shape[1]
     fixed_A = np.zeros((0, n))
     fixed_x = np.zeros(n)
-    ineq = []  # (row, lo, hi)
+    ineq: list[tuple[np.ndarray, float, float]] = []  # (row, lo, hi)
     x = np.zeros(n)
     slacks = []
     eps = 0.0
     for J, lo, hi, lam in levels:
         m = J.shape[0]
         B, bv = orth_rows(fixed_A, fixed_x)
+        Aeq: Any
+        G: Any
         Aeq, beq, G, h = [], [], [], []
         for row, v in zip(B, bv):
             Aeq.append(np.concatenate([row, np.zeros(m)]))
@@ -224,10 +228,11 @@ def kkt_residuals(levels, x, tol_active=1e-8):
     multipliers of the rows above (free sign for fixed rows, signed for bound rows active at
     x), relative to max(1, ‖∇f_k‖); and the largest bound violation of zero-slack rows above."""
     n = x.size
-    fixed, bound = [], []  # fixed rows; (row, side) of zero-slack inequality rows active at x
-    out = []
+    fixed: list[Any] = []  # fixed rows; (row, side) of zero-slack inequality rows active at x
+    bound: list[Any] = []
+    out: list[Any] = []
     worst_feas = 0.0
-    zero_rows = []
+    zero_rows: list[Any] = []
     for J, lo, hi, _ in levels + [(np.eye(n), np.full(n, 0.0), np.full(n, 0.0), 0.0)]:
         final = len(out) == len(levels)
         v = J @ x
@@ -242,7 +247,7 @@ def kkt_residuals(levels, x, tol_active=1e-8):
             r = np.linalg.norm(M @ res.x + grad)
         else:
             r = np.linalg.norm(grad)
-        out.append(r / max(1.0, np.linalg.norm(grad)))
+        out.append(r / max(1.0, float(np.linalg.norm(grad))))
         if final:
             break
         for row, l, u in zero_rows:
@@ -270,7 +275,7 @@ KINDS = ["feasible", "infeasible", "degenerate", "rankdef", "mixed", "damped"]
 
 def draws(kind, count, seed):
     rng = np.random.default_rng(seed)
-    out = []
+    out: list[Any] = []
     tries = 0
     while len(out) < count and tries < 20 * count:
         tries += 1

@@ -49,6 +49,7 @@ def env() -> dict:
 def interrupt_after_ready(proc: subprocess.Popen, ready: str, settle: float = 0.7) -> float:
     """Wait for the line `ready` on stdout, let the loop run `settle` s, send SIGINT;
     return the seconds until the process exits."""
+    assert proc.stdout is not None and proc.stderr is not None
     deadline = time.monotonic() + 120
     while True:
         line = proc.stdout.readline()
@@ -88,6 +89,7 @@ def test_simulate_from_python_stops_on_sigint(tmp_path, with_progress):
     proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, env=env())
     delay = interrupt_after_ready(proc, "ready")
+    assert proc.stdout is not None and proc.stderr is not None
     out = proc.stdout.read()
     assert proc.returncode == 7, (proc.returncode, out, proc.stderr.read())
     assert "interrupted after" in out
@@ -112,6 +114,7 @@ def test_cli_run_quiet_stops_on_sigint_and_writes_nothing(tmp_path):
     proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, env=env())
     delay = interrupt_after_ready(proc, "ready")
+    assert proc.stderr is not None
     err = proc.stderr.read()
     assert proc.returncode == 130, (proc.returncode, err)
     assert "interrupted" in err and "Traceback" not in err
@@ -128,8 +131,9 @@ def test_progress_callback_return_values():
     sc = ts.load_scenario(MINIMAL)
     full = ts.simulate(sc).n_samples
     for keep_going in (True, np.bool_(True), 1, np.int64(2), "yes", [1], None):
-        assert ts.simulate(sc, progress=lambda f, v=keep_going: v).n_samples == full, keep_going
+        assert ts.simulate(sc, progress=lambda f, v=keep_going: v).n_samples == full, keep_going  # type: ignore[misc]
+    stop: object
     for stop in (False, np.bool_(False), 0, np.int64(0), "", []):
-        assert ts.simulate(sc, progress=lambda f, v=stop: v).n_samples < full, stop
+        assert ts.simulate(sc, progress=lambda f, v=stop: v).n_samples < full, stop  # type: ignore[misc]
     with pytest.raises(ValueError, match="truth value"):
         ts.simulate(sc, progress=lambda f: np.array([True, False]))

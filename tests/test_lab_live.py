@@ -3,6 +3,8 @@ controller -> fake Creates over pseudo-terminals; its safety behaviour under fau
 
 from __future__ import annotations
 
+from typing import Any
+
 
 import numpy as np
 import pytest
@@ -268,7 +270,7 @@ def test_result_extra_arrays_are_checked_and_round_trip(tmp_path):
     from teamstack.errors import ShapeError
     from teamstack.results import SimulationResult
 
-    base = dict(t=[0.0, 0.1, 0.2], q=np.zeros((3, 1, 2)), qdot=np.zeros((3, 1, 2)), robot_names=["A"])
+    base: dict[str, Any] = dict(t=[0.0, 0.1, 0.2], q=np.zeros((3, 1, 2)), qdot=np.zeros((3, 1, 2)), robot_names=["A"])
     with pytest.raises(ShapeError, match=r"extra\['w'\]: expected a numeric array of shape \(K, ...\) with K = 3"):
         SimulationResult(**base, extra={"w": np.zeros(2)})
     r = SimulationResult(**base, extra={"w": np.arange(6.0).reshape(3, 2), "n": np.array([1, 2, 3])},

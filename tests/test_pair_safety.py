@@ -110,7 +110,7 @@ def test_simulated_pairs_and_sweep_columns_match_the_trajectories(tmp_path):
     pq = pytest.importorskip("pyarrow.parquet")
     study = ts.sweep.load_study("exp1_montecarlo")
     study = dataclasses.replace(study, sweep=study.sweep.model_copy(update={"runs": 2}))
-    ts.sweep(study, tmp_path / "s", serial=True, save_trajectories=True, progress=False)
+    ts.sweep(study, tmp_path / "s", serial=True, save_trajectories=True, progress=False)  # type: ignore[operator]
     rows = pq.read_table(tmp_path / "s" / "runs.parquet").to_pylist()
     exp1 = ts.load_scenario("exp1")
     pair = next(t for t in exp1.tasks if t.kind == "pair_avoidance" and set(t.robots) == {"R1", "R2"})
@@ -136,7 +136,7 @@ def test_simulated_pairs_and_sweep_columns_match_the_trajectories(tmp_path):
             - obstacle_ds
         assert row["success.clear"] == bool(obstacle >= 0.0 and d.min() >= 0.0)
         contacts.append(bool(inside.any()))
-    text, figures = ts.sweep.report(tmp_path / "s")
+    text, figures = ts.sweep.report(tmp_path / "s")  # type: ignore[operator]
     assert f"R1-R2 closer than its safety distance in {sum(contacts)}/2 ok runs" in text
     assert "pair.R1.R2.min_clearance" in text and "pair.R1.R2.safety_distance" not in text
     assert (tmp_path / "s" / "distributions.png") in figures

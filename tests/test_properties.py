@@ -24,6 +24,7 @@ seed to reproduce them (``--hypothesis-seed``).
 from __future__ import annotations
 
 import copy
+from typing import Any
 import math
 import os
 import re
@@ -101,7 +102,7 @@ DT = 0.02
 
 @st.composite
 def edit_sequences(draw):
-    ops = []
+    ops: list[tuple[Any, ...]] = []
     names = ["g0", "g1"]
     count = 2
     for _ in range(draw(st.integers(1, 8))):

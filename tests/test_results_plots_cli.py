@@ -14,6 +14,7 @@ import subprocess
 import re
 import sys
 from pathlib import Path
+from typing import Any, cast
 
 import matplotlib
 
@@ -88,7 +89,7 @@ def simple_result(**overrides) -> SimulationResult:
     gain[:, 1] = GOAL_ALPHA0 + 1.0  # any values
     step = np.full(K, 100e-6)
     step[[10, 20]] = 1e-3
-    kwargs = dict(
+    kwargs: dict[str, Any] = dict(
         t=t,
         q=q,
         qdot=qdot,
@@ -415,12 +416,13 @@ def test_plots_of_object_need_out_dir(tmp_path):
 
 def test_gif_written(tmp_path):
     from PIL import Image
+    from PIL.GifImagePlugin import GifImageFile
 
     from teamstack.viz.animate import animate_result, frame_indices
 
     out = animate_result(team_result(), tmp_path / "a.gif", fps=10, max_frames=25)
     with Image.open(out) as im:
-        assert im.n_frames == 25
+        assert cast(GifImageFile, im).n_frames == 25
         assert im.size == (960, 640)  # the map and the legend beside it
     # real time when possible: 10 s at 20 fps = 201 frames, capped at 300
     t = np.arange(0, 10.0001, 0.01)
@@ -510,7 +512,7 @@ def small(tmp_path):
 
     f = tmp_path / "small.yaml"
     f.write_text(SMALL)
-    seen = {"progress": []}
+    seen: dict[str, list[Any]] = {"progress": []}
     real = teamstack.simulate
 
     def spy(scenario, *, progress=None):

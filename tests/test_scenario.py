@@ -9,6 +9,7 @@ listed in tests/data/broken/EXPECTED.yaml.
 from __future__ import annotations
 
 import dataclasses
+from typing import Any
 import json
 import math
 import random
@@ -214,6 +215,7 @@ def test_formation_radius_matches_closed_forms() -> None:
     assert ring.robots == spread.robots  # global kinds default to the whole team
     assert ring.params["target"] == pytest.approx(3 * R**2)  # hexagon: 2N R^2 sin^2(pi/N) = 3 R^2
     # Independent check: evaluate e(q) of docs/design.md#tasks on a regular polygon.
+    value: Any
     for t, n, radius in ((spread, 6, R), (ring, 6, R), (sub_ring, 3, 0.3)):
         pts = regular_polygon(n, radius)
         if t.kind == "variance":

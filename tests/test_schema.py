@@ -12,8 +12,10 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import warnings
 from pathlib import Path
+from typing import Any
 
 import jsonschema
 import pytest
@@ -244,10 +246,23 @@ def test_step_count_boundary() -> None:
 DOC = Path(__file__).parents[1] / "docs" / "scenarios.md"
 
 
+def first_group(pattern: str, line: str) -> str:
+    """The first group of ``pattern`` matched at the start of ``line`` (which must match)."""
+    m = re.match(pattern, line)
+    assert m is not None, (pattern, line)
+    return m.group(1)
+
+
+def model_keys(model: Any) -> list[str]:
+    """The keys of a registry entry's model (which must have one)."""
+    assert model is not None
+    return model.keys()
+
+
 def doc_tables() -> dict[str, list[list[str]]]:
     """Keys of each `| key |` table of docs/scenarios.md, by the heading above it."""
-    import re
     out: dict[str, list[list[str]]] = {}
+    rows: Any
     heading, rows, in_table = "", None, False
     for line in DOC.read_text(encoding="utf-8").splitlines() + [""]:
         if line.startswith("#"):
@@ -260,7 +275,7 @@ def doc_tables() -> dict[str, list[list[str]]]:
             if not line.startswith("|"):
                 in_table = False
             elif not line.startswith("|---"):
-                rows.append(re.match(r"\|\s*`([^`]+)`", line).group(1))
+                rows.append(first_group(r"\|\s*`([^`]+)`", line))
     return out
 
 
@@ -275,7 +290,7 @@ def test_doc_key_tables_match_the_schema() -> None:
                    [k for k in m.UnicycleRobot.keys() if k not in m.SingleIntegratorRobot.keys()]],
         "Obstacles": [m.Obstacle.keys()],
         "Tasks": [m.TaskCommon.keys()],
-        "Gain": [list(dict.fromkeys(k for g in GAINS for k in g.model.keys()))],
+        "Gain": [list(dict.fromkeys(k for g in GAINS for k in model_keys(g.model)))],
         "Activation": [m.Window.keys(), m.Trigger.keys(), m.Barrier.keys()],
         "Limits": [m.Limits.keys()],
         "Transition": [m.Transition.keys()],
@@ -290,15 +305,14 @@ def test_doc_key_tables_match_the_schema() -> None:
 
 
 def test_doc_kinds_table_matches_the_registry() -> None:
-    import re
     from teamstack.scenario.registry import TASK_KINDS
 
     text = DOC.read_text(encoding="utf-8")
     table = text[text.index("| kind | e(q) |"):].split("\n\n")[0].splitlines()[2:]
-    rows = {re.match(r"\|\s*`(\w+)`", r).group(1): r for r in table}
+    rows = {first_group(r"\|\s*`(\w+)`", r): r for r in table}
     assert list(rows) == list(TASK_KINDS.names())
     for kind in TASK_KINDS:
-        for key in kind.model.keys():
+        for key in model_keys(kind.model):
             assert f"`{key}" in rows[kind.name], (kind.name, key)
 
 

@@ -10,6 +10,8 @@ relative cut.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 
@@ -77,7 +79,7 @@ def draw_problem(rng, damped=None):
     p = int(rng.integers(1, 7))
     feats = set()
     levels = []
-    previous_rows = []
+    previous_rows: list[Any] = []
     used = 0  # rows so far (upper bound on the rank used)
     for _ in range(p):
         if rng.random() < 0.15:
@@ -122,7 +124,8 @@ def draw_problem(rng, damped=None):
 
 def problems(seed, count, damped=None):
     rng = np.random.default_rng(seed)
-    out, rejected = [], 0
+    out: list[Any] = []
+    rejected = 0
     while len(out) < count:
         levels, feats = draw_problem(rng, damped)
         ref = reference(levels)
@@ -232,6 +235,7 @@ def test_feasible_top_level_has_zero_residual():
         if np.linalg.svd(J, compute_uv=False).min() < 1e-3:
             continue
         rate = rng.standard_normal(m) * 10
+        lower: list[tuple[np.ndarray, Any, float]]
         lower = [(rng.standard_normal((int(rng.integers(0, 5)), n)), None, 0.0) for _ in range(int(rng.integers(0, 4)))]
         lower = [(Jl, rng.standard_normal(Jl.shape[0]), 0.0) for Jl, _, _ in lower]
         sol = ts.solve_hierarchy(to_levels([(J, rate, 0.0)] + lower))
@@ -244,7 +248,7 @@ def test_independent_levels_all_satisfied():
     rng = np.random.default_rng(6)
     for _ in range(50):
         n = int(rng.integers(3, 13))
-        sizes = []
+        sizes: list[int] = []
         left = n
         while left > 0 and len(sizes) < 6:
             m = int(rng.integers(1, left + 1))

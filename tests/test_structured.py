@@ -30,6 +30,8 @@ robots coupled by the active tasks, computed here with a union-find.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 
@@ -78,7 +80,7 @@ class Instance:
         # independent clusters of robots: coupling tasks stay inside one cluster
         n_clusters = int(rng.integers(1, min(N, 6) + 1))
         perm = rng.permutation(N)
-        cuts = np.sort(rng.choice(np.arange(1, N), size=n_clusters - 1, replace=False)) if n_clusters > 1 else []
+        cuts: Any = np.sort(rng.choice(np.arange(1, N), size=n_clusters - 1, replace=False)) if n_clusters > 1 else []
         self.clusters = [sorted(int(r) for r in c) for c in np.split(perm, cuts)]
         self.p = int(rng.integers(1, 6))
         self.damping = [0.0 if rng.random() < 0.5 else float(10 ** rng.uniform(-3, -1)) for _ in range(self.p)]
@@ -174,6 +176,7 @@ class Instance:
 
     def global_spec(self, kind=None, robots="random", level=None):
         rng = self.rng
+        x: Any
         kind = kind or str(rng.choice(["mean", "variance", "adjacent"]))
         level = self.level() if level is None else level
         min_size = 1 if kind == "mean" else 2
@@ -241,7 +244,7 @@ def reference_levels(inst, c, q, t):
     active = {s.name for s in c.status() if s.activation > 0.0}
     specs = {sp.name: sp for sp in inst.specs}
     specs.update({sp.name: sp for _, sp, _, _ in inst.edits})
-    by_level = {}
+    by_level: dict[int, list[Any]] = {}
     for name in active:
         sp = specs[name]
         task = sp.make(name)
@@ -264,7 +267,7 @@ def components(c, inst):
 
     specs = {sp.name: sp for sp in inst.specs}
     specs.update({sp.name: sp for _, sp, _, _ in inst.edits})
-    touched = set()
+    touched: set[Any] = set()
     for s in c.status():
         if not s.activation > 0.0:
             continue
@@ -273,7 +276,7 @@ def components(c, inst):
         touched.update(rs)
         for r in rs[1:]:
             parent[root(r)] = root(rs[0])
-    comps = {}
+    comps: dict[Any, Any] = {}
     for r in touched:
         comps.setdefault(root(r), set()).add(r)
     return list(comps.values())

@@ -15,6 +15,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -253,7 +254,7 @@ def test_summary_is_a_fresh_copy_each_time():
 def test_serial_sweep_rows_parameters_and_metrics(tmp_path):
     """Each row holds the run's values, and the simulation really ran with them."""
     study = load_study(SMALL)
-    out = ts.sweep(study, tmp_path / "s", serial=True, batch_size=5, save_trajectories=True, progress=False)
+    out = ts.sweep(study, tmp_path / "s", serial=True, batch_size=5, save_trajectories=True, progress=False)  # type: ignore[operator]
     assert out.complete and out.done == 24 and out.failed == 0
     table = pq.read_table(tmp_path / "s" / "runs.parquet")
     assert table.column("run").to_pylist() == list(range(24))
@@ -290,14 +291,14 @@ def test_failed_runs_are_recorded_and_the_sweep_goes_on(tmp_path):
     path = _small_with("""  parameters:
     tasks.reach.gain.tf: {sampler: sequence, values: [2.0, -1.0, 1.5]}
 """, tmp_path)
-    out = ts.sweep(path, tmp_path / "s", serial=True, progress=False)
+    out = ts.sweep(path, tmp_path / "s", serial=True, progress=False)  # type: ignore[operator]
     assert out.done == 3 and out.failed == 1
     rows = pq.read_table(tmp_path / "s" / "runs.parquet").to_pylist()
     assert [r["status"] for r in rows] == ["ok", "failed", "ok"]
     assert rows[1]["error"].startswith("run 1 (") and "tasks.reach.gain.tf = -1.0" in rows[1]["error"]
     assert rows[1]["task.reach.error_at_tf"] is None and rows[2]["task.reach.error_at_tf"] > 0
     # a failed run is a finished run: a rerun has nothing left to do
-    again = ts.sweep(path, tmp_path / "s", serial=True, progress=False)
+    again = ts.sweep(path, tmp_path / "s", serial=True, progress=False)  # type: ignore[operator]
     assert again.new == 0 and again.done == 3
 
 
@@ -310,11 +311,11 @@ def test_output_directory_is_never_taken_over(tmp_path):
     assert sorted(p.name for p in user.iterdir()) == ["thesis.tex"]
     assert (user / "thesis.tex").read_text() == "precious"
     # a sweep directory of another study is refused, and left as it was
-    ts.sweep(_small_with("  parameters:\n    tasks.reach.gain.tf: {sampler: grid, values: [2.0]}\n", tmp_path),
+    ts.sweep(_small_with("  parameters:\n    tasks.reach.gain.tf: {sampler: grid, values: [2.0]}\n", tmp_path),  # type: ignore[operator]
              tmp_path / "other", serial=True, progress=False)
     before = (tmp_path / "other" / "runs.parquet").read_bytes()
     with pytest.raises(SweepError, match="holds another sweep"):
-        ts.sweep(SMALL, tmp_path / "other", serial=True, progress=False)
+        ts.sweep(SMALL, tmp_path / "other", serial=True, progress=False)  # type: ignore[operator]
     assert (tmp_path / "other" / "runs.parquet").read_bytes() == before
 
 
@@ -343,21 +344,21 @@ def test_interrupted_sweep_resumes_without_losses_or_duplicates(tmp_path):
     assert f"{30 - len(first)} run now" in done.stdout
     table = pq.read_table(out / "runs.parquet")
     assert table.column("run").to_pylist() == list(range(30))
-    reference = ts.sweep(load_study(study), tmp_path / "ref", serial=True, progress=False).table()
+    reference = ts.sweep(load_study(study), tmp_path / "ref", serial=True, progress=False).table()  # type: ignore[operator]
     assert _comparable(table).equals(_comparable(reference))
 
 
 @pytest.fixture(scope="module")
 def reference_small(tmp_path_factory):
     d = tmp_path_factory.mktemp("ref")
-    return ts.sweep(load_study(SMALL), d / "serial", serial=True, progress=False).table()
+    return ts.sweep(load_study(SMALL), d / "serial", serial=True, progress=False).table()  # type: ignore[operator]
 
 
 def test_local_cluster_1_and_2_workers_identical_to_serial(tmp_path, reference_small):
     pytest.importorskip("distributed")
     study = load_study(SMALL)
-    one = ts.sweep(study, tmp_path / "w1", workers=1, batch_size=4, progress=False)
-    two = ts.sweep(study, tmp_path / "w2", workers=2, batch_size=3, progress=False)
+    one = ts.sweep(study, tmp_path / "w1", workers=1, batch_size=4, progress=False)  # type: ignore[operator]
+    two = ts.sweep(study, tmp_path / "w2", workers=2, batch_size=3, progress=False)  # type: ignore[operator]
     assert one.workers == 1 and two.workers == 2
     for out in (one, two):
         assert _comparable(out.table()).equals(_comparable(reference_small))
@@ -406,7 +407,7 @@ def test_external_cluster_killed_worker_and_lost_scheduler(tmp_path):
     study.write_text(text.replace("runs: 1000", "runs: 40"))
     sched_file = tmp_path / "scheduler.json"
     env = _env()
-    procs = []
+    procs: list[subprocess.Popen[Any]] = []
     try:
         procs.append(subprocess.Popen([sys.executable, "-m", "dask", "scheduler", "--host", "127.0.0.1",
                                        "--port", "0", "--no-dashboard", "--scheduler-file", str(sched_file)],
@@ -458,14 +459,14 @@ def test_external_cluster_killed_worker_and_lost_scheduler(tmp_path):
         assert sweep.returncode == 2 and "lost the Dask cluster" in stderr and "rerun the same command" in stderr
         kept = pq.read_table(lost / "runs.parquet").column("run").to_pylist()
         assert 0 < len(kept) < 40
-        resumed = ts.sweep(load_study(study), lost, serial=True, progress=False)
+        resumed = ts.sweep(load_study(study), lost, serial=True, progress=False)  # type: ignore[operator]
         assert resumed.new == 40 - len(kept) and resumed.done == 40
     finally:
         for p in reversed(procs):
             if p.poll() is None:
                 p.kill()
                 p.wait(timeout=10)
-    reference = ts.sweep(load_study(study), tmp_path / "ref", serial=True, progress=False).table()
+    reference = ts.sweep(load_study(study), tmp_path / "ref", serial=True, progress=False).table()  # type: ignore[operator]
     assert _comparable(table).equals(_comparable(reference))
     assert _comparable(resumed.table()).equals(_comparable(reference))
 
@@ -477,7 +478,7 @@ def test_external_cluster_killed_worker_and_lost_scheduler(tmp_path):
 
 def test_report_table_and_figures(tmp_path, reference_small):
     d = tmp_path / "s"
-    ts.sweep(load_study(SMALL), d, serial=True, progress=False)
+    ts.sweep(load_study(SMALL), d, serial=True, progress=False)  # type: ignore[operator]
     proc = _cli("sweep-report", str(d))
     assert proc.returncode == 0, proc.stderr
     rows = pq.read_table(d / "runs.parquet").to_pylist()
@@ -497,15 +498,15 @@ def test_guided_batches_cover_every_run_once_and_shrink():
     from teamstack.sweep.run import MAX_BATCH, _batches
 
     for n, workers in ((1000, 2), (1000, 1), (37, 2), (5, 4), (1, 3)):
-        todo = list(range(n))
+        todo: list[Any] = list(range(n))  # run numbers stand for the runs: _batches only slices
         batches = _batches(todo, workers, None)
         assert [r for b in batches for r in b] == todo
         sizes = [len(b) for b in batches[:-1]]
         assert all(1 <= s <= MAX_BATCH for s in sizes) and sizes == sorted(sizes, reverse=True)
     # 1,000 runs on 2 workers: full batches first, then shrinking ones, the last ones small
-    sizes = [len(b) for b in _batches(list(range(1000)), 2, None)]
+    sizes = [len(b) for b in _batches(list(range(1000)), 2, None)]  # type: ignore[arg-type]
     assert sizes[0] == MAX_BATCH and max(sizes[-4:]) <= 20
-    assert [len(b) for b in _batches(list(range(10)), 2, 4)] == [4, 4, 2]
+    assert [len(b) for b in _batches(list(range(10)), 2, 4)] == [4, 4, 2]  # type: ignore[arg-type]
 
 
 def test_local_cluster_workers_run_without_the_dask_profiler():

@@ -136,6 +136,7 @@ def regular_polygon(n, radius, center=(0.0, 0.0), phase=0.0):
 
 def make_case(kind, rng, n):
     """Return (task, involved robot indices, expected_value(q, t), breaks, q, t)."""
+    task: T.Task
     q = random_team(rng, n)
     path = RefPath(PATH_KINDS[int(rng.integers(3))], rng)
     breaks = path.breaks

@@ -12,6 +12,7 @@ import json
 import re
 import warnings
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -106,7 +107,7 @@ def test_run_variants(results: dict) -> None:
 
 
 def test_run_variants_progress_and_names() -> None:
-    seen = []
+    seen: list[Any] = []
     out = run_variants(SCENARIO, names=["fast"], progress=seen.append)
     assert list(out) == ["base", "fast"]
     assert seen and all(0.0 <= f <= 1.0 for f in seen) and seen == sorted(seen)
@@ -116,6 +117,13 @@ def test_run_variants_progress_and_names() -> None:
     assert list(out) == ["base"]
 
 
+def found(pattern: str, text: str) -> str:
+    """The first group of the first match of ``pattern`` in ``text`` (which must match)."""
+    m = re.search(pattern, text)
+    assert m is not None, (pattern, text)
+    return m.group(1)
+
+
 def test_run_line(results: dict) -> None:
     line = run_line("no_avoid", results["no_avoid"].summary, width=10)
     assert line.startswith("no_avoid    max velocity jump ")
@@ -123,9 +131,9 @@ def test_run_line(results: dict) -> None:
     assert "reach: |e(tf)|" in line and "vs residual" in line
     # the line shows the run's numbers, to three digits: the clearance of the closed form
     # above, the error at t_f of the summary
-    shown = float(re.search(r"min clearance ([-+0-9.e]+) m", line).group(1))
+    shown = float(found(r"min clearance ([-+0-9.e]+) m", line))
     assert shown == pytest.approx(_straight_line_clearance(), abs=2e-3)
-    shown = float(re.search(r"\|e\(tf\)\| ([-+0-9.e]+) ", line).group(1))
+    shown = float(found(r"\|e\(tf\)\| ([-+0-9.e]+) ", line))
     assert shown == pytest.approx(summary["tasks"]["reach"]["error_at_tf"], rel=5e-3)
     several = {"max_velocity_jump": {"value": 0.5, "robot": "R1", "time": 1.0},
                "tasks": {"a": {"tf": 2.0, "error_at_tf": 0.1, "residual": 0.1, "error_at_tf_over_residual": 1.0},
@@ -201,9 +209,9 @@ def test_cli_plot_out_keeps_the_layout(results: dict, tmp_path: Path, monkeypatc
     results["fast"].save(out / "fast")
     calls = []
     monkeypatch.setattr(teamstack.viz.plots, "plot_result",
-                        lambda r, out_dir=None, **k: calls.append((r.scenario["name"], Path(out_dir))) or [])
+                        lambda r, out_dir=None, **k: calls.append((r.scenario["name"], Path(out_dir))) or [])  # type: ignore[func-returns-value]
     monkeypatch.setattr(teamstack.viz.plots, "plot_comparison",
-                        lambda rs, out_dir, **k: calls.append((tuple(rs), Path(out_dir))) or [])
+                        lambda rs, out_dir, **k: calls.append((tuple(rs), Path(out_dir))) or [])  # type: ignore[func-returns-value]
     other = tmp_path / "figs"
     assert cli.main(["plot", str(out), "--out", str(other)]) == 0
     assert calls == [("variants_small", other), ("variants_small/fast", other / "fast"),
