@@ -13,6 +13,8 @@ goal while its goal ramps in), damped levels and global rows between the levels.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 
@@ -85,7 +87,7 @@ def _chain(n: int, rng: np.random.Generator, *, line: bool = False, ring: bool =
 
 
 # case: (options, whether the chain is factored sparsely, whether the goals below use the KKT system)
-CASES = {
+CASES: dict[str, tuple[dict[str, Any], bool, bool]] = {
     "chain": (dict(), True, True),
     "chain on a line": (dict(line=True), True, True),
     "ring": (dict(ring=True), True, True),
