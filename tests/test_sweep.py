@@ -15,7 +15,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import pytest
@@ -220,7 +220,8 @@ def test_local_overrides_equal_the_full_parse():
     assert fast is not None and fast == base.with_overrides(change)
     o = fast.obstacle("O1")
     assert o.waypoints == ((0.9, 0.1), (1.5, 0.5)) and o.times == base.obstacle("O1").times
-    assert base.obstacle("O1").times[1] == pytest.approx(np.hypot(0.5, 0.42) / 0.5, rel=1e-12)
+    assert cast("tuple[float, ...]", base.obstacle("O1").times)[1] == pytest.approx(np.hypot(0.5, 0.42) / 0.5,
+                                                                                   rel=1e-12)
     # other paths take the full parse
     assert _local_overrides(base, {"tasks.reach.gain.tf": 1.5}) is None
     # refused values: the same error as the full parse
@@ -373,7 +374,7 @@ def test_local_cluster_1_and_2_workers_identical_to_serial(tmp_path, reference_s
         wall = out.table().column("wall_time_s").to_pylist()
         assert all(0 < c <= w + 1e-3 for c, w in zip(cpu, wall))
         assert out.worker_cpu_time >= sum(cpu)
-    serial = ts.sweep(study, tmp_path / "s", serial=True, progress=False)
+    serial = ts.sweep(study, tmp_path / "s", serial=True, progress=False)  # type: ignore[operator]
     assert serial.timings == {} and serial.worker_cpu_time is None
 
 
@@ -392,7 +393,7 @@ def test_local_cluster_started_both_ways_identical_to_serial(tmp_path, reference
     import teamstack.sweep.run as run
 
     monkeypatch.setattr(run, "_fork_workers", lambda n: None)
-    out = ts.sweep(load_study(SMALL), tmp_path / "nanny", workers=2, batch_size=5, progress=False)
+    out = ts.sweep(load_study(SMALL), tmp_path / "nanny", workers=2, batch_size=5, progress=False)  # type: ignore[operator]
     assert out.worker_start == "nanny" and out.workers == 2
     assert _comparable(out.table()).equals(_comparable(reference_small))
 
