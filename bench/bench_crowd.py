@@ -217,7 +217,7 @@ def chain_timing(sizes=(50, 100, 200, 400), repeats=3, before_max=400):
     factorization of the coupled component, as before; only up to `before_max` robots), and
     as barriers with speed limits (the goals squeeze the chain, so every barrier binds; block
     QP). Median step time of each, the largest difference of the two equality answers, and
-    the fitted exponents."""
+    the fitted exponents (median of `repeats` steps before, of 7 x `repeats` otherwise)."""
     rows = []
     for n in sizes:
         times, answers = [], []
@@ -242,7 +242,7 @@ def chain_timing(sizes=(50, 100, 200, 400), repeats=3, before_max=400):
                 c.add_task(_core.Goal(i, target, name=f"g{i}"), 2, gain=_core.Constant(1.0))
             c.step(0.0, q)
             per = []
-            for k in range(repeats):
+            for k in range(repeats if mode == "before" else 7 * repeats):  # the fast ones: more samples
                 t0 = time.perf_counter()
                 u = c.step(0.01 * (k + 1), q)
                 per.append(time.perf_counter() - t0)
@@ -261,6 +261,51 @@ def chain_timing(sizes=(50, 100, 200, 400), repeats=3, before_max=400):
         return float(np.polyfit(np.log(ns[ok][-3:]), np.log(y[ok][-3:]), 1)[0])
 
     return rows, [slope(1), slope(2), slope(3)]
+
+
+def lattice_timing(sides=(10, 20, 30, 40), repeats=3, before_max=400):
+    """A crowd of equality pair tasks: robots on a jittered square lattice, a pair task between
+    each robot and its right and upper neighbours (level 1), a goal per robot (level 2), on the
+    structured path with and without its sparse components (the latter only up to
+    `before_max` robots). Median step and the largest difference of the two answers."""
+    rng = np.random.default_rng(0)
+    rows = []
+    for side in sides:
+        n = side * side
+        q = np.array([(0.3 * i + rng.uniform(-0.03, 0.03), 0.3 * j + rng.uniform(-0.03, 0.03))
+                      for i in range(side) for j in range(side)])
+        times, answers, pairs = [], [], 0
+        for mode in ("before", "now"):
+            if mode == "before" and n > before_max:
+                times.append(float("nan"))
+                continue
+            c = _core.Controller(n, sparse_rows=0) if mode == "before" else _core.Controller(n)
+            c.add_level()
+            c.add_level()
+            pairs = 0
+            for i in range(side):
+                for j in range(side):
+                    a = i * side + j
+                    for b in ([a + 1] if j + 1 < side else []) + ([a + side] if i + 1 < side else []):
+                        c.add_task(_core.PairAvoidance(a, b, 0.2, name=f"p{a}_{b}"), 1, gain=_core.Constant(1.0))
+                        pairs += 1
+            for a in range(n):
+                c.add_task(_core.Goal(a, tuple(0.5 * q[a]), name=f"g{a}"), 2, gain=_core.Constant(1.0))
+            c.step(0.0, q)
+            per = []
+            for k in range(repeats if mode == "before" else 7 * repeats):
+                t0 = time.perf_counter()
+                u = c.step(0.01 * (k + 1), q)
+                per.append(time.perf_counter() - t0)
+            if mode == "now":
+                assert c.diagnostics.sparse_components == 1 and c.diagnostics.kkt_components == 1
+            answers.append(np.asarray(u))
+            times.append(float(np.median(per)))
+        diff = float(np.abs(answers[0] - answers[1]).max()) if len(answers) == 2 else float("nan")
+        rows.append((n, pairs, *times, diff))
+    ns = np.array([r[0] for r in rows], float)
+    y = np.array([r[3] for r in rows])
+    return rows, float(np.polyfit(np.log(ns[-3:]), np.log(y[-3:]), 1)[0])
 
 
 def set_vs_pairs(n, repeats=3):
@@ -393,6 +438,14 @@ def main() -> None:
               f"{'—' if math.isnan(d) else f'{d:.1e}'} | {c:.5f} |" for n, a, b, c, d in rows]
     lines.append(f"\nexponent (log-log fit over the last three sizes measured): equality before {slopes[0]:.2f}, "
                  f"equality now {slopes[1]:.2f}, barrier {slopes[2]:.2f}")
+    rows, slope = lattice_timing()
+    lines += ["", "## A crowd of equality pair tasks (jittered lattice, neighbour pairs) over goals "
+              "(median step, from Python)", "",
+              "| robots | pair tasks | dense component (before) [s] | sparse component (now) [s] | "
+              "max abs difference [m/s] |", "|---|---|---|---|---|"]
+    lines += [f"| {n} | {k} | {'—' if math.isnan(a) else f'{a:.4f}'} | {b:.5f} | "
+              f"{'—' if math.isnan(d) else f'{d:.1e}'} |" for n, k, a, b, d in rows]
+    lines.append(f"\nexponent of the sparse column (log-log fit over the last three sizes): {slope:.2f}")
     report = "\n".join(lines) + "\n"
     print(report)
     if args.save:

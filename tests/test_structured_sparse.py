@@ -168,3 +168,32 @@ def test_two_chains_and_free_robots_in_one_team() -> None:
         s.add(lambda name, i=i: T.Goal(i, (0.3 * i, 1.0), name=name), 2)
     q = _positions(n, rng, False)
     _compare(s, q, [0.0, 0.2], used=(True, True))
+
+
+def test_random_stacks_with_every_component_sparse() -> None:
+    """The random instances of tests/test_structured.py (2-30 robots, 1-5 levels, local and
+    global tasks in any order, damping, rank-deficient levels, groups, tasks in transition)
+    with sparse_rows=1: every undamped component with sparse rows takes the sparse
+    factorization when its pivots allow, and levels below it the KKT system when they fix
+    every robot. q̇, ranks and residuals must equal the dense path's."""
+    from test_structured import SEEDS, T_EDIT, Instance
+
+    used = [0, 0]
+    for seed in SEEDS:
+        inst = Instance(seed)
+        ctrls = {"sparse": inst.build(path="structured", sparse_rows=1), "dense": inst.build(path="dense")}
+        for t in inst.times:
+            if t == T_EDIT:
+                for c in ctrls.values():
+                    inst.apply_edits(c)
+            out = {k: np.asarray(c.step(t, inst.q)).ravel() for k, c in ctrls.items()}
+            d, dd = ctrls["sparse"].diagnostics, ctrls["dense"].diagnostics
+            scale = max(1.0, float(np.abs(out["dense"]).max()))
+            ctx = f"seed {seed}, N {inst.N}, t {t:.3f}, features {sorted(inst.features)}"
+            assert float(np.abs(out["sparse"] - out["dense"]).max()) <= TOL * scale, ctx
+            assert [lv.rank for lv in d.levels] == [lv.rank for lv in dd.levels], ctx
+            np.testing.assert_allclose([lv.residual for lv in d.levels], [lv.residual for lv in dd.levels],
+                                       rtol=0, atol=1e-8 * scale, err_msg=ctx)
+            used[0] += d.sparse_components
+            used[1] += d.kkt_components
+    assert used[0] > 100 and used[1] > 10, used
