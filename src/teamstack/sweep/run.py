@@ -533,6 +533,8 @@ class _Starting:
         if importlib.util.find_spec("distributed") is None:
             raise SweepError("sweeps run on Dask: install it with pip install 'teamstack[sweep]' "
                              "(dask[distributed], pyarrow), or run in this process with --serial")
+        import distributed  # noqa: F401 - imported once here: the forked workers start with it (it starts no thread)
+
         self.n_workers = workers or _cores()
         self.cluster: Any = None
         self.client: Any = None
@@ -697,7 +699,7 @@ def _fork_workers(n: int) -> Optional[List[Tuple[int, int]]]:
                     os.close(write_end)
                     for _, pipe in children:
                         os.close(pipe)
-                    _forked_worker(read_end)
+                    _forked_worker(read_end, n)
                     code = 0
                 except BaseException:  # noqa: BLE001 - reported, then this process ends
                     import traceback
@@ -710,9 +712,10 @@ def _fork_workers(n: int) -> Optional[List[Tuple[int, int]]]:
     return children
 
 
-def _forked_worker(pipe: int) -> None:
+def _forked_worker(pipe: int, n_workers: int) -> None:
     """The body of a forked worker: read the scheduler's address, run a Dask worker of one
-    thread (the embedded cluster's configuration) until the scheduler closes it."""
+    thread (the embedded cluster's configuration, its share of the memory as a LocalCluster
+    gives it) until the scheduler closes it."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the client's: it stops the cluster
     data = b""
     while not data.endswith(b"\n"):
@@ -739,7 +742,10 @@ def _forked_worker(pipe: int) -> None:
     warm()
 
     async def serve() -> None:
-        async with distributed.Worker(address, nthreads=1, host="127.0.0.1", dashboard=False) as worker:
+        from distributed.system import MEMORY_LIMIT
+
+        async with distributed.Worker(address, nthreads=1, host="127.0.0.1", dashboard=False,
+                                      memory_limit=int(MEMORY_LIMIT / n_workers)) as worker:
             await worker.finished()
 
     asyncio.run(serve())
