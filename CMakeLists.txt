@@ -36,6 +36,7 @@ add_library(teamstack_core STATIC
   cpp/src/solver.cpp
   cpp/src/solver_active_set.cpp
   cpp/src/solver_fast_path.cpp
+  cpp/src/least_violation.cpp
   cpp/src/sparse_qp.cpp
   cpp/src/activation.cpp
   cpp/src/controller.cpp

@@ -75,9 +75,13 @@ void bind_solver(nb::module_& m) {
       .def_ro("levels", &HierarchyResult::levels, "One LevelReport per level, in priority order.")
       .def_ro("fast_path", &HierarchyResult::fast_path,
               "The answer came from the fast path (one sparse QP, docs/design.md#fast-path).")
+      .def_ro("least_violation", &HierarchyResult::least_violation,
+              "The fast path answered after its least-violation step: an inequality level above the first\n"
+              "equality level had no common point with the levels above it; its optimal slack was computed\n"
+              "on the sparse rows, KKT-certified, and its bounds relaxed by it (docs/design.md#fast-path).")
       .def_ro("fast_path_fallback", &HierarchyResult::fast_path_fallback,
-              "The fast path applied but its QP found no common point of the inequality rows above (or hit its\n"
-              "cap): the general lexicographic path gave the answer.");
+              "The fast path applied but could not answer (its QP hit its cap, or a level's least violation\n"
+              "was not certified): the general lexicographic path gave the answer.");
   auto make_options = [](double rank_tolerance, double absolute_tolerance, int max_iterations, double slack_tolerance,
                          bool fast_path) {
     SolverOptions o;

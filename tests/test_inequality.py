@@ -423,3 +423,160 @@ def test_bad_levels():
         ts.Level(J, lower=[1.0, 0.0], upper=[0.0, 1.0])
     with pytest.raises(ts.errors.TeamstackError, match="nan"):
         ts.Level(J, lower=[np.nan, 0.0])
+
+
+# ---------------------------------------------------------------------------
+# the fast path's least-violation step (docs/design.md#fast-path)
+# ---------------------------------------------------------------------------
+
+
+def random_stack(rng, kind):
+    """Inequality levels over one equality level of full column rank (the fast path's shape),
+    then a bounded and an equality level below it. kind: infeasible / degenerate / rankdef."""
+    n = int(rng.integers(2, 8))
+    x_ref = rng.normal(size=n)
+    levels = []
+    for _k in range(int(rng.integers(1, 4))):
+        m = int(rng.integers(1, 7))
+        if kind == "rankdef" and m >= 2:
+            r = int(rng.integers(1, min(m, n)))
+            J = rng.normal(size=(m, r)) @ rng.normal(size=(r, n))
+        else:
+            J = rng.normal(size=(m, n))
+        if kind == "degenerate" and m >= 2:
+            J[1] = J[0] * rng.uniform(0.5, 2.0)
+        v = J @ x_ref
+        lo, hi = np.full(m, -INF), np.full(m, INF)
+        for i in range(m):
+            centre = v[i] + (0.0 if kind == "degenerate" and rng.random() < 0.5 else 2.0 * rng.normal())
+            c = rng.integers(0, 3)
+            if c == 0:
+                lo[i] = centre
+            elif c == 1:
+                hi[i] = centre
+            else:
+                lo[i], hi[i] = centre - rng.uniform(0.05, 1.0), centre + rng.uniform(0.05, 1.0)
+        levels.append((J, lo, hi, 0.0))
+    Je = np.eye(n) if rng.random() < 0.5 else rng.normal(size=(n + int(rng.integers(0, 3)), n))
+    r = 2 * rng.normal(size=Je.shape[0])
+    levels.append((Je, r, r.copy(), 0.0))
+    levels.append((rng.normal(size=(2, n)), np.array([-1.0, -INF]), np.array([1.0, 0.5]), 0.0))
+    one = rng.normal(size=1)
+    levels.append((rng.normal(size=(1, n)), one, one.copy(), 0.0))
+    return levels
+
+
+def has_slack(ref_w, levels):
+    """Some inequality level above the first equality level has nonzero optimal slack."""
+    for (_, lo, hi, _), w in zip(levels, ref_w):
+        if np.any(lo == hi):
+            return False
+        if np.linalg.norm(w) > 1e-6:
+            return True
+    return False
+
+
+@pytest.mark.parametrize("kind", ["infeasible", "degenerate", "rankdef"])
+def test_least_violation_step_against_reference(kind):
+    """Hundreds of stacks whose inequality levels have no common point: the fast path's
+    least-violation step answers (asserted), agrees with the Clarabel lexicographic reference
+    and the general path, and passes the KKT conditions of every level."""
+    rng = np.random.default_rng(200 + ["infeasible", "degenerate", "rankdef"].index(kind))
+    fast, general = ts.HierarchySolver(), ts.HierarchySolver(fast_path=False)
+    answered = fell_back = drawn = 0
+    tries = 0
+    while drawn < 120 and tries < 2000:
+        tries += 1
+        levels = random_stack(rng, kind)
+        try:
+            ref_x, ref_w = reference(levels)
+        except ReferenceFailed:
+            continue
+        if not well_separated(ref_w) or not has_slack(ref_w, levels):
+            continue
+        drawn += 1
+        a, b = fast.solve(to_ts(levels)), general.solve(to_ts(levels))
+        assert not a.fast_path_fallback or not a.fast_path
+        if a.fast_path_fallback:
+            fell_back += 1
+            continue
+        assert a.fast_path and a.least_violation, kind
+        answered += 1
+        for k, (ra, rb, w) in enumerate(zip(a.levels, b.levels, ref_w)):
+            assert abs(ra.slack_norm - np.linalg.norm(w)) <= 1e-6 * (1 + np.linalg.norm(w)), (kind, k)
+            assert abs(ra.residual - ra.slack_norm) <= 1e-9 * (1 + ra.slack_norm), (kind, k)  # strict priority
+            assert abs(ra.slack_norm - rb.slack_norm) <= 1e-8 * (1 + rb.slack_norm), (kind, k)
+            assert ra.rank == rb.rank and list(ra.active) == list(rb.active), (kind, k)
+        assert np.linalg.norm(a.qdot - ref_x) <= 1e-5 * (1 + np.linalg.norm(ref_x)), kind
+        assert np.linalg.norm(a.qdot - b.qdot) <= 1e-8 * (1 + np.linalg.norm(b.qdot)), kind
+        kkt, feas = kkt_residuals(levels, a.qdot)
+        assert max(kkt) <= 1e-8, (kind, kkt)
+        assert feas <= 1e-9, (kind, feas)
+    assert drawn == 120, (kind, drawn, tries)
+    # the step must keep answering; the general path takes the rest (measured: 16 % of these
+    # adversarial draws, where the relaxed rows' face looks empty to the QP by round-off)
+    assert answered >= 0.75 * drawn, (kind, answered, fell_back)
+
+
+def crowd_levels(N, seed=0, frac=0.45, vmax=0.5, gamma=2.0, ds=0.35, sides=8):
+    """The antipodal crowd of bench/bench_inequality.py at 45 % of straight-line paths (the
+    robots overlap): octagon speed limits, unit-norm pair barriers, goals."""
+    rng = np.random.default_rng(seed)
+    R = max(1.0, N * 0.35 / np.pi)
+    th = 2 * np.pi * np.arange(N) / N
+    start = R * np.c_[np.cos(th), np.sin(th)]
+    p = start + frac * (-2 * start) + 0.05 * R / N * rng.normal(size=(N, 2))
+    a = 2 * np.pi * np.arange(sides) / sides
+    Js = np.kron(np.eye(N), np.c_[np.cos(a), np.sin(a)])
+    us = np.full(N * sides, vmax * np.cos(np.pi / sides))
+    rows, lows = [], []
+    for i in range(N):
+        for j in range(i + 1, N):
+            d = np.linalg.norm(p[i] - p[j])
+            if gamma * (d - ds) > 2 * vmax:
+                continue
+            u = (p[i] - p[j]) / d
+            r = np.zeros(2 * N)
+            r[2 * i:2 * i + 2], r[2 * j:2 * j + 2] = u / np.sqrt(2), -u / np.sqrt(2)
+            rows.append(r)
+            lows.append(-gamma * (d - ds) / np.sqrt(2))
+    Jb = np.array(rows)
+    goal = (-start - p).ravel()
+    return [(Js, np.full(len(us), -INF), us, 0.0), (Jb, np.array(lows), np.full(len(lows), INF), 0.0),
+            (np.eye(2 * N), goal, goal.copy(), 0.0)]
+
+
+@pytest.mark.parametrize("N", [10, 30])
+def test_least_violation_step_on_the_crowd(N):
+    """The overlapping crowd (barriers cannot all hold within the speed limits): answered by
+    the least-violation step, equal to the Clarabel reference and the general path, KKT per
+    level; warm (prepared, bounds moving) solves keep using it."""
+    levels = crowd_levels(N)
+    ref_x, ref_w = reference(levels)
+    a = ts.HierarchySolver().solve(to_ts(levels))
+    b = ts.HierarchySolver(fast_path=False).solve(to_ts(levels))
+    assert a.fast_path and a.least_violation and not a.fast_path_fallback
+    assert a.levels[1].slack_norm > 1e-3  # the barrier level really is infeasible
+    for ra, rb, w in zip(a.levels, b.levels, ref_w):
+        assert abs(ra.slack_norm - np.linalg.norm(w)) <= 1e-6 * (1 + np.linalg.norm(w))
+        assert abs(ra.slack_norm - rb.slack_norm) <= 1e-9 * (1 + rb.slack_norm)
+        assert abs(ra.residual - ra.slack_norm) <= 1e-9 * (1 + ra.slack_norm)
+        assert ra.rank == rb.rank and list(ra.active) == list(rb.active)
+    assert np.linalg.norm(a.qdot - ref_x) <= 1e-5 * (1 + np.linalg.norm(ref_x))
+    assert np.linalg.norm(a.qdot - b.qdot) <= 1e-9 * (1 + np.linalg.norm(b.qdot))
+    kkt, feas = kkt_residuals(levels, a.qdot)
+    assert max(kkt) <= 1e-8 and feas <= 1e-9
+    # prepared levels, the barrier bounds and goals moving a little per step
+    s = ts.HierarchySolver()
+    s.prepare(to_ts(levels))
+    rng = np.random.default_rng(N)
+    for _ in range(5):
+        lb = levels[1][1] + 1e-3 * rng.normal(size=levels[1][1].size)
+        g = levels[2][1] + 1e-2 * rng.normal(size=levels[2][1].size)
+        s.set_bounds(2, lower=lb)
+        s.set_bounds(3, lower=g, upper=g)
+        r = s.solve()
+        lv = [levels[0], (levels[1][0], lb, levels[1][2], 0.0), (levels[2][0], g, g, 0.0)]
+        c = ts.HierarchySolver(fast_path=False).solve(to_ts(lv))
+        assert r.least_violation and np.linalg.norm(r.qdot - c.qdot) <= 1e-9 * (1 + np.linalg.norm(c.qdot))
+        assert [x.rank for x in r.levels] == [x.rank for x in c.levels]

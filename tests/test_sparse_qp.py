@@ -195,13 +195,15 @@ def same_reports(a, b):
 def test_fast_path_matches_general_path():
     rng = np.random.default_rng(11)
     fast, general = ts.HierarchySolver(), ts.HierarchySolver(fast_path=False)
-    used = fell_back = capped = 0
+    used = fell_back = capped = least = 0
     for _ in range(400):
         levels = random_hierarchy(rng)
         a, b = fast.solve(levels), general.solve(levels)
         assert not b.fast_path
+        assert a.fast_path or not a.least_violation
         used += a.fast_path
         fell_back += a.fast_path_fallback
+        least += a.least_violation
         if any(r.hit_cap for r in b.levels):
             # the general path stopped at its cap (degenerate rows): the fast path does no worse
             capped += 1
@@ -216,7 +218,9 @@ def test_fast_path_matches_general_path():
         c = ts.solve_hierarchy(levels)
         assert c.fast_path == a.fast_path
         same_reports(c, b)
-    assert used > 100 and fell_back > 30 and capped < 10
+    # infeasible prefixes: the least-violation step answers; the general path only for the few
+    # whose level optimum it does not certify (ill-conditioned rows)
+    assert used > 100 and least > 30 and 5 * fell_back < least and capped < 10
 
 
 def test_fast_path_conditions():
@@ -235,10 +239,11 @@ def test_fast_path_conditions():
         r = ts.solve_hierarchy(levels)
         assert not r.fast_path and not r.fast_path_fallback
         same_reports(r, ts.solve_hierarchy(levels, fast_path=False))
-    # infeasible prefix: fallback to the general path, least violation on level 1
+    # infeasible prefix: the fast path's least-violation step, least violation on level 1
     bad = ts.Level(np.array([[1.0, 0, 0], [1.0, 0, 0]]), lower=[1.0, -INF], upper=[INF, 0.0])
     r = ts.solve_hierarchy([bad, goal])
-    assert not r.fast_path and r.fast_path_fallback
+    assert r.fast_path and r.least_violation and not r.fast_path_fallback
+    assert r.levels[0].rank == 1 and r.levels[1].rank == n - 1
     assert np.allclose(r.qdot, [0.5, 2, 2]) and abs(r.levels[0].slack_norm - np.sqrt(0.5)) < 1e-12
 
 
@@ -262,8 +267,8 @@ def test_prepared_levels():
         a = s.solve()
         b = fresh.solve([levels[0], ts.Level(Jb, lower=lb, upper=np.full(5, INF)), ts.Level(np.eye(n), g)])
         same_reports(a, b)
-        if k == 20:
-            assert a.fast_path_fallback
+        if k == 20:  # infeasible: the least-violation step answers
+            assert a.fast_path and a.least_violation
     assert len(s.prepared) == 3 and np.allclose(s.prepared[1].lower, lb)
     with pytest.raises(TeamstackError, match="numbered from 1"):
         s.set_bounds(0, lower=np.zeros(8 * N))

@@ -462,6 +462,7 @@ HierarchyResult HierarchySolver::solve(const std::vector<Level>& levels) {
 
 void HierarchySolver::solve_unchecked(const std::vector<Level>& levels, HierarchyResult& res) {
   res.fast_path = false;
+  res.least_violation = false;
   res.fast_path_fallback = false;
   for (const Level& L : levels)
     if (L.bounded()) {

@@ -14,10 +14,13 @@
 #include <cmath>
 #include <limits>
 
+#include "solver_internal.hpp"
 #include "teamstack/scaled_norm.hpp"
 #include "teamstack/solver.hpp"
 
 namespace teamstack {
+
+using solver_detail::scale_of;
 
 namespace {
 
@@ -61,7 +64,6 @@ inline void project(const double* Z, int r, int n, const double* v, double* out)
   }
 }
 
-inline double scale_of(double bound) { return std::max(1.0, std::abs(bound)); }
 
 }  // namespace
 
@@ -145,21 +147,8 @@ void HierarchySolver::solve_lexicographic(const std::vector<Level>& levels, Hier
   // Per-level residuals and active rows at the final q̇.
   for (int k = 0; k < p; ++k) {
     const Level& L = levels[k];
-    const int m = static_cast<int>(L.jacobian.rows());
-    LevelReport& rep = res.levels[k];
-    rep.active.clear();
-    ScaledNorm s2;
-    for (int i = 0; i < m; ++i) {
-      const double v = row_dot(L.jacobian, i, res.qdot.data()), lo = L.lo(i), hi = L.hi(i);
-      double w = 0.0;
-      if (v > hi) w = v - hi;
-      else if (v < lo) w = v - lo;
-      s2.add(w);
-      if (lo != hi && (v >= hi - options_.slack_tolerance * scale_of(hi) ||
-                       v <= lo + options_.slack_tolerance * scale_of(lo)))
-        rep.active.push_back(i);
-    }
-    rep.residual = s2.value();
+    solver_detail::report_at_solution(L, options_.slack_tolerance,
+                                      [&](int i) { return row_dot(L.jacobian, i, res.qdot.data()); }, res.levels[k]);
   }
 }
 

@@ -6,28 +6,32 @@
 // zero optimal slack, so the general path keeps every one of their rows as an inequality on
 // its own bounds and fixes none; level k* then minimizes ½‖J_{k*} q̇ − ė*‖² over that
 // polyhedron, a strictly convex QP with a unique solution, and the levels below k* have an
-// empty null space (only their residuals are reported). SparseQP solves that QP; when it
-// finds no common point (or stops at its cap) the general path runs.
+// empty null space (only their residuals are reported). SparseQP solves that QP.
+//
+// When it finds no common point, the least-violation step: for each level above k*, in
+// order, its optimal slack w* on the sparse rows (LeastViolation, KKT-certified) over the
+// levels above it as relaxed so far, then its own bounds relaxed to the values at the
+// optimum (rows with w*_i ≠ 0 end exactly where every lexicographic optimum has them). The
+// relaxed rows describe exactly the set the general path keeps (its fixed rows at their
+// values, its zero-slack rows on their bounds), so the QP on the relaxed bounds is the
+// lexicographic answer. When a level's optimum is not certified, or a QP stops at its cap,
+// the general path runs.
 #include <algorithm>
 #include <cmath>
 #include <limits>
 #include <sstream>
 
+#include "solver_internal.hpp"
 #include "teamstack/scaled_norm.hpp"
 #include "teamstack/solver.hpp"
 
 namespace teamstack {
 
-namespace {
+using solver_detail::scale_of;
 
-inline double scale_of(double bound) { return std::max(1.0, std::abs(bound)); }
-
-}  // namespace
-
-bool HierarchySolver::solve_fast_path(const std::vector<Level>& levels, HierarchyResult& res, bool prepared) {
-  if (!options_.fast_path) return false;
+int HierarchySolver::fast_path_level(const std::vector<Level>& levels) const {
   const int p = static_cast<int>(levels.size());
-  const int n = static_cast<int>(res.qdot.size());
+  const int n = p ? static_cast<int>(levels[0].jacobian.cols()) : 0;
   int ks = -1;
   for (int k = 0; k < p && ks < 0; ++k) {
     const Level& L = levels[static_cast<size_t>(k)];
@@ -39,104 +43,370 @@ bool HierarchySolver::solve_fast_path(const std::vector<Level>& levels, Hierarch
     int eq = 0;
     for (int i = 0; i < m; ++i) eq += L.lo(i) == L.hi(i);
     if (eq == 0) {
-      if (L.damping > 0.0) return false;
+      if (L.damping > 0.0) return -1;
       continue;
     }
-    if (eq < m) return false;  // a mixed level first: the general path
+    if (eq < m) return -1;  // a mixed level first: the general path
     ks = k;
   }
-  if (ks < 0) return false;
+  if (ks < 0) return -1;
+  const Level& E = levels[static_cast<size_t>(ks)];
+  if (E.damping > 0.0 || E.jacobian.rows() < n) return -1;
+  return ks;
+}
+
+void HierarchySolver::build_fast_rows(const std::vector<Level>& levels, int ks, bool reuse) {
+  if (reuse) return;
+  const int n = static_cast<int>(levels[0].jacobian.cols());
+  fast_ks_ = -1;
+  ++rows_version_;
+  fa_.clear(n);
+  frow0_.assign(static_cast<size_t>(ks) + 1, 0);
+  for (int k = 0; k < ks; ++k) {
+    const Level& L = levels[static_cast<size_t>(k)];
+    for (int i = 0; i < static_cast<int>(L.jacobian.rows()); ++i) fa_.push_dense_row(L.jacobian, i);
+    frow0_[static_cast<size_t>(k) + 1] = fa_.rows();
+  }
   const Level& E = levels[static_cast<size_t>(ks)];
   const int me = static_cast<int>(E.jacobian.rows());
-  if (E.damping > 0.0 || me < n) return false;
-
-  const bool reuse = prepared && cache_prepared_ && fast_ks_ == ks;
-  if (!reuse) {
-    fast_ks_ = -1;
-    cache_prepared_ = prepared;
-    fa_.clear(n);
-    for (int k = 0; k < ks; ++k) {
-      const Level& L = levels[static_cast<size_t>(k)];
-      for (int i = 0; i < static_cast<int>(L.jacobian.rows()); ++i) fa_.push_dense_row(L.jacobian, i);
-    }
-    fj_.clear(n);
-    bool identity = me == n;
-    for (int i = 0; i < me; ++i) {
-      fj_.push_dense_row(E.jacobian, i);
-      const int e0 = fj_.start[static_cast<size_t>(i)];
-      identity = identity && fj_.start[static_cast<size_t>(i) + 1] - e0 == 1 &&
-                 fj_.index[static_cast<size_t>(e0)] == i && fj_.value[static_cast<size_t>(e0)] == 1.0;
-    }
-    if (identity) {
-      qp_.set_identity_objective(n);
-      fast_objective_ = true;
-    } else {
-      fast_objective_ = qp_.set_objective(fj_);
-    }
-    fast_ks_ = ks;
+  fj_.clear(n);
+  bool identity = me == n;
+  for (int i = 0; i < me; ++i) {
+    fj_.push_dense_row(E.jacobian, i);
+    const int e0 = fj_.start[static_cast<size_t>(i)];
+    identity = identity && fj_.start[static_cast<size_t>(i) + 1] - e0 == 1 &&
+               fj_.index[static_cast<size_t>(e0)] == i && fj_.value[static_cast<size_t>(e0)] == 1.0;
   }
-  if (!fast_objective_) return false;
+  identity_objective_ = identity;
+  if (identity) {
+    qp_.set_identity_objective(n);
+    fast_objective_ = true;
+  } else {
+    fast_objective_ = qp_.set_objective(fj_);
+  }
+  fast_ks_ = ks;
+}
+
+void HierarchySolver::load_fast_bounds(const std::vector<Level>& levels, int ks) {
   const int ma = fa_.rows();
+  const int me = static_cast<int>(levels[static_cast<size_t>(ks)].jacobian.rows());
   if (flo_.size() < static_cast<size_t>(ma)) flo_.resize(static_cast<size_t>(ma));
   if (fhi_.size() < static_cast<size_t>(ma)) fhi_.resize(static_cast<size_t>(ma));
   if (ft_.size() < static_cast<size_t>(me)) ft_.resize(static_cast<size_t>(me));
-  {
-    int r = 0;
-    for (int k = 0; k < ks; ++k) {
-      const Level& L = levels[static_cast<size_t>(k)];
-      for (int i = 0; i < static_cast<int>(L.jacobian.rows()); ++i, ++r) {
-        flo_[static_cast<size_t>(r)] = L.lo(i);
-        fhi_[static_cast<size_t>(r)] = L.hi(i);
+  int r = 0;
+  for (int k = 0; k < ks; ++k) {
+    const Level& L = levels[static_cast<size_t>(k)];
+    for (int i = 0; i < static_cast<int>(L.jacobian.rows()); ++i, ++r) {
+      flo_[static_cast<size_t>(r)] = L.lo(i);
+      fhi_[static_cast<size_t>(r)] = L.hi(i);
+    }
+  }
+  const Level& E = levels[static_cast<size_t>(ks)];
+  for (int i = 0; i < me; ++i) ft_[static_cast<size_t>(i)] = E.lo(i);
+}
+
+bool HierarchySolver::relax_infeasible_levels(int ks, bool same_rows, double margin) {
+  const int n = fa_.cols;
+  if (slack_solvers_.size() < static_cast<size_t>(ks)) {
+    slack_solvers_.resize(static_cast<size_t>(ks));
+    slack_version_.resize(static_cast<size_t>(ks), -1);
+  }
+  if (fx_.size() < static_cast<size_t>(n)) fx_.resize(static_cast<size_t>(n));
+  if (fw_.size() < static_cast<size_t>(fa_.rows())) fw_.resize(static_cast<size_t>(fa_.rows()));
+  fslack_.assign(static_cast<size_t>(ks), 0.0);
+  fiter_.assign(static_cast<size_t>(ks), 0);
+  std::fill(fx_.begin(), fx_.begin() + n, 0.0);  // the first proximal centre; then each level's optimum
+  for (int k = 0; k < ks; ++k) {
+    const int first = frow0_[static_cast<size_t>(k)], last = frow0_[static_cast<size_t>(k) + 1];
+    if (first == last) continue;
+    LeastViolation& S = slack_solvers_[static_cast<size_t>(k)];
+    if (S.options().max_iterations != options_.max_iterations) {
+      LeastViolationOptions o = S.options();
+      o.max_iterations = options_.max_iterations;
+      S.set_options(o);
+    }
+    const bool ok = S.solve(fa_, first, last, flo_.data(), fhi_.data(), fx_.data(), fw_.data() + first, slack_report_,
+                            same_rows && slack_version_[static_cast<size_t>(k)] == rows_version_);
+    slack_version_[static_cast<size_t>(k)] = rows_version_;
+    fiter_[static_cast<size_t>(k)] = slack_report_.qp_iterations;
+    if (!ok) return false;
+    fslack_[static_cast<size_t>(k)] = scaled_norm(fw_.data() + first, last - first);
+    LeastViolation::relax(fa_, first, last, fx_.data(), flo_.data(), fhi_.data(), margin);
+  }
+  return true;
+}
+
+namespace {
+
+inline int find_root(std::vector<int>& parent, int c) {
+  while (parent[static_cast<size_t>(c)] != c) {
+    parent[static_cast<size_t>(c)] = parent[static_cast<size_t>(parent[static_cast<size_t>(c)])];
+    c = parent[static_cast<size_t>(c)];
+  }
+  return c;
+}
+
+}  // namespace
+
+int HierarchySolver::append_rank(double* rows, int mf, int c, int& nq) {
+  // rows: mf x c row-major. Projected off the basis Q (nq orthonormal vectors of length c) of
+  // the rows taken so far (twice: classical Gram-Schmidt with one re-orthogonalization), then
+  // the pivoted Gram-Schmidt of LevelFactor's rank rule: the row whose remaining norm is
+  // largest relative to its threshold max(absolute_tolerance, rank_tolerance × its own norm)
+  // joins while that ratio exceeds 1; the others are projected off it.
+  if (comp_r_.size() < static_cast<size_t>(2 * mf)) comp_r_.resize(static_cast<size_t>(2 * mf));
+  double* Q = comp_q_.data();
+  double* thr2 = comp_r_.data();  // per row: threshold² (< 0 once taken)
+  double* res2 = comp_r_.data() + mf;  // per row: remaining norm² (downdated)
+  auto dot = [c](const double* a, const double* b) {
+    double d = 0.0;
+    for (int l = 0; l < c; ++l) d += a[l] * b[l];
+    return d;
+  };
+  auto project_off = [&](double* v) {
+    for (int pass = 0; pass < 2; ++pass)
+      for (int q = 0; q < nq; ++q) {
+        const double* qc = Q + static_cast<size_t>(q) * c;
+        const double d = dot(qc, v);
+        for (int l = 0; l < c; ++l) v[l] -= d * qc[l];
+      }
+  };
+  for (int i = 0; i < mf; ++i) {
+    double* ri = rows + static_cast<size_t>(i) * c;
+    const double th = std::max(options_.absolute_tolerance, options_.rank_tolerance * std::sqrt(dot(ri, ri)));
+    thr2[i] = th * th;
+    project_off(ri);
+    res2[i] = dot(ri, ri);
+  }
+  int added = 0;
+  while (nq < c) {
+    int p = -1;
+    double best = 1.0;
+    for (int i = 0; i < mf; ++i)
+      if (thr2[i] >= 0.0 && res2[i] > best * thr2[i]) best = res2[i] / thr2[i], p = i;
+    if (p < 0) break;
+    double* rp = rows + static_cast<size_t>(p) * c;
+    const double exact = dot(rp, rp);
+    if (!(exact > thr2[p])) {  // the downdated norm was stale: refresh all and pick again
+      bool any = false;
+      for (int i = 0; i < mf; ++i)
+        if (thr2[i] >= 0.0) {
+          const double* ri = rows + static_cast<size_t>(i) * c;
+          res2[i] = dot(ri, ri);
+          any = any || res2[i] > thr2[i];
+        }
+      if (!any) break;
+      continue;
+    }
+    double* qn = Q + static_cast<size_t>(nq) * c;
+    std::copy(rp, rp + c, qn);
+    project_off(qn);
+    const double inv = 1.0 / std::sqrt(dot(qn, qn));
+    for (int l = 0; l < c; ++l) qn[l] *= inv;
+    ++nq;
+    ++added;
+    thr2[p] = -1.0;
+    for (int i = 0; i < mf; ++i) {
+      if (thr2[i] < 0.0) continue;
+      double* ri = rows + static_cast<size_t>(i) * c;
+      const double d = dot(qn, ri);
+      for (int l = 0; l < c; ++l) ri[l] -= d * qn[l];
+      res2[i] -= d * d;
+    }
+  }
+  return added;
+}
+
+void HierarchySolver::fixed_row_ranks(int ks) {
+  // Rows with nonzero optimal slack are fixed. The per-row rank rule (SolverOptions) does not
+  // depend on how rows split into components, so each set of columns the fixed rows couple is
+  // factored on its own, level by level, as the general path factors them on the null space
+  // of the levels above: O(c³) per component of c columns, not O(n³).
+  const int n = fa_.cols;
+  fast_rank_.assign(static_cast<size_t>(ks), 0);
+  comp_rows_.clear();
+  for (int r = 0; r < frow0_[static_cast<size_t>(ks)]; ++r) {
+    const double w = fw_[static_cast<size_t>(r)];
+    if (w == 0.0 || fa_.start[static_cast<size_t>(r) + 1] == fa_.start[static_cast<size_t>(r)]) continue;
+    const double bound = w > 0.0 ? fhi_[static_cast<size_t>(r)] - w : flo_[static_cast<size_t>(r)] - w;
+    if (std::abs(w) > options_.slack_tolerance * scale_of(bound)) comp_rows_.push_back(r);
+  }
+  // the same rows (prepared levels) and the same fixed ones as the last time: the same ranks
+  if (rank_version_ == rows_version_ && comp_rows_ == last_fixed_ && last_rank_.size() == static_cast<size_t>(ks)) {
+    fast_rank_ = last_rank_;
+    return;
+  }
+  last_fixed_ = comp_rows_;
+  rank_version_ = -1;
+  if (comp_rows_.empty()) {
+    last_rank_ = fast_rank_;
+    rank_version_ = rows_version_;
+    return;
+  }
+  for (auto* v : {&uf_, &comp_of_, &col_pos_}) if (v->size() < static_cast<size_t>(n)) v->resize(static_cast<size_t>(n));
+  for (int c = 0; c < n; ++c) uf_[static_cast<size_t>(c)] = c;
+  for (const int r : comp_rows_) {
+    const int e0 = fa_.start[static_cast<size_t>(r)], e1 = fa_.start[static_cast<size_t>(r) + 1];
+    const int a = find_root(uf_, fa_.index[static_cast<size_t>(e0)]);
+    for (int e = e0 + 1; e < e1; ++e) {
+      const int b = find_root(uf_, fa_.index[static_cast<size_t>(e)]);
+      if (a != b) uf_[static_cast<size_t>(b)] = a;
+    }
+  }
+  // component ids (by first appearance), each component's columns and local positions
+  std::fill(comp_of_.begin(), comp_of_.begin() + n, -1);
+  std::fill(col_pos_.begin(), col_pos_.begin() + n, -1);
+  int nc = 0;
+  comp_start_.assign(1, 0);
+  for (const int r : comp_rows_)
+    for (int e = fa_.start[static_cast<size_t>(r)]; e < fa_.start[static_cast<size_t>(r) + 1]; ++e) {
+      const int c = fa_.index[static_cast<size_t>(e)];
+      const size_t root = static_cast<size_t>(find_root(uf_, c));
+      if (comp_of_[root] < 0) {
+        comp_of_[root] = nc++;
+        comp_start_.push_back(0);
+      }
+      if (col_pos_[static_cast<size_t>(c)] < 0) col_pos_[static_cast<size_t>(c)] = comp_start_[static_cast<size_t>(comp_of_[root]) + 1]++;
+    }
+  // the fixed rows grouped by component, in level order within each (counting sort)
+  comp_cols_.assign(static_cast<size_t>(nc) + 1, 0);  // row counts per component, then offsets
+  for (const int r : comp_rows_)
+    ++comp_cols_[static_cast<size_t>(comp_of_[static_cast<size_t>(find_root(uf_, fa_.index[static_cast<size_t>(fa_.start[static_cast<size_t>(r)])]))]) + 1];
+  for (int q = 0; q < nc; ++q) comp_cols_[static_cast<size_t>(q) + 1] += comp_cols_[static_cast<size_t>(q)];
+  fiter_.resize(static_cast<size_t>(ks) + comp_rows_.size());  // scratch after the ks counters
+  int* order = fiter_.data() + ks;
+  for (const int r : comp_rows_) {
+    const int id = comp_of_[static_cast<size_t>(find_root(uf_, fa_.index[static_cast<size_t>(fa_.start[static_cast<size_t>(r)])]))];
+    order[comp_cols_[static_cast<size_t>(id)]++] = r;
+  }
+  // comp_cols_[id] is now the end of component id's rows
+  int begin = 0;
+  for (int id = 0; id < nc; ++id) {
+    const int end = comp_cols_[static_cast<size_t>(id)];
+    const int cc = comp_start_[static_cast<size_t>(id) + 1];  // its column count
+    if (comp_q_.size() < static_cast<size_t>(cc) * cc) comp_q_.resize(static_cast<size_t>(cc) * cc);
+    int nq = 0, j = begin, level = 0;
+    while (j < end && nq < cc) {
+      while (order[j] >= frow0_[static_cast<size_t>(level) + 1]) ++level;
+      int mf = 0;
+      while (j + mf < end && order[j + mf] < frow0_[static_cast<size_t>(level) + 1]) ++mf;
+      if (comp_j_.size() < static_cast<size_t>(mf) * cc) comp_j_.resize(static_cast<size_t>(mf) * cc);
+      std::fill(comp_j_.begin(), comp_j_.begin() + static_cast<long>(mf) * cc, 0.0);
+      for (int q = 0; q < mf; ++q) {
+        const int r = order[j + q];
+        for (int e = fa_.start[static_cast<size_t>(r)]; e < fa_.start[static_cast<size_t>(r) + 1]; ++e)
+          comp_j_[static_cast<size_t>(q) * static_cast<size_t>(cc) +
+                  static_cast<size_t>(col_pos_[static_cast<size_t>(fa_.index[static_cast<size_t>(e)])])] =
+              fa_.value[static_cast<size_t>(e)];
+      }
+      fast_rank_[static_cast<size_t>(level)] += append_rank(comp_j_.data(), mf, cc, nq);
+      j += mf;
+    }
+    begin = end;
+  }
+  fiter_.resize(static_cast<size_t>(ks));
+  last_rank_ = fast_rank_;
+  rank_version_ = rows_version_;
+}
+
+void HierarchySolver::fast_path_reports(const std::vector<Level>& levels, int ks, bool least, HierarchyResult& res) {
+  // As the general path gives them: the levels above k* fix their rows with nonzero slack
+  // (none when their rows have a common point); level k* fixes every direction left; the
+  // levels below have no null space.
+  const int p = static_cast<int>(levels.size());
+  const int n = static_cast<int>(res.qdot.size());
+  const double* x = res.qdot.data();
+  int above = 0;
+  for (int k = 0; k < p; ++k) {
+    const Level& L = levels[static_cast<size_t>(k)];
+    LevelReport& rep = res.levels[static_cast<size_t>(k)];
+    rep.hit_cap = false;
+    if (k < ks) {
+      const int r0 = frow0_[static_cast<size_t>(k)];
+      solver_detail::report_at_solution(L, options_.slack_tolerance, [&](int i) { return fa_.dot(r0 + i, x); }, rep);
+      rep.rank = least ? fast_rank_[static_cast<size_t>(k)] : 0;
+      rep.iterations = least ? fiter_[static_cast<size_t>(k)] : 0;
+      rep.slack_norm = least ? fslack_[static_cast<size_t>(k)] : rep.residual;
+      above += rep.rank;
+    } else {
+      const int m = static_cast<int>(L.jacobian.rows());
+      solver_detail::report_at_solution(
+          L, options_.slack_tolerance,
+          [&](int i) {
+            const double* a = L.jacobian.data() + i;
+            double v = 0.0;
+            for (int l = 0; l < n; ++l) v += a[static_cast<size_t>(l) * m] * x[l];
+            return v;
+          },
+          rep);
+      rep.rank = k == ks ? n - above : 0;
+      rep.iterations = k == ks ? qp_report_.iterations : 0;
+      rep.slack_norm = rep.residual;
+    }
+  }
+}
+
+bool HierarchySolver::solve_fast_path(const std::vector<Level>& levels, HierarchyResult& res, bool prepared) {
+  if (!options_.fast_path) return false;
+  const int ks = fast_path_level(levels);
+  if (ks < 0) return false;
+  const bool reuse = prepared && cache_prepared_ && fast_ks_ == ks;
+  if (!reuse) cache_prepared_ = prepared;
+  build_fast_rows(levels, ks, reuse);
+  if (!fast_objective_) return false;
+  load_fast_bounds(levels, ks);
+  double* x = res.qdot.data();
+  for (SparseQP* q : {&qp_, &lqp_})
+    if (q->options().max_iterations != options_.max_iterations) {
+      SparseQPOptions qo = q->options();
+      qo.max_iterations = options_.max_iterations;
+      q->set_options(qo);
+    }
+  // The route the last answer took: a stack that needed the least-violation step usually
+  // needs it again at the next control step (when every level turns out feasible, it gives
+  // the same answer, and the next solve tries the plain QP again).
+  if (!last_least_) {
+    if (reuse && qp_version_ == rows_version_) qp_.assume_same_rows();  // only the bounds changed
+    qp_version_ = rows_version_;
+    if (qp_.solve(fa_, flo_.data(), fhi_.data(), ft_.data(), x, qp_report_)) {
+      res.fast_path = true;
+      fast_path_reports(levels, ks, false, res);
+      return true;
+    }
+    // no common point, or its cap (degenerate rows without a common point can keep the dual
+    // iteration from proving it): the least-violation step, right either way
+  }
+  // No common point: the least-violation step, then the QP on the relaxed bounds.
+  last_least_ = false;
+  bool solved = false;
+  if (relax_infeasible_levels(ks, reuse, 0.0)) {
+    if (lqp_objective_ != rows_version_) {
+      if (identity_objective_) {
+        lqp_.set_identity_objective(fa_.cols);
+        lqp_objective_ = rows_version_;
+      } else if (lqp_.set_objective(fj_)) {
+        lqp_objective_ = rows_version_;
       }
     }
-    for (int i = 0; i < me; ++i) ft_[static_cast<size_t>(i)] = E.lo(i);
+    if (lqp_objective_ == rows_version_) {
+      if (reuse && lqp_version_ == rows_version_) lqp_.assume_same_rows();
+      lqp_version_ = rows_version_;
+      // the relaxed rows with nonzero slack hold the set on a face of theirs: when round-off
+      // makes it look empty to the QP (infeasible), the general path answers
+      solved = lqp_.solve(fa_, flo_.data(), fhi_.data(), ft_.data(), x, qp_report_);
+    }
   }
-  double* x = res.qdot.data();
-  if (qp_.options().max_iterations != options_.max_iterations) {
-    SparseQPOptions qo = qp_.options();
-    qo.max_iterations = options_.max_iterations;
-    qp_.set_options(qo);
-  }
-  if (reuse) qp_.assume_same_rows();  // prepared levels: the rows are those of the last solve
-  if (!qp_.solve(fa_, flo_.data(), fhi_.data(), ft_.data(), x, qp_report_)) {
+  if (!solved) {
     res.fast_path_fallback = true;
     return false;
   }
+  fixed_row_ranks(ks);
+  bool slack = false;  // some level above k* has nonzero slack
+  for (int k = 0; k < ks; ++k) slack = slack || fslack_[static_cast<size_t>(k)] > 0.0;
+  last_least_ = slack;
   res.fast_path = true;
-  // Reports as the general path gives them: the levels above k* fix nothing (rank 0) and
-  // have zero slack; level k* fixes every direction; the levels below have no null space.
-  int r = 0;
-  for (int k = 0; k < p; ++k) {
-    const Level& L = levels[static_cast<size_t>(k)];
-    const int m = static_cast<int>(L.jacobian.rows());
-    LevelReport& rep = res.levels[static_cast<size_t>(k)];
-    rep.rows = m;
-    rep.rank = k == ks ? n : 0;
-    rep.iterations = k == ks ? qp_report_.iterations : 0;
-    rep.hit_cap = false;
-    rep.active.clear();
-    ScaledNorm s2;
-    for (int i = 0; i < m; ++i) {
-      double v;
-      if (k < ks) {
-        v = fa_.dot(r++, x);
-      } else {
-        const double* a = L.jacobian.data() + i;
-        v = 0.0;
-        for (int l = 0; l < n; ++l) v += a[static_cast<size_t>(l) * m] * x[l];
-      }
-      const double lo = L.lo(i), hi = L.hi(i);
-      double w = 0.0;
-      if (v > hi) w = v - hi;
-      else if (v < lo) w = v - lo;
-      s2.add(w);
-      if (lo != hi && (v >= hi - options_.slack_tolerance * scale_of(hi) ||
-                       v <= lo + options_.slack_tolerance * scale_of(lo)))
-        rep.active.push_back(i);
-    }
-    rep.residual = s2.value();
-    rep.slack_norm = rep.residual;
-  }
+  res.least_violation = slack;
+  fast_path_reports(levels, ks, true, res);
   return true;
 }
 

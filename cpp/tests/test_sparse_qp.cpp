@@ -181,7 +181,7 @@ static void fast_path_matches_general_path() {
   SolverOptions general;
   general.fast_path = false;
   HierarchySolver fast_solver, general_solver(general);
-  int used = 0, fell_back = 0;
+  int used = 0, fell_back = 0, least = 0;
   for (int trial = 0; trial < 300; ++trial) {
     const int n = 2 + trial % 6;
     std::vector<Level> L;
@@ -206,6 +206,8 @@ static void fast_path_matches_general_path() {
     const HierarchyResult a = fast_solver.solve(L), b = general_solver.solve(L);
     used += a.fast_path;
     fell_back += a.fast_path_fallback;
+    least += a.least_violation;
+    CHECK(!a.least_violation || a.fast_path, "least violation is a fast-path answer");
     CHECK(!b.fast_path, "general path forced");
     CHECK((a.qdot - b.qdot).norm() < 1e-8 * (1 + b.qdot.norm()), "fast path q̇ = general path q̇ (trial " +
                                                                      std::to_string(trial) + ")");
@@ -220,8 +222,13 @@ static void fast_path_matches_general_path() {
       CHECK(x.active == y.active, "active rows per level (trial " + std::to_string(trial) + ")");
     }
   }
-  CHECK(used > 50 && fell_back > 20, "both outcomes drawn: " + std::to_string(used) + " fast, " +
-                                         std::to_string(fell_back) + " fallbacks");
+  // the infeasible prefixes are answered by the least-violation step; the general path only
+  // for the few whose level optimum is not certified (ill-conditioned rows)
+  std::printf("fast path vs general path: %d fast (%d after the least-violation step), %d fallbacks\n", used, least,
+              fell_back);
+  CHECK(used > 50 && least > 20 && fell_back * 5 < least,
+        "outcomes drawn: " + std::to_string(used) + " fast, " + std::to_string(least) + " least violation, " +
+            std::to_string(fell_back) + " fallbacks");
 }
 
 int main() {

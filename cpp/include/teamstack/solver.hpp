@@ -25,6 +25,7 @@
 
 #include "teamstack/defaults.hpp"
 #include "teamstack/errors.hpp"
+#include "teamstack/least_violation.hpp"
 #include "teamstack/sparse_qp.hpp"
 
 namespace teamstack {
@@ -109,8 +110,13 @@ struct HierarchyResult {
   /// The answer came from the fast path (SolverOptions::fast_path); its QP's iterations are
   /// reported on the first level with equality rows.
   bool fast_path = false;
-  /// The fast path applied but its QP found the inequality rows above without a common point
-  /// or stopped at its cap: the general path gave the answer.
+  /// The fast path answered through its least-violation step and some inequality level above
+  /// the first equality level had no common point with the levels above it (nonzero optimal
+  /// slack): its slack was computed on the sparse rows (LeastViolation, KKT-certified) and its
+  /// bounds relaxed by it (docs/design.md#fast-path). Implies fast_path.
+  bool least_violation = false;
+  /// The fast path applied but could not answer (its QP stopped at its cap, or a level's least
+  /// violation was not certified): the general path gave the answer.
   bool fast_path_fallback = false;
 };
 
@@ -206,6 +212,9 @@ class HierarchySolver {
     warm_hard_.clear();
     warm_key_.clear();
     qp_.reset_warm_start();
+    lqp_.reset_warm_start();
+    last_least_ = false;
+    for (LeastViolation& s : slack_solvers_) s.reset_warm_start();
   }
 
  private:
@@ -216,12 +225,40 @@ class HierarchySolver {
   // Fast path (solver_fast_path.cpp): true when it gave the answer.
   /// prepared: called from solve_prepared() (what depends on the Jacobians may be reused).
   bool solve_fast_path(const std::vector<Level>& levels, HierarchyResult& result, bool prepared);
-  SparseQP qp_;
+  /// The fast path's steps.
+  int fast_path_level(const std::vector<Level>& levels) const;  // k*, or -1: not applicable
+  void build_fast_rows(const std::vector<Level>& levels, int ks, bool reuse);
+  void load_fast_bounds(const std::vector<Level>& levels, int ks);
+  /// Least-violation step: the optimal slack of each level above k*, in order, on the sparse
+  /// rows; relaxes flo_/fhi_ by it (margin: relative room added, see LeastViolation::relax).
+  /// False when a level's optimum was not certified.
+  bool relax_infeasible_levels(int ks, bool same_rows, double margin);
+  /// Per level above k*: the rank of its rows with nonzero slack on the null space of those
+  /// of the levels above (by components of the columns they couple), into fast_rank_.
+  void fixed_row_ranks(int ks);
+  void fast_path_reports(const std::vector<Level>& levels, int ks, bool least, HierarchyResult& result);
+  SparseQP qp_;       // the QP on the levels' own bounds
+  SparseQP lqp_;      // the same QP on the bounds relaxed by the least-violation step
   SparseQPReport qp_report_;
+  long rows_version_ = 0, qp_version_ = -1, lqp_version_ = -1, lqp_objective_ = -1;
+  std::vector<long> slack_version_;
+  bool last_least_ = false;  // the last fast-path answer needed the least-violation step
   SparseRows fa_, fj_;
   std::vector<double> flo_, fhi_, ft_;
+  std::vector<int> frow0_;                      // first row in fa_ of each level above k*
+  std::vector<LeastViolation> slack_solvers_;   // one per level above k* (warm starts)
+  LeastViolationReport slack_report_;
+  std::vector<double> fx_, fw_, fslack_;        // least violation: point, slacks, per-level ‖w‖
+  std::vector<int> fiter_, fast_rank_, uf_, comp_of_, col_pos_, comp_rows_, comp_start_, comp_cols_;
+  std::vector<double> comp_j_, comp_q_, comp_r_;
+  std::vector<int> last_fixed_, last_rank_;  // the ranks of the last fixed rows (rows_version_)
+  long rank_version_ = -1;
+  /// Rank the mf rows (mf x c row-major, overwritten) add to the orthonormal basis comp_q_ (c x nq) by
+  /// the per-row rank rule; appends their directions and returns how many.
+  int append_rank(double* rows, int mf, int c, int& nq);
   int fast_ks_ = -1;          // the first level with equality rows the cache was built for
   bool fast_objective_ = false;
+  bool identity_objective_ = false;
   std::vector<Level> prepared_;
   HierarchyResult prepared_result_;
   bool in_prepared_ = false;     // inside solve_prepared()

@@ -1,0 +1,120 @@
+// Least violation of one inequality level on sparse rows (docs/design.md#fast-path,
+// "Least violation"). Used by HierarchySolver's fast path and meant for
+// any caller that must find how far a set of bounds cannot hold below higher-priority bounds
+// (the controller's crowd step when its barriers cannot all hold). C++ only (not bound).
+//
+// Problem. Rows [0, first) of a CSR matrix with bounds lo ≤ a x ≤ hi are the levels above
+// ("hard": they must hold and have a common point); rows [first, last) are the level, whose
+// violation w_i(x) (a_i x − hi_i above, a_i x − lo_i below, 0 inside) is minimized:
+//
+//   w* = argmin ½‖w(x)‖²  over  x with the hard rows within their bounds.
+//
+// w* is unique (strictly convex in w) though the minimizing x is not.
+//
+// Method. A proximal-point iteration on the regularized slack QP in z = (x, v), w = s v:
+//
+//   min ½‖x − x_j‖² + ½‖v‖²  s.t.  hard rows on their bounds,  lo_i ≤ a_i x − s v_i ≤ hi_i,
+//
+// i.e. ½ε‖x − x_j‖² + ½‖w‖² up to the factor ε = s² (ε = regularization × the largest squared
+// row norm), solved by SparseQP (identity objective, rows still sparse: each level row gains one
+// entry), warm-started from its last working set; the next centre is x_{j+1}. Every step is
+// exact for its regularized problem, the iterates converge to a minimizer of the level's
+// violation (the proximal-point method), and once the working set has settled each step shrinks
+// the error in the directions the level's rows see by about ε / (σ² + ε).
+//
+// Certificate. After each step the level's KKT conditions are checked from the iterate itself:
+// with w = w(x) (the violation at x, not the QP's variable) and the hard rows' multipliers
+// ν_q = ε λ_q side_q of the QP's working set (λ_q ≥ 0, so each ν has the sign its bound needs,
+// and those rows are at their bounds),
+//
+//   ‖Σ_i w_i a_i + Σ_q ν_q c_q‖∞ ≤ kkt_tolerance × (1 + Σ |w_i| ‖a_i‖∞ + Σ |ν_q| ‖c_q‖∞)
+//
+// and every hard row within its bounds; together these say x minimizes ½‖w(x)‖² over the hard
+// rows (convex problem: KKT is sufficient). Once an iterate passes, it is polished by steps of
+// a second regularized QP with a larger ε (less cancellation, so a lower round-off floor)
+// while each halves the stationarity, and the best certified point is returned; if none
+// passes within max_refinements steps, or the QP stops (cap, or the hard rows have no common
+// point), solve() returns false and the caller takes its general method.
+//
+// Allocation: none once the workspace has grown to the problem's shape.
+#pragma once
+
+#include <vector>
+
+#include "teamstack/sparse_qp.hpp"
+
+namespace teamstack {
+
+struct LeastViolationOptions {
+  /// ε relative to the largest squared row norm of rows [0, last).
+  double regularization = 1e-3;
+  /// Proximal steps allowed until the certificate passes (each one warm-started QP solve,
+  /// usually of one QP iteration).
+  int max_refinements = 200;
+  /// Polish: ε of the steps taken once certified, relative as `regularization` (a larger ε
+  /// converges more slowly but its solves lose fewer digits to cancellation: the multipliers
+  /// grow as ‖w‖/ε), and the most such steps (each must halve the stationarity).
+  double polish_regularization = 1.0;
+  int max_polish = 20;
+  /// Relative stationarity accepted by the certificate (see the header comment).
+  double kkt_tolerance = 1e-13;
+  /// Hard rows: allowed violation, × max(1, |bound|).
+  double feasibility_tolerance = 1e-9;
+  /// Iteration cap of each QP solve (0: SparseQP's automatic cap).
+  int max_iterations = 0;
+};
+
+struct LeastViolationReport {
+  bool certified = false;   ///< the KKT certificate passed (x, w are the level's optimum)
+  bool infeasible = false;  ///< the QP found the hard rows without a common point
+  bool hit_cap = false;     ///< a QP solve stopped at its iteration cap
+  int qp_iterations = 0;    ///< summed over the proximal steps
+  int refinements = 0;      ///< proximal steps taken
+  double stationarity = 0;  ///< the certificate's relative stationarity at the returned x
+};
+
+class LeastViolation {
+ public:
+  explicit LeastViolation(LeastViolationOptions options = {}) : options_(options) {}
+  const LeastViolationOptions& options() const { return options_; }
+  void set_options(const LeastViolationOptions& o) { options_ = o; }
+
+  /// rows: CSR (rows.cols = n); rows [0, first) hard, [first, last) the level, rows beyond
+  /// last ignored. lo, hi: bounds of rows [0, last) (±inf allowed, lo <= hi).
+  /// x (n): in, the first proximal centre (any point; a point of the hard rows is best);
+  /// out, a minimizer. w (last − first): out, the violation of the level's rows at x.
+  /// same_rows: rows [0, last) and their row norms are those of the previous call (only the
+  /// bounds changed), so the QP keeps its factor. Returns report.certified.
+  bool solve(const SparseRows& rows, int first, int last, const double* lo, const double* hi, double* x, double* w,
+             LeastViolationReport& report, bool same_rows = false);
+
+  /// Relaxes the level's bounds to the optimum found: for rows [first, last) violated at x,
+  /// lo_i ← a_i x − δ_i below, hi_i ← a_i x + δ_i above, δ_i = margin × max(1, |a_i x|). With x
+  /// a certified minimizer and margin 0, the relaxed rows and the hard rows describe exactly the
+  /// velocities that keep this level at its optimum (every such point has the unique slack w*),
+  /// so the level can then be treated as feasible; the margin (round-off scale) keeps that set,
+  /// which lies on a face of the relaxed rows, from looking empty to a solver by round-off.
+  static void relax(const SparseRows& rows, int first, int last, const double* x, double* lo, double* hi,
+                    double margin = 0.0);
+
+  void reset_warm_start() {
+    qp_[0].reset_warm_start();
+    qp_[1].reset_warm_start();
+  }
+
+ private:
+  /// One proximal step of phase ph from the centre t_ into z_; w and the certificate's
+  /// stationarity and feasibility at the new point. False when the QP stopped.
+  bool prox_step(int ph, const SparseRows& rows, int first, int last, const double* lo, const double* hi, double* w,
+                 LeastViolationReport& rep, double& stationarity, bool& feasible);
+  LeastViolationOptions options_;
+  SparseQP qp_[2];     // per phase (its own rows: warm starts and factors kept)
+  SparseQPReport qrep_;
+  SparseRows aug_[2];  // rows [0, last) with −s e_{n+i} appended to level row i
+  bool keep_[2] = {false, false};  // aug_[ph] is what qp_[ph] solved last
+  std::vector<double> t_, z_, r_, anorm_, wbest_;
+  int built_n_ = -1, built_first_ = -1, built_last_ = -1;
+  double eps_[2] = {0.0, 0.0};
+};
+
+}  // namespace teamstack
