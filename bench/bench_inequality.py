@@ -17,8 +17,9 @@ Problems, built as the controller's limits and barrier rows are (docs/design.md#
 "crowd N": N robots on a circle of radius R = max(1, N·0.35/π) going to the
 antipodal points, snapshot at 45 % of the way (the crowded middle), with seeded
 jitter. The robots of this snapshot overlap (they move on straight lines), so the
-barrier level is infeasible within the speed limits: least violation, the general
-lexicographic path.
+barrier level is infeasible within the speed limits: least violation, answered by the
+fast path's least-violation step (docs/design.md#fast-path) or, when that gives way,
+by the general lexicographic path (the "path" column says which).
 "packed N": the crowded middle as a barrier-controlled crowd has it: N robots on a
 jittered hexagonal grid with centre distances above d_s (no overlap), each going to
 the antipodal point of the circle of radius R: the barrier rows have a common point,
@@ -255,7 +256,8 @@ def main():
         caps = [k for k, r in enumerate(rw.levels) if r.hit_cap]
         if caps:
             notes.append(f"{name}: teamstack hit the iteration cap on levels {caps}")
-        path = "fast" if rp.fast_path else ("general (fallback)" if rp.fast_path_fallback else "general")
+        path = ("fast + least violation" if rp.least_violation else "fast") if rp.fast_path else (
+            "general (fallback)" if rp.fast_path_fallback else "general")
         ours = violations(levels, rw.qdot)
         dv = ratio = "n/a"
         td = ("n/a", "n/a")

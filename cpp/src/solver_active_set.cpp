@@ -154,12 +154,30 @@ void HierarchySolver::solve_lexicographic(const std::vector<Level>& levels, Hier
 
 void HierarchySolver::solve_level_qp(const std::vector<Level>& levels, int k, const double* Z, int r,
                                      LevelReport& rep) {
-  const bool final = k < 0;
-  const Level* L = final ? nullptr : &levels[static_cast<size_t>(k)];
-  const int n = static_cast<int>(levels[0].jacobian.cols());
-  const int m = final ? 0 : static_cast<int>(L->jacobian.rows());
-  const double lam = final ? 0.0 : L->damping;
-  const int nh = static_cast<int>(hard_.size());
+  LevelQP c;
+  c.levels = &levels;
+  c.final = k < 0;
+  c.k = k;
+  c.L = c.final ? nullptr : &levels[static_cast<size_t>(k)];
+  c.Z = Z;
+  c.r = r;
+  c.n = static_cast<int>(levels[0].jacobian.cols());
+  c.m = c.final ? 0 : static_cast<int>(c.L->jacobian.rows());
+  c.lam = c.final ? 0.0 : c.L->damping;
+  c.nh = static_cast<int>(hard_.size());
+  level_qp_buffers(c);
+  rep.iterations = 0;
+  rep.hit_cap = false;
+  level_qp_start(c);
+  if (r == 0) return;
+  const bool guess = level_qp_warm_guess(c, rep);
+  if (guess && rep.iterations == 1) return;  // the guess held: one solve
+  level_qp_primal(c, guess, rep);
+}
+
+// Workspace of the level (grown, never shrunk) and q̇_{k−1} kept as x0_.
+void HierarchySolver::level_qp_buffers(LevelQP& c) {
+  const int n = c.n, m = c.m, nh = c.nh;
   grow(state_, static_cast<size_t>(m));
   grow(cold_state_, static_cast<size_t>(m));
   grow(lv_, static_cast<size_t>(m));
@@ -172,16 +190,27 @@ void HierarchySolver::solve_level_qp(const std::vector<Level>& levels, int k, co
   grow(tw_, static_cast<size_t>(std::max(m, nh)));
   grow(bw_, static_cast<size_t>(std::max(m, nh)));
   std::copy(x_.begin(), x_.begin() + n, x0_.begin());
-  double* x = x_.data();
-  double* xs = xs_.data();
-  rep.iterations = 0;
-  rep.hit_cap = false;
+  c.x = x_.data();
+  c.xs = xs_.data();
+}
 
+void HierarchySolver::level_qp_start(LevelQP& c) {
+  [[maybe_unused]] const std::vector<Level>& levels = *c.levels;
+  [[maybe_unused]] const Level* L = c.L;
+  [[maybe_unused]] const double* Z = c.Z;
+  [[maybe_unused]] const int k = c.k, r = c.r, n = c.n, m = c.m, nh = c.nh;
+  [[maybe_unused]] const double lam = c.lam;
+  [[maybe_unused]] const bool final = c.final;
+  [[maybe_unused]] int& nw = c.nw;
+  [[maybe_unused]] int& mo = c.mo;
+  [[maybe_unused]] double* x = c.x;
+  [[maybe_unused]] double* xs = c.xs;
   // Row norms, values at q̇_{k−1} and the cold working set: the previous solve's active
   // sides, and every row violated at q̇_{k−1} (a row out of the working set must hold its
   // bounds); the hard rows keep what the level above left held.
-  std::vector<signed char>* warm = nullptr;
-  if (!final && warm_[static_cast<size_t>(k)].size() == static_cast<size_t>(m)) warm = &warm_[static_cast<size_t>(k)];
+  c.warm = nullptr;
+  if (!final && warm_[static_cast<size_t>(k)].size() == static_cast<size_t>(m)) c.warm = &warm_[static_cast<size_t>(k)];
+  std::vector<signed char>* warm = c.warm;
   for (int i = 0; i < m; ++i) {
     const double lo = L->lo(i), hi = L->hi(i);
     double s2 = 0.0;
@@ -210,110 +239,165 @@ void HierarchySolver::solve_level_qp(const std::vector<Level>& levels, int k, co
     const HardRow& h = hard_[j];
     hv_[j] = row_dot(levels[h.level].jacobian, h.row, x);
   }
+}
 
-  // --- the pieces of an iteration
-  int nw = 0, mo = 0;
-  // Hard working set on Z, kept linearly independent: null basis Z2 in hard_factor_.
-  auto factor_hard = [&]() {
-    for (;;) {
-      hard_w_.clear();
-      for (int j = 0; j < nh; ++j)
-        if (hard_[j].state != kFree) hard_w_.push_back(j);
-      nw = static_cast<int>(hard_w_.size());
-      grow(jw_, static_cast<size_t>(std::max(nw, 1)) * n);
-      for (int q = 0; q < nw; ++q) {
-        const HardRow& h = hard_[hard_w_[q]];
-        row_copy(levels[h.level].jacobian, h.row, jw_.data() + q, nw);
-      }
-      hard_factor_.factor(Z, r, jw_.data(), nw, nw, n, 0.0, options_);
-      if (hard_factor_.rank() == nw) break;
-      for (int q = hard_factor_.rank(); q < nw; ++q) hard_[hard_w_[hard_factor_.pivot(q)]].state = kFree;
-    }
-  };
-  // The working set's equality-constrained problem from a point x on the held hard rows: xs.
-  auto solve_eqp = [&]() {
-    const double* Z2 = hard_factor_.null_basis();
-    const int r2 = hard_factor_.nullity();
-    mo = 0;
-    if (final) {
-      project(Z2, r2, n, x, pz_.data());
-      for (int l = 0; l < n; ++l) xs[l] = x[l] - pz_[l];
-      return;
-    }
-    obj_rows_.clear();
-    for (int i = 0; i < m; ++i)
-      if (state_[i] == kEquality || state_[i] == kUpper || state_[i] == kLower) obj_rows_.push_back(i);
-    mo = static_cast<int>(obj_rows_.size());
-    grow(jo_, static_cast<size_t>(std::max(mo, 1)) * n);
-    for (int q = 0; q < mo; ++q) {
-      const int i = obj_rows_[q];
-      row_copy(L->jacobian, i, jo_.data() + q, mo);
-      tw_[q] = state_[i] == kUpper ? L->hi(i) : L->lo(i);
-      bw_[q] = tw_[q] - lv_[i];
-    }
-    std::copy(x, x + n, xs);
-    if (lam > 0.0) {
-      // min ‖J (x + Z2 v) − t‖² + λ²‖x − x0 + Z2 v‖²: with u = v + Z2ᵀ(x − x0), a damped
-      // least squares in u from the point x − Z2 Z2ᵀ (x − x0).
-      for (int l = 0; l < n; ++l) d_[l] = x[l] - x0_[l];
-      project(Z2, r2, n, d_.data(), pz_.data());
-      for (int l = 0; l < n; ++l) xs[l] -= pz_[l];
-      for (int q = 0; q < mo; ++q) bw_[q] += row_dot(L->jacobian, obj_rows_[q], pz_.data());
-    }
-    if (mo > 0 && r2 > 0) {
-      obj_factor_.factor(Z2, r2, jo_.data(), mo, mo, n, lam, options_);
-      obj_factor_.solve(bw_.data(), xs);
-    }
-  };
-  // At the working set's optimum x: the row whose multiplier has the wrong sign the most
-  // (>= 0: level row; < -1: hard row −2 − j), or -1 when x is optimal.
-  auto wrong_sign = [&]() -> int {
-    int drop = -1;
-    double worst = 0.0;
-    for (int i = 0; i < m; ++i) {
-      const signed char st = state_[i];
-      if (st != kUpper && st != kLower) continue;
-      const double bound = st == kUpper ? L->hi(i) : L->lo(i);
-      const double w = lv_[i] - bound;  // its multiplier: >= 0 at hi, <= 0 at lo
-      const double an = std::max(an_[i], 1e-300);
-      const double wrong = (st == kUpper ? -w : w) / an;
-      if (wrong > 1e-12 * scale_of(bound) / an && wrong > worst) worst = wrong, drop = i;
-    }
-    if (drop >= 0 || nw == 0) return drop;
-    // g = −∇f at x; the hard rows' multipliers ν solve (C Z)ᵀ ν = −Zᵀ ∇f.
-    double gn2 = 0.0;
-    if (final) {
-      for (int l = 0; l < n; ++l) g_[l] = -x[l];
-    } else {
-      for (int l = 0; l < n; ++l) g_[l] = -lam * lam * (x[l] - x0_[l]);
-      for (int q = 0; q < mo; ++q) {
-        const int i = obj_rows_[q];
-        const double res_i = lv_[i] - tw_[q];
-        if (res_i == 0.0) continue;
-        const double* a = L->jacobian.data() + i;
-        for (int l = 0; l < n; ++l) g_[l] -= res_i * a[static_cast<size_t>(l) * m];
-      }
-    }
-    for (int l = 0; l < n; ++l) gn2 += g_[l] * g_[l];
-    hard_factor_.multipliers(g_.data(), nu_.data());
-    const double tol = 1e-10 * std::max(1.0, std::sqrt(gn2));
-    worst = 0.0;
+// Hard working set on Z, kept linearly independent: null basis Z2 in hard_factor_.
+void HierarchySolver::level_qp_factor_hard(LevelQP& c) {
+  [[maybe_unused]] const std::vector<Level>& levels = *c.levels;
+  [[maybe_unused]] const Level* L = c.L;
+  [[maybe_unused]] const double* Z = c.Z;
+  [[maybe_unused]] const int k = c.k, r = c.r, n = c.n, m = c.m, nh = c.nh;
+  [[maybe_unused]] const double lam = c.lam;
+  [[maybe_unused]] const bool final = c.final;
+  [[maybe_unused]] int& nw = c.nw;
+  [[maybe_unused]] int& mo = c.mo;
+  [[maybe_unused]] double* x = c.x;
+  [[maybe_unused]] double* xs = c.xs;
+  for (;;) {
+    hard_w_.clear();
+    for (int j = 0; j < nh; ++j)
+      if (hard_[j].state != kFree) hard_w_.push_back(j);
+    nw = static_cast<int>(hard_w_.size());
+    grow(jw_, static_cast<size_t>(std::max(nw, 1)) * n);
     for (int q = 0; q < nw; ++q) {
       const HardRow& h = hard_[hard_w_[q]];
-      // Held at hi (c q̇ <= hi): ν >= 0; held at lo: ν <= 0.
-      const double wrong = (h.state == kUpper ? -nu_[q] : nu_[q]) * h.norm;
-      if (wrong > tol && wrong > worst) worst = wrong, drop = -2 - hard_w_[q];
+      row_copy(levels[h.level].jacobian, h.row, jw_.data() + q, nw);
     }
-    return drop;
-  };
-  auto refresh_values = [&]() {
-    for (int i = 0; i < m; ++i) lv_[i] = row_dot(L->jacobian, i, x);
-    for (int j = 0; j < nh; ++j) hv_[j] = row_dot(levels[hard_[j].level].jacobian, hard_[j].row, x);
-  };
+    hard_factor_.factor(Z, r, jw_.data(), nw, nw, n, 0.0, options_);
+    if (hard_factor_.rank() == nw) break;
+    for (int q = hard_factor_.rank(); q < nw; ++q) hard_[hard_w_[hard_factor_.pivot(q)]].state = kFree;
+  }
+}
 
+// The working set's equality-constrained problem from a point x on the held hard rows: xs.
+void HierarchySolver::level_qp_solve_eqp(LevelQP& c) {
+  [[maybe_unused]] const std::vector<Level>& levels = *c.levels;
+  [[maybe_unused]] const Level* L = c.L;
+  [[maybe_unused]] const double* Z = c.Z;
+  [[maybe_unused]] const int k = c.k, r = c.r, n = c.n, m = c.m, nh = c.nh;
+  [[maybe_unused]] const double lam = c.lam;
+  [[maybe_unused]] const bool final = c.final;
+  [[maybe_unused]] int& nw = c.nw;
+  [[maybe_unused]] int& mo = c.mo;
+  [[maybe_unused]] double* x = c.x;
+  [[maybe_unused]] double* xs = c.xs;
+  const double* Z2 = hard_factor_.null_basis();
+  const int r2 = hard_factor_.nullity();
+  mo = 0;
+  if (final) {
+    project(Z2, r2, n, x, pz_.data());
+    for (int l = 0; l < n; ++l) xs[l] = x[l] - pz_[l];
+    return;
+  }
+  obj_rows_.clear();
+  for (int i = 0; i < m; ++i)
+    if (state_[i] == kEquality || state_[i] == kUpper || state_[i] == kLower) obj_rows_.push_back(i);
+  mo = static_cast<int>(obj_rows_.size());
+  grow(jo_, static_cast<size_t>(std::max(mo, 1)) * n);
+  for (int q = 0; q < mo; ++q) {
+    const int i = obj_rows_[q];
+    row_copy(L->jacobian, i, jo_.data() + q, mo);
+    tw_[q] = state_[i] == kUpper ? L->hi(i) : L->lo(i);
+    bw_[q] = tw_[q] - lv_[i];
+  }
+  std::copy(x, x + n, xs);
+  if (lam > 0.0) {
+    // min ‖J (x + Z2 v) − t‖² + λ²‖x − x0 + Z2 v‖²: with u = v + Z2ᵀ(x − x0), a damped
+    // least squares in u from the point x − Z2 Z2ᵀ (x − x0).
+    for (int l = 0; l < n; ++l) d_[l] = x[l] - x0_[l];
+    project(Z2, r2, n, d_.data(), pz_.data());
+    for (int l = 0; l < n; ++l) xs[l] -= pz_[l];
+    for (int q = 0; q < mo; ++q) bw_[q] += row_dot(L->jacobian, obj_rows_[q], pz_.data());
+  }
+  if (mo > 0 && r2 > 0) {
+    obj_factor_.factor(Z2, r2, jo_.data(), mo, mo, n, lam, options_);
+    obj_factor_.solve(bw_.data(), xs);
+  }
+}
+
+// At the working set's optimum x: the row whose multiplier has the wrong sign the most
+// (>= 0: level row; < -1: hard row −2 − j), or -1 when x is optimal.
+int HierarchySolver::level_qp_wrong_sign(LevelQP& c) {
+  [[maybe_unused]] const std::vector<Level>& levels = *c.levels;
+  [[maybe_unused]] const Level* L = c.L;
+  [[maybe_unused]] const double* Z = c.Z;
+  [[maybe_unused]] const int k = c.k, r = c.r, n = c.n, m = c.m, nh = c.nh;
+  [[maybe_unused]] const double lam = c.lam;
+  [[maybe_unused]] const bool final = c.final;
+  [[maybe_unused]] int& nw = c.nw;
+  [[maybe_unused]] int& mo = c.mo;
+  [[maybe_unused]] double* x = c.x;
+  [[maybe_unused]] double* xs = c.xs;
+  int drop = -1;
+  double worst = 0.0;
+  for (int i = 0; i < m; ++i) {
+    const signed char st = state_[i];
+    if (st != kUpper && st != kLower) continue;
+    const double bound = st == kUpper ? L->hi(i) : L->lo(i);
+    const double w = lv_[i] - bound;  // its multiplier: >= 0 at hi, <= 0 at lo
+    const double an = std::max(an_[i], 1e-300);
+    const double wrong = (st == kUpper ? -w : w) / an;
+    if (wrong > 1e-12 * scale_of(bound) / an && wrong > worst) worst = wrong, drop = i;
+  }
+  if (drop >= 0 || nw == 0) return drop;
+  // g = −∇f at x; the hard rows' multipliers ν solve (C Z)ᵀ ν = −Zᵀ ∇f.
+  double gn2 = 0.0;
+  if (final) {
+    for (int l = 0; l < n; ++l) g_[l] = -x[l];
+  } else {
+    for (int l = 0; l < n; ++l) g_[l] = -lam * lam * (x[l] - x0_[l]);
+    for (int q = 0; q < mo; ++q) {
+      const int i = obj_rows_[q];
+      const double res_i = lv_[i] - tw_[q];
+      if (res_i == 0.0) continue;
+      const double* a = L->jacobian.data() + i;
+      for (int l = 0; l < n; ++l) g_[l] -= res_i * a[static_cast<size_t>(l) * m];
+    }
+  }
+  for (int l = 0; l < n; ++l) gn2 += g_[l] * g_[l];
+  hard_factor_.multipliers(g_.data(), nu_.data());
+  const double tol = 1e-10 * std::max(1.0, std::sqrt(gn2));
+  worst = 0.0;
+  for (int q = 0; q < nw; ++q) {
+    const HardRow& h = hard_[hard_w_[q]];
+    // Held at hi (c q̇ <= hi): ν >= 0; held at lo: ν <= 0.
+    const double wrong = (h.state == kUpper ? -nu_[q] : nu_[q]) * h.norm;
+    if (wrong > tol && wrong > worst) worst = wrong, drop = -2 - hard_w_[q];
+  }
+  return drop;
+}
+
+void HierarchySolver::level_qp_refresh(LevelQP& c) {
+  [[maybe_unused]] const std::vector<Level>& levels = *c.levels;
+  [[maybe_unused]] const Level* L = c.L;
+  [[maybe_unused]] const double* Z = c.Z;
+  [[maybe_unused]] const int k = c.k, r = c.r, n = c.n, m = c.m, nh = c.nh;
+  [[maybe_unused]] const double lam = c.lam;
+  [[maybe_unused]] const bool final = c.final;
+  [[maybe_unused]] int& nw = c.nw;
+  [[maybe_unused]] int& mo = c.mo;
+  [[maybe_unused]] double* x = c.x;
+  [[maybe_unused]] double* xs = c.xs;
+  for (int i = 0; i < m; ++i) lv_[i] = row_dot(L->jacobian, i, x);
+  for (int j = 0; j < nh; ++j) hv_[j] = row_dot(levels[hard_[j].level].jacobian, hard_[j].row, x);
+}
+
+// The warm guess: true when it was tried (rep.iterations = 1 when it held).
+bool HierarchySolver::level_qp_warm_guess(LevelQP& c, LevelReport& rep) {
+  [[maybe_unused]] const std::vector<Level>& levels = *c.levels;
+  [[maybe_unused]] const Level* L = c.L;
+  [[maybe_unused]] const double* Z = c.Z;
+  [[maybe_unused]] const int k = c.k, r = c.r, n = c.n, m = c.m, nh = c.nh;
+  [[maybe_unused]] const double lam = c.lam;
+  [[maybe_unused]] const bool final = c.final;
+  [[maybe_unused]] int& nw = c.nw;
+  [[maybe_unused]] int& mo = c.mo;
+  [[maybe_unused]] double* x = c.x;
+  [[maybe_unused]] double* xs = c.xs;
   // --- warm guess: the previous solve's working sets (level rows and hard rows) as they
   // were, solved directly; kept when the result is feasible and its multipliers are right.
   std::vector<signed char>* warm_hard = final ? nullptr : &warm_hard_[static_cast<size_t>(k)];
+  std::vector<signed char>* warm = c.warm;
   bool guess = warm && warm_hard && warm_hard->size() == static_cast<size_t>(nh);
   for (int j = 0; guess && j < nh; ++j)
     guess = warm_key_[static_cast<size_t>(k)][j] == static_cast<long>(hard_[j].level) * (1L << 32) + hard_[j].row;
@@ -325,17 +409,17 @@ void HierarchySolver::solve_level_qp(const std::vector<Level>& levels, int k, co
       hard_cold_[j] = hard_[j].state;
       hard_[j].state = (*warm_hard)[j];
     }
-    factor_hard();
+    level_qp_factor_hard(c);
     // a point on the held hard rows: x0 + the minimum-norm correction in span Z
     for (int q = 0; q < nw; ++q) {
       const HardRow& h = hard_[hard_w_[q]];
       bw_[q] = (h.state == kUpper ? h.hi : h.lo) - hv_[hard_w_[q]];
     }
     if (nw > 0) hard_factor_.solve(bw_.data(), x);
-    refresh_values();
-    solve_eqp();
+    level_qp_refresh(c);
+    level_qp_solve_eqp(c);
     std::copy(xs, xs + n, x);
-    refresh_values();
+    level_qp_refresh(c);
     bool ok = true;
     for (int i = 0; ok && i < m; ++i)
       if (state_[i] == kFree)
@@ -343,25 +427,39 @@ void HierarchySolver::solve_level_qp(const std::vector<Level>& levels, int k, co
     for (int j = 0; ok && j < nh; ++j)
       if (hard_[j].state == kFree)
         ok = hv_[j] <= hard_[j].hi + 1e-12 * scale_of(hard_[j].hi) && hv_[j] >= hard_[j].lo - 1e-12 * scale_of(hard_[j].lo);
-    if (ok) ok = wrong_sign() == -1;
+    if (ok) ok = level_qp_wrong_sign(c) == -1;
     if (ok) {
       rep.iterations = 1;
-      return;
+      return true;
     }
     // back to the cold start at q̇_{k−1}
     std::copy(x0_.begin(), x0_.begin() + n, x);
-    refresh_values();
+    level_qp_refresh(c);
     for (int i = 0; i < m; ++i) std::swap(state_[i], cold_state_[i]);
     for (int j = 0; j < nh; ++j) hard_[j].state = hard_cold_[j];
   }
 
+  return guess;
+}
+
+void HierarchySolver::level_qp_primal(LevelQP& c, bool guess, LevelReport& rep) {
+  [[maybe_unused]] const std::vector<Level>& levels = *c.levels;
+  [[maybe_unused]] const Level* L = c.L;
+  [[maybe_unused]] const double* Z = c.Z;
+  [[maybe_unused]] const int k = c.k, r = c.r, n = c.n, m = c.m, nh = c.nh;
+  [[maybe_unused]] const double lam = c.lam;
+  [[maybe_unused]] const bool final = c.final;
+  [[maybe_unused]] int& nw = c.nw;
+  [[maybe_unused]] int& mo = c.mo;
+  [[maybe_unused]] double* x = c.x;
+  [[maybe_unused]] double* xs = c.xs;
   // --- primal active set from q̇_{k−1}
   const int cap = options_.max_iterations > 0 ? options_.max_iterations : 3 * (m + nh) + 20;
   int it = 0;
   bool optimal = false;
   for (; it < cap; ++it) {
-    factor_hard();
-    solve_eqp();
+    level_qp_factor_hard(c);
+    level_qp_solve_eqp(c);
     double dn2 = 0.0;
     for (int l = 0; l < n; ++l) {
       d_[l] = xs[l] - x[l];
@@ -405,7 +503,7 @@ void HierarchySolver::solve_level_qp(const std::vector<Level>& levels, int k, co
       continue;
     }
     // at the working set's optimum: release a row whose multiplier has the wrong sign
-    const int drop = wrong_sign();
+    const int drop = level_qp_wrong_sign(c);
     if (drop >= 0) {
       const double v = lv_[drop];
       state_[drop] = v < L->lo(drop) ? kLower : v > L->hi(drop) ? kUpper : kFree;
@@ -421,5 +519,6 @@ void HierarchySolver::solve_level_qp(const std::vector<Level>& levels, int k, co
   rep.iterations = it + (optimal ? 1 : 0) + (guess ? 1 : 0);
   rep.hit_cap = !optimal;
 }
+
 
 }  // namespace teamstack

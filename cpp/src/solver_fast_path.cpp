@@ -116,9 +116,36 @@ bool HierarchySolver::relax_infeasible_levels(int ks, bool same_rows, double mar
   fslack_.assign(static_cast<size_t>(ks), 0.0);
   fiter_.assign(static_cast<size_t>(ks), 0);
   std::fill(fx_.begin(), fx_.begin() + n, 0.0);  // the first proximal centre; then each level's optimum
+  if (fxlast_.size() != static_cast<size_t>(ks)) fxlast_.assign(static_cast<size_t>(ks), {});
   for (int k = 0; k < ks; ++k) {
     const int first = frow0_[static_cast<size_t>(k)], last = frow0_[static_cast<size_t>(k) + 1];
     if (first == last) continue;
+    // A point that holds the level's rows and those above is its optimum (w* = 0): the point
+    // reached so far, or this level's optimum of the last solve (a control step later).
+    std::vector<double>& prev = fxlast_[static_cast<size_t>(k)];
+    auto holds = [&](const double* x) {
+      for (int i = 0; i < last; ++i) {
+        const double v = fa_.dot(i, x), lo = flo_[static_cast<size_t>(i)], hi = fhi_[static_cast<size_t>(i)];
+        if (v > hi + 1e-12 * scale_of(hi) || v < lo - 1e-12 * scale_of(lo)) return false;
+      }
+      return true;
+    };
+    const bool have_prev = prev.size() == static_cast<size_t>(n);
+    bool feasible = holds(fx_.data());
+    if (!feasible && have_prev && holds(prev.data())) {
+      std::copy(prev.begin(), prev.end(), fx_.begin());
+      feasible = true;
+    }
+    if (feasible) {
+      std::fill(fw_.begin() + first, fw_.begin() + last, 0.0);
+      for (int i = first; i < last; ++i)
+        fw_[static_cast<size_t>(i)] = solver_detail::violation(fa_.dot(i, fx_.data()), flo_[static_cast<size_t>(i)],
+                                                                fhi_[static_cast<size_t>(i)]);
+      fslack_[static_cast<size_t>(k)] = 0.0;
+      LeastViolation::relax(fa_, first, last, fx_.data(), flo_.data(), fhi_.data(), margin);
+      continue;
+    }
+    if (have_prev) std::copy(prev.begin(), prev.end(), fx_.begin());  // the centre: the last optimum
     LeastViolation& S = slack_solvers_[static_cast<size_t>(k)];
     if (S.options().max_iterations != options_.max_iterations) {
       LeastViolationOptions o = S.options();
@@ -131,6 +158,7 @@ bool HierarchySolver::relax_infeasible_levels(int ks, bool same_rows, double mar
     fiter_[static_cast<size_t>(k)] = slack_report_.qp_iterations;
     if (!ok) return false;
     fslack_[static_cast<size_t>(k)] = scaled_norm(fw_.data() + first, last - first);
+    prev.assign(fx_.begin(), fx_.begin() + n);
     LeastViolation::relax(fa_, first, last, fx_.data(), flo_.data(), fhi_.data(), margin);
   }
   return true;

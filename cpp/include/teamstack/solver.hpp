@@ -214,6 +214,7 @@ class HierarchySolver {
     qp_.reset_warm_start();
     lqp_.reset_warm_start();
     last_least_ = false;
+    fxlast_.clear();
     for (LeastViolation& s : slack_solvers_) s.reset_warm_start();
   }
 
@@ -249,6 +250,7 @@ class HierarchySolver {
   std::vector<LeastViolation> slack_solvers_;   // one per level above k* (warm starts)
   LeastViolationReport slack_report_;
   std::vector<double> fx_, fw_, fslack_;        // least violation: point, slacks, per-level ‖w‖
+  std::vector<std::vector<double>> fxlast_;     // per level above k*: its optimum at the last solve
   std::vector<int> fiter_, fast_rank_, uf_, comp_of_, col_pos_, comp_rows_, comp_start_, comp_cols_;
   std::vector<double> comp_j_, comp_q_, comp_r_;
   std::vector<int> last_fixed_, last_rank_;  // the ranks of the last fixed rows (rows_version_)
@@ -269,6 +271,29 @@ class HierarchySolver {
   /// One level's active-set solve on the null space Z (n x r, nullptr: identity) of the
   /// fixed rows above; updates x_. level < 0: the final minimum-norm problem.
   void solve_level_qp(const std::vector<Level>& levels, int level, const double* Z, int r, LevelReport& rep);
+  /// One level's solve: its data and the working set's sizes, passed to its steps.
+  struct LevelQP {
+    const std::vector<Level>* levels = nullptr;
+    const Level* L = nullptr;  // nullptr: the final minimum-norm problem
+    const double* Z = nullptr;
+    int k = -1, r = 0, n = 0, m = 0, nh = 0;
+    double lam = 0.0;
+    bool final = false;
+    int nw = 0, mo = 0;  // held hard rows, objective rows of the working set
+    double* x = nullptr;   // the iterate (x_)
+    double* xs = nullptr;  // the working set's solution (xs_)
+    std::vector<signed char>* warm = nullptr;  // the level rows' sides of the last solve
+  };
+  // The steps of solve_level_qp, in order (solver_active_set.cpp).
+  void level_qp_buffers(LevelQP& c);
+  void level_qp_start(LevelQP& c);        // row norms, values at q̇_{k−1}, the cold working set
+  bool level_qp_warm_guess(LevelQP& c, LevelReport& rep);  // tried? (rep.iterations = 1: it held)
+  void level_qp_primal(LevelQP& c, bool guess, LevelReport& rep);  // primal active set from q̇_{k−1}
+  // The pieces of an iteration.
+  void level_qp_factor_hard(LevelQP& c);
+  void level_qp_solve_eqp(LevelQP& c);
+  int level_qp_wrong_sign(LevelQP& c);
+  void level_qp_refresh(LevelQP& c);
   struct HardRow {
     int level, row;
     double lo, hi, norm;
