@@ -66,8 +66,9 @@ class Stack:
 
 
 def _chain(n: int, rng: np.random.Generator, *, line: bool = False, ring: bool = False, duplicate: bool = False,
-           goal_every: int = 1, damping: float = 0.0, mean: bool = False, circles: bool = False) -> Stack:
-    levels = [0.0, damping] + ([0.0] if mean else [])
+           goal_every: int = 1, damping: float = 0.0, mean: bool = False, circles: bool = False,
+           pair_damping: float = 0.0) -> Stack:
+    levels = [pair_damping, damping] + ([0.0] if mean else [])
     s = Stack(n, levels)
     for i in range(n - 1):
         s.add(lambda name, i=i: T.PairAvoidance(i, i + 1, 0.2, name=name), 1)
@@ -94,7 +95,9 @@ CASES: dict[str, tuple[dict[str, Any], bool, bool]] = {
     "ring on a line (rank-deficient)": (dict(ring=True, line=True), False, False),
     "duplicated pair task (rank-deficient)": (dict(duplicate=True), False, False),
     "goals on every other robot": (dict(goal_every=2), True, False),
-    "damped goal level": (dict(damping=0.05), True, False),
+    "damped goal level": (dict(damping=0.05), True, True),
+    "damped pair level": (dict(pair_damping=0.1), True, True),
+    "both levels damped": (dict(pair_damping=0.01, damping=0.3), True, True),
     "mean between pairs and goals": (dict(mean=True), True, False),
     "circles and goals on one level": (dict(circles=True), True, True),
 }

@@ -24,6 +24,8 @@ struct Controller::SparseComp {
   using SpMat = Eigen::SparseMatrix<double, Eigen::ColMajor, int>;
   SpMat A, R, Hinv;
   Eigen::SimplicialLDLT<SpMat> ldlt;  // Sparse: of A Aᵀ; Fixed: of A H⁻¹ Aᵀ
+  Eigen::SimplicialLDLT<SpMat> damped;  // Sparse on a damped level: of A Aᵀ + λ²I
+  double lambda2 = 0.0;                 // λ² of the level
   std::shared_ptr<SparseComp> base;   // Fixed: the Sparse component above
   StructuredNode* base_node = nullptr;
   int base_comp = -1;
@@ -89,7 +91,8 @@ void Controller::mark_fixed_rows(Group& g, const StructuredNode* parent, size_t 
     if (present(entries_[g.entries[i]])) m += entries_[g.entries[i]].m;
   srow_fix_.assign(static_cast<size_t>(m), -1);
   sfix_.clear();
-  if (damping > 0.0 || options_.sparse_rows == 0 || sfix_off_ || !parent) return;
+  (void)damping;  // a damped level is solved through the damped KKT system (factor_fixed)
+  if (options_.sparse_rows == 0 || sfix_off_ || !parent) return;
   const int nrob = g.n / 2;
   std::fill(sfix_robot_.begin(), sfix_robot_.begin() + nrob, -1);
   for (const StructuredNode* p = parent; p; p = p->parent) {
@@ -314,11 +317,11 @@ bool Controller::factor_components(StructuredNode& node, double damping) {
     std::sort(comp.cols.begin(), comp.cols.end());
     const int ncols = static_cast<int>(comp.cols.size()), mc = static_cast<int>(comp.rows.size());
     if (comp.kind == StructuredNode::Comp::Kind::Fixed) {
-      if (!factor_fixed(comp, n)) return false;
+      if (!factor_fixed(comp, n, damping)) return false;
       node.rank += comp.rank;
       continue;
     }
-    if (damping == 0.0 && options_.sparse_rows > 0 && mc >= options_.sparse_rows) {
+    if (options_.sparse_rows > 0 && mc >= options_.sparse_rows) {
       size_t nnz = 0;
       for (int i : comp.rows) nnz += prow_cols_[i].size();
       if (nnz <= 8 * static_cast<size_t>(mc) && factor_sparse(comp, n, damping)) {
@@ -351,7 +354,7 @@ bool Controller::factor_components(StructuredNode& node, double damping) {
 // κ = max(1e-5, 1e3·rank_tolerance), far above the pivots' round-off, so every row is
 // independent under the per-row rule and the component has full row rank. Otherwise the
 // component is factored densely (which applies the rule row by row).
-bool Controller::factor_sparse(StructuredNode::Comp& comp, int n, double) {
+bool Controller::factor_sparse(StructuredNode::Comp& comp, int n, double damping) {
   if (!comp.sp) comp.sp = std::make_shared<SparseComp>();
   SparseComp& S = *comp.sp;
   const int mc = static_cast<int>(comp.rows.size());
@@ -375,6 +378,13 @@ bool Controller::factor_sparse(StructuredNode::Comp& comp, int n, double) {
     const double th = std::max(kappa * prow_norm_[comp.rows[j]], floor);
     if (!(D[P[j]] >= th * th)) return false;
   }
+  S.lambda2 = damping * damping;
+  if (damping > 0.0) {  // the step of a damped level: Aᵀ(A Aᵀ + λ²I)⁻¹ b
+    SpMat I(mc, mc);
+    I.setIdentity();
+    S.damped.compute(G + S.lambda2 * I);
+    if (S.damped.info() != Eigen::Success) return false;
+  }
   S.t.resize(mc);
   S.y.resize(mc);
   S.x.resize(n);
@@ -389,7 +399,7 @@ bool Controller::factor_sparse(StructuredNode::Comp& comp, int n, double) {
 // definite): H Δ + Aᵀμ = Rᵀb, A Δ = 0, with H = RᵀR block diagonal (one 2 x 2 block per
 // robot), so μ solves (A H⁻¹ Aᵀ) μ = A H⁻¹ Rᵀ b, a sparse positive definite system. The level
 // fixes the columns left after A: rank = columns − rank(A).
-bool Controller::factor_fixed(StructuredNode::Comp& comp, int n) {
+bool Controller::factor_fixed(StructuredNode::Comp& comp, int n, double damping) {
   const int k = srow_fix_[static_cast<size_t>(comp.rows[0])];
   const FixCandidate& fc = sfix_[static_cast<size_t>(k)];
   auto& base = fc.node->comps[fc.comp];
@@ -410,13 +420,17 @@ bool Controller::factor_fixed(StructuredNode::Comp& comp, int n) {
   S.R.resize(mc, n);
   S.R.setFromTriplets(S.trip.begin(), S.trip.end());
   const SpMat H = S.R.transpose() * S.R;
+  S.lambda2 = damping * damping;
   S.trip.clear();
   for (size_t t = 0; t + 1 < comp.cols.size(); t += 2) {
     const int c = comp.cols[t];
     if (comp.cols[t + 1] != c + 1 || c % 2 != 0) return false;
-    const double h00 = H.coeff(c, c), h01 = H.coeff(c, c + 1), h11 = H.coeff(c + 1, c + 1);
-    const double tr = h00 + h11, det = h00 * h11 - h01 * h01;
-    if (!(tr > 0.0 && det > 1e-8 * tr * tr)) return false;
+    double h00 = H.coeff(c, c), h01 = H.coeff(c, c + 1), h11 = H.coeff(c + 1, c + 1);
+    double tr = h00 + h11, det = h00 * h11 - h01 * h01;
+    if (!(tr > 0.0 && det > 1e-8 * tr * tr)) return false;  // RᵀR fixes the robot (the rank)
+    h00 += S.lambda2;  // a damped level: H + λ²I
+    h11 += S.lambda2;
+    det = h00 * h11 - h01 * h01;
     S.trip.emplace_back(c, c, h11 / det);
     S.trip.emplace_back(c, c + 1, -h01 / det);
     S.trip.emplace_back(c + 1, c, -h01 / det);
@@ -475,6 +489,17 @@ void Controller::project_sparse(StructuredNode::Comp& comp, std::vector<int>& su
 void Controller::solve_sparse(StructuredNode::Comp& comp, const double* b, double* out) {
   SparseComp& S = *comp.sp;
   const int mc = static_cast<int>(comp.rows.size());
+  if (comp.kind == StructuredNode::Comp::Kind::Sparse && S.lambda2 > 0.0) {
+    // damped: y = (A Aᵀ + λ²I)⁻¹ b, one refinement step, x = Aᵀ y
+    for (int rr = 0; rr < mc; ++rr) S.t[rr] = b[comp.rows[rr]];
+    S.y = S.damped.solve(S.t);
+    S.x.setZero();
+    for (int c : comp.cols) S.x[c] = dot_col(S.A, c, S.y);
+    Eigen::VectorXd rho = S.t - S.A * S.x - S.lambda2 * S.y;
+    S.y += S.damped.solve(rho);
+    for (int c : comp.cols) out[c] += dot_col(S.A, c, S.y);
+    return;
+  }
   if (comp.kind == StructuredNode::Comp::Kind::Sparse) {
     for (int rr = 0; rr < mc; ++rr) S.t[rr] = b[comp.rows[rr]];
     S.y = S.ldlt.solve(S.t);
@@ -493,8 +518,8 @@ void Controller::solve_sparse(StructuredNode::Comp& comp, const double* b, doubl
   S.t = A * S.h;
   S.y = S.ldlt.solve(S.t);               // μ
   S.x = S.h - S.Hinv * (A.transpose() * S.y);  // Δ
-  // one refinement step on the KKT residuals (ρ1 = Rᵀb − HΔ − Aᵀμ, ρ2 = −AΔ)
-  S.r1 = S.g - S.R.transpose() * (S.R * S.x) - A.transpose() * S.y;
+  // one refinement step on the KKT residuals (ρ1 = Rᵀb − (H + λ²I)Δ − Aᵀμ, ρ2 = −AΔ)
+  S.r1 = S.g - S.R.transpose() * (S.R * S.x) - S.lambda2 * S.x - A.transpose() * S.y;
   S.r2 = -(A * S.x);
   S.h = S.Hinv * S.r1;
   S.t = A * S.h - S.r2;

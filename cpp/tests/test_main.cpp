@@ -318,15 +318,15 @@ static void test_options() {
 // The structured path's sparse components (docs/design.md#structure) against the dense path:
 // a chain of equality pair tasks over goals (sparse chain, goals through the KKT system), with
 // a mean below the goals (its row projected off both), a closed ring on a line (rank-deficient:
-// factored densely) and a goal ramping in (subsets without it).
+// factored densely), a goal ramping in (subsets without it) and damped levels.
 static void test_sparse_components() {
-  for (int variant = 0; variant < 3; ++variant) {
+  for (int variant = 0; variant < 4; ++variant) {
     const int N = 40;
     auto build = [&](ControllerOptions::Path path) {
       ControllerOptions o;
       o.path = path;
       Controller c(N, o);
-      for (int l = 0; l < 3; ++l) c.add_level();
+      for (int l = 0; l < 3; ++l) c.add_level(variant == 3 && l < 2 ? 0.05 : 0.0);
       TaskOptions t;
       for (int i = 0; i + 1 < N; ++i)
         c.add_task(std::make_shared<PairAvoidanceTask>(i, i + 1, 0.2, "p" + std::to_string(i)), 1, t);

@@ -81,8 +81,8 @@ struct ControllerOptions {
   /// blocks on the supports of the rows, so local tasks stay local and global tasks are a
   /// few dense rows (about linear in N). Auto: structured for groups of more than 8 robots.
   enum class Path { Auto, Dense, Structured } path = Path::Auto;
-  /// Structured path: a component of at least this many rows (undamped level, each row
-  /// touching a few robots, e.g. a chain or crowd of pair tasks) keeps its row space as the
+  /// Structured path: a component of at least this many rows (each row touching a few
+  /// robots, e.g. a chain or crowd of pair tasks) keeps its row space as the
   /// sparse rows and an LDLᵀ factor of their Gram matrix, and a level below it of
   /// single-robot rows that fix every column of the component is solved through the sparse
   /// KKT system instead of densely (docs/design.md#structure). Same answer; 0: never.
@@ -392,7 +392,7 @@ class Controller {
   int sn_ = 0;                                // columns of the group being factored                     // retry of a node without Fixed components
   void mark_fixed_rows(Group& g, const StructuredNode* parent, size_t s0, size_t s1, int mask, double damping);
   bool factor_sparse(StructuredNode::Comp& comp, int n, double damping);
-  bool factor_fixed(StructuredNode::Comp& comp, int n);
+  bool factor_fixed(StructuredNode::Comp& comp, int n, double damping);
   void project_sparse(StructuredNode::Comp& comp, std::vector<int>& sup);
   void solve_sparse(StructuredNode::Comp& comp, const double* b, double* out);
 
