@@ -210,6 +210,23 @@ def rps_step_timing(n, steps):
     return float(np.median(per)), float(np.max(per))
 
 
+def step_table():
+    """The step-timing table's lines (N = 100: 300 steps, N = 1000: 150 steps)."""
+    lines = ["## Controller step of the crowd (one PairAvoidanceSet in barrier form, a goal per robot, "
+             "Create wheel and acceleration limits), closed loop, from Python", "",
+             "| N | start | steps | step median [ms] | step max [ms] | CPU median [ms] | CPU max [ms] | "
+             "rows kept / dropped (mean) | groups (mean) | fallbacks (why) |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    for n in tqdm((100, 1000), desc="step timing"):
+        steps = 300 if n == 100 else 150
+        for label, r in step_timing(n, steps).items():
+            why = f" ({r['reasons']})" if r["fallbacks"] else ""
+            lines.append(f"| {n} | {label} | {steps} | {r['median'] * 1e3:.3f} | {r['max'] * 1e3:.3f} | "
+                         f"{r['cpu_median'] * 1e3:.3f} | {r['cpu_max'] * 1e3:.3f} | "
+                         f"{r['kept']:.0f} / {r['dropped']:.0f} | {r['groups']:.1f} | {r['fallbacks']}{why} |")
+    return lines
+
+
 def chain_timing(sizes=(50, 100, 200, 400), repeats=3, before_max=400):
     """A chain of pair tasks over goals, N = 50 .. 400: the pair tasks as equality tasks
     (level 1, structured path) with the sparse factorization of the chain's rows
@@ -370,7 +387,12 @@ def main() -> None:
     ap.add_argument("--set-sizes", type=int, nargs="*", default=[8, 16, 32, 64],
                     help="crowds run with their pair avoidance as one set and as one task per pair")
     ap.add_argument("--only-chain", action="store_true", help="only the set-versus-pairs and chain tables")
+    ap.add_argument("--steps-only", action="store_true",
+                    help="only the controller step-timing table (N = 100 and 1000, ring and dense disc)")
     args = ap.parse_args()
+    if args.steps_only:
+        print("\n".join(machine_info() + [f"load average at start: {os.getloadavg()[0]:.1f}", ""] + step_table()))
+        return
     sizes = args.sizes or ([8, 16, 32, 64] if args.full else [8, 16, 32])
     lines = machine_info() + [f"load average at start: {os.getloadavg()[0]:.1f}"]
     if not args.only_chain:
@@ -402,18 +424,7 @@ def main() -> None:
             arr_s = f"{arr:.1f}" if arr is not None else "not all"
             lines.append(f"| {method} | {n} | {c} | {clr:.3f} | {narr}/{n} | {arr_s} | {dv:.4f} | {half} | {sat} | "
                          f"{np.median(steps) * 1e3:.3f} | {np.max(steps) * 1e3:.3f} |")
-        lines += ["", "## Controller step of the crowd (one PairAvoidanceSet in barrier form, a goal per robot, "
-                  "Create wheel and acceleration limits), closed loop, from Python", "",
-                  "| N | start | steps | step median [ms] | step max [ms] | CPU median [ms] | CPU max [ms] | "
-                  "rows kept / dropped (mean) | groups (mean) | fallbacks (why) |",
-                  "|---|---|---|---|---|---|---|---|---|---|"]
-        for n in tqdm((100, 1000), desc="step timing"):
-            steps = 300 if n == 100 else 150
-            for label, r in step_timing(n, steps).items():
-                why = f" ({r['reasons']})" if r["fallbacks"] else ""
-                lines.append(f"| {n} | {label} | {steps} | {r['median'] * 1e3:.3f} | {r['max'] * 1e3:.3f} | "
-                             f"{r['cpu_median'] * 1e3:.3f} | {r['cpu_max'] * 1e3:.3f} | "
-                             f"{r['kept']:.0f} / {r['dropped']:.0f} | {r['groups']:.1f} | {r['fallbacks']}{why} |")
+        lines += [""] + step_table()
         if have_rps:
             med, mx = rps_step_timing(100, 30)
             lines.append(f"\nrps `create_single_integrator_barrier_certificate` on the N = 100 ring start (30 steps): "

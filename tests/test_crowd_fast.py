@@ -178,3 +178,42 @@ def test_pair_set_needs_the_barrier_form():
         c.add_task(_core.PairAvoidanceSet(None, 0.05, name="apart"), 1)
     with pytest.raises(TeamstackError, match="radii"):
         _core.PairAvoidanceSet([0, 1, 2], 0.05, [0.1, 0.2])
+
+
+def dense_disc(rng, n, gap=0.9):
+    """n points in a disc at neighbour spacing `gap` (the crowded middle), centres > 0.6 m apart."""
+    radius = gap * np.sqrt(n) / 2
+    pts: list[Any] = []
+    while len(pts) < n:
+        c = rng.uniform(-radius, radius, 2)
+        if c @ c <= radius * radius and all(np.hypot(*(c - p)) > 0.6 for p in pts):
+            pts.append(c)
+    return np.array(pts)
+
+
+def test_block_qp_equals_lexicographic_solver_in_a_dense_jam():
+    # everyone crosses a packed disc to the antipode under wheel and acceleration limits: the
+    # solution is a vertex (as many active rows as velocities) whose rows change every step, the
+    # case the block QP's exchanges and factor updates exist for (docs/design.md#crowds)
+    rng = np.random.default_rng(11)
+    n = 24
+    q0 = dense_disc(rng, n)
+    goals = -q0
+    th = np.arctan2(goals[:, 1] - q0[:, 1], goals[:, 0] - q0[:, 0])
+    lim = _core.RobotLimits(max_acceleration=1.0)
+    fast = pair_set_controller(q0, goals, lim, fast=True)
+    lex = pair_set_controller(q0, goals, lim, fast=False)
+    q = q0.copy()
+    worst, solved, fell_back = 0.0, 0, 0
+    for k in range(70):
+        u = fast.step(0.033 * k, q, headings=th)
+        solved += fast.diagnostics.fast_groups
+        fell_back += fast.diagnostics.fast_fallbacks
+        r = lex.step(0.033 * k, q, headings=th)
+        worst = max(worst, float(np.abs(u - r).max()))
+        u = r.reshape(-1, 2)                         # both follow the reference's trajectory
+        q = q + 0.033 * u
+        moving = np.linalg.norm(u, axis=1) > 1e-3
+        th = np.where(moving, np.arctan2(u[:, 1], u[:, 0]), th)
+    assert fell_back == 0 and solved >= 70
+    assert worst <= 1e-9

@@ -1,4 +1,21 @@
-// The controller's block QP (block_qp.hpp): dual active set with sparse LDLᵀ subproblems.
+// The controller's block QP (block_qp.hpp): dual active set, sparse LDLᵀ of a base working
+// set with Schur-complement updates for the rows that join and leave.
+//
+// Notation. Rows i with g_iᵀx ≥ c_i, w_i = H⁻¹g_i (4 numbers: the two robots), M_ij = g_iᵀw_j,
+// d_i = c_i − g_iᵀv. With λ ≥ 0 the primal point is x = v + Σ λ_i w_i and the slack of row i
+// is s_i = g_iᵀx − c_i = (Mλ − d)_i, the gradient of the dual objective ½λᵀMλ − dᵀλ.
+// The working set P holds the rows with λ > 0; its subproblem is M_PP z = d_P.
+//
+// Base and updates. K = M_BB is factored (sparse LDLᵀ, ordered by AMD once per solve and in
+// that rank order afterwards) for a base set B. The working set P = B − R + A (A: rows that
+// joined, R: base rows that left) is solved through the bordered system
+//   [K   M_BA  E_R] [z_B]   [d_B]
+//   [M_AB M_AA  0 ] [z_A] = [d_A]      (E_R: the columns of the identity at R; z_R = 0)
+//   [E_Rᵀ 0     0 ] [y  ]   [ 0 ]
+// with the dense Schur complement S = [M_AA 0; 0 0] − [M_BA E_R]ᵀ K⁻¹ [M_BA E_R] of size
+// |A| + |R|: each joined or left row costs one solve with K (its column K⁻¹[M_BA E_R], cached
+// while the base stays), and S is gathered from the cached products. When |A| + |R| passes a
+// bound (or S is singular), P becomes the new base.
 #include "block_qp.hpp"
 
 #include <algorithm>
@@ -7,6 +24,14 @@
 
 namespace teamstack {
 namespace detail {
+
+namespace {
+constexpr int kPool = 32;          // cached update columns per base
+constexpr int kMaxUpdates = 16;    // joined plus left rows on one base
+constexpr int kMaxTests = 4;       // violated rows tested per round (joins and exchanges)
+constexpr int kMaxExchanges = kMaxTests, kMaxJoins = kMaxTests;
+inline size_t U(int i) { return static_cast<size_t>(i); }
+}  // namespace
 
 void BlockQP::clear(int nrobots) {
   robots = nrobots;
@@ -44,63 +69,550 @@ double BlockQPSolver::cross(const BlockQP& p, size_t i, size_t j) const {
   return m;
 }
 
-// Factors M_PP = G_P H⁻¹ G_Pᵀ and solves M_PP z_P = d_P into z_ (indexed by row).
-bool BlockQPSolver::factor_solve(const BlockQP& p, bool with_rhs) {
-  const int np = static_cast<int>(P_.size());
-  const int nr = p.robots;
-  // rows of P per robot (counting sort)
-  bucket_start_.assign(static_cast<size_t>(nr) + 1, 0);
-  for (int i : P_) {
-    ++bucket_start_[static_cast<size_t>(p.ra[static_cast<size_t>(i)]) + 1];
-    if (p.rb[static_cast<size_t>(i)] >= 0) ++bucket_start_[static_cast<size_t>(p.rb[static_cast<size_t>(i)]) + 1];
+void BlockQPSolver::add_row(const BlockQP& p, double* x, size_t i, double delta) const {
+  const double* wi = w_.data() + 4 * i;
+  x[2 * p.ra[i]] += delta * wi[0];
+  x[2 * p.ra[i] + 1] += delta * wi[1];
+  if (p.rb[i] >= 0) {
+    x[2 * p.rb[i]] += delta * wi[2];
+    x[2 * p.rb[i] + 1] += delta * wi[3];
   }
-  for (int r = 0; r < nr; ++r) bucket_start_[static_cast<size_t>(r) + 1] += bucket_start_[static_cast<size_t>(r)];
-  bucket_.resize(static_cast<size_t>(bucket_start_[static_cast<size_t>(nr)]));
+}
+
+double BlockQPSolver::slack_of(const BlockQP& p, const double* x, size_t i, double& scale) const {
+  const double* gi = p.g.data() + 4 * i;
+  const int a = p.ra[i], b = p.rb[i];
+  double s = gi[0] * x[2 * a] + gi[1] * x[2 * a + 1];
+  scale = std::abs(p.c[i]) + std::abs(gi[0] * x[2 * a]) + std::abs(gi[1] * x[2 * a + 1]);
+  if (b >= 0) {
+    s += gi[2] * x[2 * b] + gi[3] * x[2 * b + 1];
+    scale += std::abs(gi[2] * x[2 * b]) + std::abs(gi[3] * x[2 * b + 1]);
+  }
+  return s - p.c[i];
+}
+
+void BlockQPSolver::primal(const BlockQP& p, double* x) const {
+  std::copy(p.v.begin(), p.v.end(), x);
+  for (int i : P_) add_row(p, x, U(i), lam_[U(i)]);
+}
+
+// ---- base factorization -------------------------------------------------------------------
+
+// B = P_: K = M_BB factored. False when K is singular (dep_: the rows with a pivot at most
+// 1e-12 of the largest, in elimination order) or the factorization fails.
+bool BlockQPSolver::factor_base(const BlockQP& p) {
+  ++factorizations_;
+  have_base_ = false;
+  dep_.clear();
+  for (int r : base_rows_) basepos_[U(r)] = -1;
+  for (int s = 0; s < slots_; ++s)  // the cached columns belong to the old base
+    if (slot_row_[U(s)] >= 0) slot_join_[U(slot_row_[U(s)])] = -1;
+  slots_ = 0;
+  A_.clear();
+  R_.clear();
+  nupd_ = 0;
+  base_rows_.assign(P_.begin(), P_.end());
+  const int np = static_cast<int>(P_.size());
+  nb_ = np;
+  for (int k = 0; k < np; ++k) basepos_[U(P_[U(k)])] = k;
+  slot_left_.assign(U(np), -1);
+  left_.assign(U(np), 0);
+  const int nr = p.robots;
+  // rows of B per robot (counting sort); entry: 2 * (base position) + side (0: ra, 1: rb)
+  bucket_start_.assign(U(nr) + 1, 0);
+  for (int i : P_) {
+    ++bucket_start_[U(p.ra[U(i)]) + 1];
+    if (p.rb[U(i)] >= 0) ++bucket_start_[U(p.rb[U(i)]) + 1];
+  }
+  for (int r = 0; r < nr; ++r) bucket_start_[U(r) + 1] += bucket_start_[U(r)];
+  bucket_.resize(U(bucket_start_[U(nr)]));
   pos_.assign(bucket_start_.begin(), bucket_start_.end() - 1);
-  // entry: 2 * (position in P) + slot (0: ra, 1: rb)
   for (int k = 0; k < np; ++k) {
-    const auto i = static_cast<size_t>(P_[static_cast<size_t>(k)]);
-    bucket_[static_cast<size_t>(pos_[static_cast<size_t>(p.ra[i])]++)] = 2 * k;
-    if (p.rb[i] >= 0) bucket_[static_cast<size_t>(pos_[static_cast<size_t>(p.rb[i])]++)] = 2 * k + 1;
+    const auto i = U(P_[U(k)]);
+    bucket_[U(pos_[U(p.ra[i])]++)] = 2 * k;
+    if (p.rb[i] >= 0) bucket_[U(pos_[U(p.rb[i])]++)] = 2 * k + 1;
+  }
+  u0_.assign(U(np), 0.0);
+  if (np == 0) {
+    have_base_ = true;
+    return true;
   }
   trip_.clear();
   for (int r = 0; r < nr; ++r) {
-    const int b0 = bucket_start_[static_cast<size_t>(r)], b1 = bucket_start_[static_cast<size_t>(r) + 1];
+    const int b0 = bucket_start_[U(r)], b1 = bucket_start_[U(r) + 1];
     for (int u = b0; u < b1; ++u) {
-      const int eu = bucket_[static_cast<size_t>(u)], ku = eu / 2, su = eu % 2;
-      const double* gu = p.g.data() + 4 * static_cast<size_t>(P_[static_cast<size_t>(ku)]) + 2 * su;
+      const int eu = bucket_[U(u)], ku = eu / 2, su = eu % 2;
+      const double* gu = p.g.data() + 4 * U(P_[U(ku)]) + 2 * su;
       for (int t = b0; t < b1; ++t) {
-        const int et = bucket_[static_cast<size_t>(t)], kt = et / 2, st = et % 2;
+        const int et = bucket_[U(t)], kt = et / 2, st = et % 2;
         if (kt > ku) continue;  // lower triangle
-        const double* wt = w_.data() + 4 * static_cast<size_t>(P_[static_cast<size_t>(kt)]) + 2 * st;
+        const double* wt = w_.data() + 4 * U(P_[U(kt)]) + 2 * st;
         trip_.emplace_back(ku, kt, gu[0] * wt[0] + gu[1] * wt[1]);
       }
     }
   }
+  // Ordering: AMD on the first base of this solve, kept as a rank per row; later bases factor
+  // in rank order (rows new since then last), so the ordering is not recomputed.
+  ord_.resize(U(np));
+  if (!rank_valid_) {
+    M_.resize(np, np);
+    M_.setFromTriplets(trip_.begin(), trip_.end());
+    full_ = M_.selfadjointView<Eigen::Lower>();
+    Eigen::AMDOrdering<int> amd;
+    amd(full_, amd_pinv_);
+    const auto& pinv = amd_pinv_.indices();
+    for (int k = 0; k < np; ++k) {
+      ord_[U(pinv[k])] = k;
+      rank_[U(P_[U(pinv[k])])] = k;
+    }
+    rank_valid_ = true;
+  } else {
+    order_tmp_.resize(U(np));
+    for (int k = 0; k < np; ++k) order_tmp_[U(k)] = k;
+    std::sort(order_tmp_.begin(), order_tmp_.end(), [&](int u, int t) {
+      const int ru = rank_[U(P_[U(u)])], rt = rank_[U(P_[U(t)])];
+      return ru != rt ? ru < rt : u < t;
+    });
+    for (int k = 0; k < np; ++k) ord_[U(order_tmp_[U(k)])] = k;
+  }
+  for (auto& t : trip_) {
+    const int a = ord_[U(t.row())], b = ord_[U(t.col())];
+    t = Eigen::Triplet<double>(std::max(a, b), std::min(a, b), t.value());
+  }
   M_.resize(np, np);
   M_.setFromTriplets(trip_.begin(), trip_.end());
-  if (np == 0) return true;
-  ldlt_.compute(M_);
+  ldlt_.analyzePattern(M_);
+  ldlt_.factorize(M_);
   if (ldlt_.info() != Eigen::Success) return false;
   const auto& D = ldlt_.vectorD();
   double dmax = 0.0;
   for (int k = 0; k < np; ++k) dmax = std::max(dmax, std::abs(D[k]));
+  if (!(dmax > 0.0)) return false;
   for (int k = 0; k < np; ++k)
-    if (!(D[k] > 1e-12 * dmax) || !(dmax > 0.0)) return false;  // dependent active rows
-  if (!with_rhs) return true;
-  rhs_.resize(np);
-  for (int k = 0; k < np; ++k) rhs_[k] = d_[static_cast<size_t>(P_[static_cast<size_t>(k)])];
-  sol_ = ldlt_.solve(rhs_);
-  for (int k = 0; k < np; ++k) z_[static_cast<size_t>(P_[static_cast<size_t>(k)])] = sol_[k];
+    if (!(D[ord_[U(k)]] > 1e-12 * dmax)) dep_.push_back(P_[U(k)]);
+  if (!dep_.empty()) return false;
+  std::vector<double>& rhs = sys_a_;
+  rhs.resize(U(np));
+  for (int k = 0; k < np; ++k) rhs[U(k)] = d_[U(P_[U(k)])];
+  base_solve(rhs.data(), u0_.data());
+  psys_.resize(U(np));
+  for (int k = 0; k < np; ++k) psys_[U(k)] = k;
+  have_base_ = true;
   return true;
+}
+
+void BlockQPSolver::base_solve(const double* rhs, double* out) {
+  const auto nb = static_cast<Eigen::Index>(nb_);
+  perm_rhs_.resize(nb);
+  for (Eigen::Index k = 0; k < nb; ++k) perm_rhs_[ord_[U(static_cast<int>(k))]] = rhs[k];
+  perm_sol_ = ldlt_.solve(perm_rhs_);
+  for (Eigen::Index k = 0; k < nb; ++k) out[k] = perm_sol_[ord_[U(static_cast<int>(k))]];
+}
+
+// ---- the current working set ----------------------------------------------------------------
+
+// M_{B,j} at base positions (rows of B sharing a robot with j).
+void BlockQPSolver::mcol(const BlockQP& p, size_t j, double* rhs) const {
+  std::fill(rhs, rhs + nb_ + static_cast<int>(A_.size()), 0.0);
+  const int a = p.ra[j], b = p.rb[j];
+  for (int sl = 0; sl < (b >= 0 ? 2 : 1); ++sl) {
+    const int r = sl == 0 ? a : b;
+    const double* wj = w_.data() + 4 * j + 2 * sl;
+    for (int u = bucket_start_[U(r)]; u < bucket_start_[U(r) + 1]; ++u) {
+      const int e = bucket_[U(u)], k = e / 2, su = e % 2;
+      const double* gk = p.g.data() + 4 * U(base_rows_[U(k)]) + 2 * su;
+      rhs[k] += gk[0] * wj[0] + gk[1] * wj[1];
+    }
+  }
+  for (size_t q = 0; q < A_.size(); ++q) rhs[U(nb_) + q] = cross(p, U(A_[q]), j);
+}
+
+// A, R and S for P_. Columns are computed once per base and cached in slots; S(s, s') of the
+// slots is kept in slot order (sfull: kPool x kPool), so S for the current P is a gather.
+bool BlockQPSolver::prepare(const BlockQP& p) {
+  if (!have_base_) return factor_base(p);
+  A_.clear();
+  R_.clear();
+  for (int i : P_)
+    if (basepos_[U(i)] < 0) A_.push_back(i);
+  for (int r = 0; r < nb_; ++r) {
+    left_[U(r)] = inP_[U(base_rows_[U(r)])] ? 0 : 1;
+    if (left_[U(r)]) R_.push_back(r);
+  }
+  const int nA = static_cast<int>(A_.size()), k = nA + static_cast<int>(R_.size());
+  const int kmax = std::min(kMaxUpdates, std::max(4, nb_ / 8));
+  if (k > kmax) return factor_base(p);
+  const auto nb = U(nb_);
+  ucol_.resize(nb * kPool);
+  bcol_.resize(nb * kPool);
+  sfac_.resize(U(kPool) * kPool);  // slot matrix: S entries between slots (row-major)
+  slot_row_.resize(U(kPool));
+  auto new_slot = [&](int row, int pos) -> int {  // row ≥ 0: a joined row; else base position pos
+    const int s = slots_++;
+    double* uc = ucol_.data() + U(s) * nb;
+    double* bc = bcol_.data() + U(s) * nb;
+    if (row >= 0) {  // M_{B,row}
+      std::fill(bc, bc + nb, 0.0);
+      const int a = p.ra[U(row)], b = p.rb[U(row)];
+      for (int sl = 0; sl < (b >= 0 ? 2 : 1); ++sl) {
+        const int r = sl == 0 ? a : b;
+        const double* wj = w_.data() + 4 * U(row) + 2 * sl;
+        for (int u = bucket_start_[U(r)]; u < bucket_start_[U(r) + 1]; ++u) {
+          const int e = bucket_[U(u)], kk = e / 2, su = e % 2;
+          const double* gk = p.g.data() + 4 * U(base_rows_[U(kk)]) + 2 * su;
+          bc[kk] += gk[0] * wj[0] + gk[1] * wj[1];
+        }
+      }
+      base_solve(bc, uc);
+    } else {
+      std::fill(bc, bc + nb, 0.0);
+      bc[pos] = 1.0;
+      base_solve(bc, uc);
+      std::fill(bc, bc + nb, 0.0);  // E_R's column is handled through the position
+    }
+    slot_row_[U(s)] = row >= 0 ? row : -1 - pos;
+    // S entries against every slot so far (and itself)
+    for (int t = 0; t <= s; ++t) {
+      const int rt = slot_row_[U(t)];
+      const double* ut = ucol_.data() + U(t) * nb;
+      double v;
+      if (row >= 0 && rt >= 0) {
+        v = cross(p, U(row), U(rt));
+        for (size_t q = 0; q < nb; ++q) v -= bc[q] * ut[q];
+      } else if (row >= 0) {
+        v = -uc[U(-1 - rt)];
+      } else {  // a left position against a joined row or another left position
+        v = -ut[U(pos)];
+      }
+      sfac_[U(s) * kPool + U(t)] = v;
+      sfac_[U(t) * kPool + U(s)] = v;
+    }
+    return s;
+  };
+  for (int a : A_)
+    if (slot_join_[U(a)] < 0) {
+      if (slots_ >= kPool) return factor_base(p);
+      slot_join_[U(a)] = new_slot(a, -1);
+    }
+  for (int r : R_)
+    if (slot_left_[U(r)] < 0) {
+      if (slots_ >= kPool) return factor_base(p);
+      slot_left_[U(r)] = new_slot(-1, r);
+    }
+  nupd_ = k;
+  upd_slot_.resize(U(k));
+  for (int q = 0; q < nA; ++q) upd_slot_[U(q)] = slot_join_[U(A_[U(q)])];
+  for (size_t q = 0; q < R_.size(); ++q) upd_slot_[U(nA) + q] = slot_left_[U(R_[q])];
+  if (k > 0) {
+    S_.resize(k, k);
+    for (int a = 0; a < k; ++a)
+      for (int b = 0; b < k; ++b) S_(a, b) = sfac_[U(upd_slot_[U(a)]) * kPool + U(upd_slot_[U(b)])];
+    lu_.compute(S_);
+    if (!(lu_.rcond() > 1e-12)) return factor_base(p);
+  }
+  // system coordinates of P's rows: base position, or nb + index in A
+  psys_.resize(P_.size());
+  int qa = 0;
+  for (size_t t = 0; t < P_.size(); ++t) {
+    const int bp = basepos_[U(P_[t])];
+    psys_[t] = bp >= 0 ? bp : nb_ + qa++;
+  }
+  return true;
+}
+
+// out = the bordered system's solution for rhs (system coordinates: base positions, then A).
+// With use_u0, the base part of rhs is d_B (its solve is cached).
+void BlockQPSolver::sys_solve(const double* rhs, double* out, bool use_u0) {
+  const auto nb = U(nb_);
+  if (use_u0) std::copy(u0_.begin(), u0_.begin() + nb_, out);
+  else base_solve(rhs, out);
+  const int k = nupd_, nA = static_cast<int>(A_.size());
+  if (k == 0) return;
+  srhs_.resize(k);
+  for (int q = 0; q < k; ++q) {
+    const int s = upd_slot_[U(q)];
+    if (q < nA) {
+      const double* bc = bcol_.data() + U(s) * nb;
+      double v = rhs[nb + U(q)];
+      for (size_t t = 0; t < nb; ++t) v -= bc[t] * out[t];
+      srhs_[q] = v;
+    } else {
+      srhs_[q] = -out[U(R_[U(q - nA)])];
+    }
+  }
+  ssol_ = lu_.solve(srhs_);
+  for (int q = 0; q < k; ++q) {
+    const double* uc = ucol_.data() + U(upd_slot_[U(q)]) * nb;
+    const double tq = ssol_[q];
+    for (size_t t = 0; t < nb; ++t) out[t] -= uc[t] * tq;
+  }
+  for (int q = 0; q < nA; ++q) out[nb + U(q)] = ssol_[q];
+}
+
+// z_P = M_PP⁻¹ d_P.
+bool BlockQPSolver::subproblem(const BlockQP& p) {
+  if (!prepare(p)) return false;
+  const size_t ns = U(nb_) + A_.size();
+  sys_a_.resize(ns);
+  sys_b_.resize(ns);
+  for (size_t q = 0; q < A_.size(); ++q) sys_a_[U(nb_) + q] = d_[U(A_[q])];
+  sys_solve(sys_a_.data(), sys_b_.data(), true);
+  for (size_t t = 0; t < P_.size(); ++t) z_[U(P_[t])] = sys_b_[U(psys_[t])];
+  return true;
+}
+
+// ---- the iteration ----------------------------------------------------------------------------
+
+// The rows with λ > 0 form P (less those that make it dependent, and those whose exact
+// multiplier is not positive); λ_P becomes the exact solution of M_PP λ_P = d_P, λ = 0 off P.
+// Returns 1 when that satisfies the KKT conditions (every other row holds), 0 when not (λ, P
+// and x are then a dual-feasible start), −1 at the iteration cap.
+int BlockQPSolver::polish(const BlockQP& p, double* x) {
+  const size_t m = U(p.rows());
+  P_.clear();
+  for (size_t i = 0; i < m; ++i) {
+    inP_[i] = lam_[i] > 0.0 ? 1 : 0;
+    if (inP_[i]) P_.push_back(static_cast<int>(i));
+  }
+  while (!P_.empty()) {
+    if (++iterations_ > max_iterations_) { failure_ = "iteration cap"; return -1; }
+    if (!subproblem(p)) {
+      if (dep_.empty()) {  // not a dependence: start the iteration from nothing
+        for (int i : P_) inP_[U(i)] = 0;
+        P_.clear();
+        break;
+      }
+      for (int i : dep_) inP_[U(i)] = 0;
+      size_t w = 0;
+      for (size_t k = 0; k < P_.size(); ++k)
+        if (inP_[U(P_[k])]) P_[w++] = P_[k];
+      P_.resize(w);
+      continue;
+    }
+    size_t w = 0;
+    for (size_t k = 0; k < P_.size(); ++k) {
+      const auto iu = U(P_[k]);
+      if (z_[iu] > 0.0) P_[w++] = P_[k];
+      else inP_[iu] = 0;
+    }
+    const bool done = w == P_.size();
+    P_.resize(w);
+    if (done) break;
+  }
+  for (size_t i = 0; i < m; ++i) lam_[i] = inP_[i] ? z_[i] : 0.0;
+  primal(p, x);
+  double pres = 0.0;
+  for (int i : P_) {
+    double scale = 0.0;
+    pres = std::max(pres, std::abs(slack_of(p, x, U(i), scale)) / (1.0 + scale));
+  }
+  if (pres > 1e-11) return 0;  // solve() refactors and decides
+  const double vtol = std::max(1e-12, 10.0 * pres);  // as in solve()
+  for (size_t i = 0; i < m; ++i) {
+    if (inP_[i]) continue;
+    double scale = 0.0;
+    if (slack_of(p, x, i, scale) < -vtol * (1.0 + scale)) return 0;
+  }
+  return 1;
+}
+
+// One round of joins against the working set P (its system prepared). The violated rows
+// (viol_, most violated first): a row independent of P joins (λ = 0; at most one new row per
+// robot, and only if it is also independent of the rows joined so far: the pivot of their
+// Schur complement); a row dependent on P is exchanged at once: with m_j = Σ ρ_q m_q over the
+// current rows, δ = e_j − Σ ρ_q e_q has Mδ = 0, so along δ the dual objective is linear with
+// slope s_j − Σ ρ_q s_q; if that is negative, λ moves along δ until a multiplier reaches zero
+// (that row leaves: x does not move, the span of P is kept). ρ after earlier exchanges of the
+// round comes from the exchanges' coefficient vectors (product form). No leaving row on a
+// negative slope: a dual ray, the rows cannot all hold. Returns the rows that joined or
+// entered, −1 on a ray.
+int BlockQPSolver::exchange_round(const BlockQP& p) {
+  const int np = static_cast<int>(P_.size());
+  const auto npu = U(np);
+  const size_t ns = U(nb_) + A_.size();
+  eta_.resize(npu * kMaxExchanges);
+  jmpj_.resize(npu * kMaxJoins);
+  jfac_.resize(U(kMaxJoins) * kMaxJoins);
+  eta_pos_.clear();
+  bslack_.assign(npu, 0.0);  // slack of the row at each position (0: a row at its bound)
+  joins_.clear();
+  rhoP_.resize(npu);
+  rhsP_.resize(npu);
+  sys_a_.resize(ns);
+  sys_b_.resize(ns);
+  // rows of P per robot: a row on a robot that no row of P touches is independent of P (and of
+  // the other joins, which touch other robots): it joins without a test
+  // (or on a robot whose only row in P is a single-robot row not parallel to it: in that
+  // robot's two coordinates the two rows are independent, and no other row of P or join has any)
+  touch_.assign(U(p.robots), 0);
+  loc_.assign(U(p.robots), -1);
+  for (int i : P_) {
+    ++touch_[U(p.ra[U(i)])];
+    if (p.rb[U(i)] >= 0) ++touch_[U(p.rb[U(i)])];
+    else loc_[U(p.ra[U(i)])] = i;
+  }
+  auto private_robot = [&](size_t j) {
+    for (int sl = 0; sl < (p.rb[j] >= 0 ? 2 : 1); ++sl) {
+      const auto r = U(sl == 0 ? p.ra[j] : p.rb[j]);
+      if (touch_[r] == 0) return true;
+      if (touch_[r] == 1 && loc_[r] >= 0) {
+        const double* gk = p.g.data() + 4 * U(loc_[r]);
+        const double* gj = p.g.data() + 4 * j + 2 * sl;
+        const double cr = gk[0] * gj[1] - gk[1] * gj[0];
+        if (std::abs(cr) > 1e-9 * std::hypot(gk[0], gk[1]) * std::hypot(gj[0], gj[1])) return true;
+      }
+    }
+    return false;
+  };
+  int tests = 0, entered = 0, free_joins = 0;
+  for (const auto& vi : viol_) {
+    const auto j = U(vi.second);
+    const int a = p.ra[j], b = p.rb[j];
+    if (mark_[U(a)] || (b >= 0 && mark_[U(b)])) continue;
+    if (private_robot(j)) {
+      mark_[U(a)] = 1;
+      if (b >= 0) mark_[U(b)] = 1;
+      inP_[j] = 2;
+      P_.push_back(vi.second);
+      ++free_joins;
+      continue;
+    }
+    if (tests >= kMaxTests || static_cast<int>(eta_pos_.size()) >= kMaxExchanges) continue;
+    ++tests;
+    mcol(p, j, sys_a_.data());
+    sys_solve(sys_a_.data(), sys_b_.data(), false);
+    for (int k = 0; k < np; ++k) {
+      rhsP_[U(k)] = sys_a_[U(psys_[U(k)])];
+      rhoP_[U(k)] = sys_b_[U(psys_[U(k)])];
+    }
+    double d2 = mii_[j];
+    for (int k = 0; k < np; ++k) d2 -= rhsP_[U(k)] * rhoP_[U(k)];
+    if (d2 > 1e-11 * mii_[j]) {
+      const size_t nj = joins_.size();
+      if (nj >= U(kMaxJoins)) continue;
+      double* srow = jfac_.data() + nj * kMaxJoins;
+      double piv = d2;
+      for (size_t q = 0; q < nj; ++q) {
+        double v = cross(p, U(joins_[q]), j);
+        const double* mq = jmpj_.data() + q * npu;
+        for (int k = 0; k < np; ++k) v -= mq[k] * rhoP_[U(k)];
+        const double* sq = jfac_.data() + q * kMaxJoins;
+        for (size_t c = 0; c < q; ++c) v -= sq[c] * srow[c];
+        srow[q] = v / sq[q];
+        piv -= srow[q] * srow[q];
+      }
+      if (!(piv > 1e-11 * mii_[j])) continue;
+      srow[nj] = std::sqrt(piv);
+      std::copy(rhsP_.begin(), rhsP_.begin() + np, jmpj_.data() + nj * npu);
+      joins_.push_back(vi.second);
+      mark_[U(a)] = 1;
+      if (b >= 0) mark_[U(b)] = 1;
+      continue;
+    }
+    mark_[U(a)] = 1;
+    if (b >= 0) mark_[U(b)] = 1;
+    double* rho = rhoP_.data();
+    for (size_t e = 0; e < eta_pos_.size(); ++e) {
+      const int q = eta_pos_[e];
+      const double* et = eta_.data() + e * npu;
+      const double cq = rho[q] / et[q];
+      for (int k = 0; k < np; ++k) rho[k] -= cq * et[k];
+      rho[q] = cq;
+    }
+    double slope = vi.first, rmax = 0.0;
+    for (int k = 0; k < np; ++k) {
+      slope -= rho[k] * bslack_[U(k)];
+      rmax = std::max(rmax, std::abs(rho[k]));
+    }
+    if (!(slope < 0.0)) continue;
+    double t = std::numeric_limits<double>::infinity();
+    int out = -1;
+    for (int k = 0; k < np; ++k)
+      if (rho[k] > 1e-12 * rmax) {
+        const double tk = lam_[U(P_[U(k)])] / rho[k];
+        if (tk < t) t = tk, out = k;
+      }
+    if (out < 0) { failure_ = "the rows cannot all hold (dual ray)"; return -1; }
+    for (int k = 0; k < np; ++k) {
+      double& lk = lam_[U(P_[U(k)])];
+      lk = k == out ? 0.0 : std::max(0.0, lk - t * rho[k]);
+    }
+    const auto leaving = U(P_[U(out)]);
+    inP_[leaving] = 0;
+    lam_[leaving] = 0.0;
+    P_[U(out)] = vi.second;
+    inP_[j] = 3;
+    lam_[j] = t;
+    bslack_[U(out)] = vi.first;
+    std::copy(rho, rho + np, eta_.data() + eta_pos_.size() * npu);
+    eta_pos_.push_back(out);
+    ++entered;
+    ++exchanges_;
+  }
+  for (int i : joins_) {
+    inP_[U(i)] = 2;
+    P_.push_back(i);
+  }
+  return entered + free_joins + static_cast<int>(joins_.size());
+}
+
+// Single mode: row j (the last of P_) turned out dependent on the rest of P. The dual
+// direction δ = e_j − μ (M_PP μ = M_Pj) has zero curvature and slope s_j < 0: step along it
+// until a multiplier of P reaches zero (none: the primal is infeasible), then swap that row
+// for j. False on a ray or a singular system.
+bool BlockQPSolver::dependent_exchange(const BlockQP& p, int jrow) {
+  const auto j = U(jrow);
+  P_.pop_back();
+  inP_[j] = 0;
+  if (!prepare(p)) { failure_ = "singular exchange"; return false; }
+  const size_t ns = U(nb_) + A_.size();
+  sys_a_.resize(ns);
+  sys_b_.resize(ns);
+  mcol(p, j, sys_a_.data());
+  sys_solve(sys_a_.data(), sys_b_.data(), false);
+  const int np = static_cast<int>(P_.size());
+  rhoP_.resize(U(np));
+  for (int k = 0; k < np; ++k) rhoP_[U(k)] = sys_b_[U(psys_[U(k)])];
+  double t = std::numeric_limits<double>::infinity();
+  for (int k = 0; k < np; ++k)
+    if (rhoP_[U(k)] > 1e-12) t = std::min(t, lam_[U(P_[U(k)])] / rhoP_[U(k)]);
+  if (!std::isfinite(t)) { failure_ = "the rows cannot all hold (dual ray)"; return false; }
+  for (int k = 0; k < np; ++k) lam_[U(P_[U(k)])] -= t * rhoP_[U(k)];
+  size_t w = 0;
+  bool removed = false;
+  for (size_t k = 0; k < P_.size(); ++k) {
+    const auto iu = U(P_[k]);
+    if (!removed && rhoP_[k] > 1e-12 && lam_[iu] <= 1e-14 * (1.0 + t * rhoP_[k])) {
+      lam_[iu] = 0.0;
+      inP_[iu] = 0;
+      removed = true;
+    } else {
+      if (lam_[iu] < 0.0) lam_[iu] = 0.0;
+      P_[w++] = P_[k];
+    }
+  }
+  P_.resize(w);
+  lam_[j] = t;
+  inP_[j] = 2;
+  P_.push_back(jrow);
+  return true;
+}
+
+void BlockQPSolver::store_warm(const BlockQP& p) {
+  warm_.clear();
+  for (int i : P_) warm_.emplace_back(p.key[U(i)], lam_[U(i)]);
+  std::sort(warm_.begin(), warm_.end());
 }
 
 bool BlockQPSolver::solve(const BlockQP& p, double* x, int max_iterations) {
   const int nr = p.robots, m = p.rows();
-  const auto mu = static_cast<size_t>(m);
+  const auto mu = U(m);
   iterations_ = 0;
+  factorizations_ = 0;
+  exchanges_ = 0;
+  max_iterations_ = max_iterations;
   failure_ = "";
-  Hinv_.resize(3 * static_cast<size_t>(nr));
+  Hinv_.resize(3 * U(nr));
   for (int r = 0; r < nr; ++r) {
     const double* h = p.H.data() + 3 * r;
     const double det = h[0] * h[2] - h[1] * h[1];
@@ -112,15 +624,24 @@ bool BlockQPSolver::solve(const BlockQP& p, double* x, int max_iterations) {
   }
   w_.resize(4 * mu);
   d_.resize(mu);
+  mii_.resize(mu);
   lam_.assign(mu, 0.0);
   z_.assign(mu, 0.0);
   inP_.assign(mu, 0);
+  rank_.assign(mu, std::numeric_limits<int>::max());
+  rank_valid_ = false;
+  have_base_ = false;
+  base_rows_.clear();
+  basepos_.assign(mu, -1);
+  slot_join_.assign(mu, -1);
+  A_.clear();
+  R_.clear();
   P_.clear();
   for (size_t i = 0; i < mu; ++i) {
     const double* gi = p.g.data() + 4 * i;
     double* wi = w_.data() + 4 * i;
     const int rs[2] = {p.ra[i], p.rb[i]};
-    double gv = 0.0;
+    double gv = 0.0, gw = 0.0;
     for (int s = 0; s < 2; ++s) {
       if (rs[s] < 0) {
         wi[2 * s] = wi[2 * s + 1] = 0.0;
@@ -129,134 +650,56 @@ bool BlockQPSolver::solve(const BlockQP& p, double* x, int max_iterations) {
       const double* hi = Hinv_.data() + 3 * rs[s];
       wi[2 * s] = hi[0] * gi[2 * s] + hi[1] * gi[2 * s + 1];
       wi[2 * s + 1] = hi[1] * gi[2 * s] + hi[2] * gi[2 * s + 1];
-      gv += gi[2 * s] * p.v[2 * static_cast<size_t>(rs[s])] + gi[2 * s + 1] * p.v[2 * static_cast<size_t>(rs[s]) + 1];
+      gv += gi[2 * s] * p.v[2 * U(rs[s])] + gi[2 * s + 1] * p.v[2 * U(rs[s]) + 1];
+      gw += gi[2 * s] * wi[2 * s] + gi[2 * s + 1] * wi[2 * s + 1];
     }
     d_[i] = p.c[i] - gv;
-    if (!warm_.empty() && std::binary_search(warm_.begin(), warm_.end(), p.key[i])) {
-      inP_[i] = 1;
-      P_.push_back(static_cast<int>(i));
+    mii_[i] = gw;
+    if (!warm_.empty()) {  // the previous multiplier of the same row (0 for a new row)
+      const auto it = std::lower_bound(warm_.begin(), warm_.end(), std::make_pair(p.key[i], -1.0));
+      if (it != warm_.end() && it->first == p.key[i]) lam_[i] = it->second;
     }
   }
-  auto primal = [&]() {
+  // ---- warm start: the previous step's active rows, solved exactly; the KKT test decides,
+  // else the iteration goes on from there (λ ≥ 0 supported on P_, independent rows)
+  if (m == 0) {
     std::copy(p.v.begin(), p.v.end(), x);
-    for (int i : P_) {
-      const auto iu = static_cast<size_t>(i);
-      const double l = lam_[iu];
-      const double* wi = w_.data() + 4 * iu;
-      x[2 * p.ra[iu]] += l * wi[0];
-      x[2 * p.ra[iu] + 1] += l * wi[1];
-      if (p.rb[iu] >= 0) {
-        x[2 * p.rb[iu]] += l * wi[2];
-        x[2 * p.rb[iu] + 1] += l * wi[3];
-      }
-    }
-  };
-  auto slack = [&](size_t i, double& scale) {
-    const double* gi = p.g.data() + 4 * i;
-    const int a = p.ra[i], b = p.rb[i];
-    double s = gi[0] * x[2 * a] + gi[1] * x[2 * a + 1];
-    scale = std::abs(p.c[i]) + std::abs(gi[0] * x[2 * a]) + std::abs(gi[1] * x[2 * a + 1]);
-    if (b >= 0) {
-      s += gi[2] * x[2 * b] + gi[3] * x[2 * b + 1];
-      scale += std::abs(gi[2] * x[2 * b]) + std::abs(gi[3] * x[2 * b + 1]);
-    }
-    return s - p.c[i];
-  };
-  bool multi = true;  // add every violated row at once until a batch makes no progress
-  bool warm = !P_.empty();
-  // warm start: the previous active rows, less those whose multiplier comes out negative,
-  // until every multiplier is positive (λ ≥ 0 is a feasible dual point to start from)
-  while (warm && !P_.empty()) {
-    if (++iterations_ > max_iterations) { failure_ = "iteration cap"; return false; }
-    if (!factor_solve(p)) {
-      for (int i : P_) inP_[static_cast<size_t>(i)] = 0;
-      P_.clear();
-      break;
-    }
-    size_t w = 0;
-    for (size_t k = 0; k < P_.size(); ++k) {
-      const auto iu = static_cast<size_t>(P_[k]);
-      if (z_[iu] > 0.0) P_[w++] = P_[k];
-      else inP_[iu] = 0;
-    }
-    const bool done = w == P_.size();
-    P_.resize(w);
-    if (done) {
-      for (int i : P_) lam_[static_cast<size_t>(i)] = z_[static_cast<size_t>(i)];
-      break;
-    }
+    warm_.clear();
+    return true;
   }
-  warm = false;
-  int fresh_row = -1;  // single mode: the row just added
-  bool retry_multi = false;
-  int added = 0;      // rows added by the last outer iteration
+  {
+    const int st = polish(p, x);
+    if (st == 1) {
+      store_warm(p);
+      return true;
+    }
+    if (st < 0) return false;
+  }
   std::vector<int>& P = P_;
+  bool multi = true;               // add violated rows in rounds until a round makes no progress
+  bool skip_inner = !P.empty();    // λ already solves the subproblem of P
+  bool refactored_check = false;   // the final check was redone on a fresh factorization
+  int fresh_row = -1;              // single mode: the row just added
+  bool retry_multi = false;
+  int added = 0;                   // rows added by the last round
   viol_.reserve(mu);
   while (true) {
     // Lawson-Hanson inner loop: from λ ≥ 0 (supported on P) towards the subproblem optimum
-    int fresh_kept = 0;
-    while (!P.empty()) {
+    while (!P.empty() && !skip_inner) {
       if (++iterations_ > max_iterations) { failure_ = "iteration cap"; return false; }
-      if (!factor_solve(p)) {
+      if (!subproblem(p)) {
         if (!multi && fresh_row >= 0) {
-          // the new row j is dependent on P's rows: the dual direction δ = e_j − μ (M_PP μ = M_Pj)
-          // has zero curvature and slope s_j < 0; step along it until a multiplier of P reaches
-          // zero (none: the primal is infeasible), then swap that row for j
-          const auto j = static_cast<size_t>(fresh_row);
-          P.pop_back();
-          inP_[j] = 0;
-          if (!factor_solve(p, false)) { failure_ = "singular exchange"; return false; }
-          const int np = static_cast<int>(P.size());
-          rhs_.resize(np);
-          for (int k = 0; k < np; ++k) rhs_[k] = cross(p, static_cast<size_t>(P[static_cast<size_t>(k)]), j);
-          sol_ = ldlt_.solve(rhs_);
-          double t = std::numeric_limits<double>::infinity();
-          for (int k = 0; k < np; ++k) {
-            const double muk = sol_[k];
-            if (muk > 1e-12) t = std::min(t, lam_[static_cast<size_t>(P[static_cast<size_t>(k)])] / muk);
-          }
-          if (!std::isfinite(t)) { failure_ = "the rows cannot all hold (dual ray)"; return false; }  // a ray of the dual: the rows cannot all hold
-          for (int k = 0; k < np; ++k) {
-            const auto iu = static_cast<size_t>(P[static_cast<size_t>(k)]);
-            lam_[iu] -= t * sol_[k];
-          }
-          size_t w = 0;
-          bool removed = false;
-          for (size_t k = 0; k < P.size(); ++k) {
-            const auto iu = static_cast<size_t>(P[k]);
-            if (!removed && sol_[static_cast<Eigen::Index>(k)] > 1e-12 &&
-                lam_[iu] <= 1e-14 * (1.0 + t * sol_[static_cast<Eigen::Index>(k)])) {
-              lam_[iu] = 0.0;
-              inP_[iu] = 0;
-              removed = true;
-            } else {
-              if (lam_[iu] < 0.0) lam_[iu] = 0.0;
-              P[w++] = P[k];
-            }
-          }
-          P.resize(w);
-          lam_[j] = t;
-          inP_[j] = 2;
-          P.push_back(fresh_row);
+          if (!dependent_exchange(p, fresh_row)) return false;
           fresh_row = -1;  // P is independent again; the inner loop goes on from here
           continue;
         }
-        if (warm && added == 0) {  // the kept active set no longer fits: start cold
-          for (int i : P) {
-            inP_[static_cast<size_t>(i)] = 0;
-            lam_[static_cast<size_t>(i)] = 0.0;
-          }
-          P.clear();
-          warm = false;
-          break;
-        }
         if (!multi || added == 0) { failure_ = "dependent active rows"; return false; }
-        // the batch made the active rows dependent: undo it, add only its most violated row
+        // the round made the active rows dependent: undo its joins, add only the first
         multi = false;
         size_t w = 0;
         int first = -1;
         for (size_t k = 0; k < P.size(); ++k) {
-          const auto iu = static_cast<size_t>(P[k]);
+          const auto iu = U(P[k]);
           if (inP_[iu] == 2) {
             if (first < 0) first = P[k];
             inP_[iu] = 0;
@@ -266,8 +709,8 @@ bool BlockQPSolver::solve(const BlockQP& p, double* x, int max_iterations) {
           }
         }
         P.resize(w);
-        if (first >= 0) {  // P's batch order is most violated first
-          inP_[static_cast<size_t>(first)] = 2;
+        if (first >= 0) {  // the round's joins are in order, most violated first
+          inP_[U(first)] = 2;
           P.push_back(first);
           fresh_row = first;
         }
@@ -275,23 +718,28 @@ bool BlockQPSolver::solve(const BlockQP& p, double* x, int max_iterations) {
         continue;
       }
       double alpha = 1.0;
+      int blocking = -1;
       for (int i : P) {
-        const auto iu = static_cast<size_t>(i);
-        if (z_[iu] <= 0.0) alpha = std::min(alpha, lam_[iu] / (lam_[iu] - z_[iu]));
+        const auto iu = U(i);
+        if (z_[iu] <= 0.0) {
+          const double ai = lam_[iu] / (lam_[iu] - z_[iu]);
+          if (ai < alpha) alpha = ai, blocking = i;
+        }
       }
       if (alpha >= 1.0) {
-        for (int i : P) lam_[static_cast<size_t>(i)] = z_[static_cast<size_t>(i)];
+        for (int i : P) lam_[U(i)] = z_[U(i)];
         break;
       }
       for (int i : P) {
-        const auto iu = static_cast<size_t>(i);
+        const auto iu = U(i);
         lam_[iu] += alpha * (z_[iu] - lam_[iu]);
       }
-      // drop the rows whose multiplier reached zero (at least the blocking one)
+      // drop the blocking row and the rows whose multiplier reached zero on the way down (a
+      // row whose λ is 0 but whose z is positive stays: it grows on the next step)
       size_t w = 0;
       for (size_t k = 0; k < P.size(); ++k) {
-        const auto iu = static_cast<size_t>(P[k]);
-        if (lam_[iu] <= 0.0 || (z_[iu] <= 0.0 && lam_[iu] <= 1e-15 * (1.0 + std::abs(z_[iu])))) {
+        const auto iu = U(P[k]);
+        if (P[k] == blocking || lam_[iu] < 0.0 || (z_[iu] <= 0.0 && lam_[iu] <= 1e-15 * (1.0 + std::abs(z_[iu])))) {
           lam_[iu] = 0.0;
           inP_[iu] = 0;
         } else {
@@ -300,52 +748,77 @@ bool BlockQPSolver::solve(const BlockQP& p, double* x, int max_iterations) {
       }
       P.resize(w);
     }
+    skip_inner = false;
     fresh_row = -1;
-    fresh_kept = 0;
+    int fresh_kept = 0;
     for (int i : P)
-      if (inP_[static_cast<size_t>(i)] == 2) ++fresh_kept;
-    for (int i : P) inP_[static_cast<size_t>(i)] = 1;
-    primal();
-    // rows outside P that are violated
-    if (multi && added > 0 && fresh_kept == 0) multi = false;  // the batch was undone: one row at a time
-    else if (retry_multi) multi = true;                          // one single step, then batches again
+      if (inP_[U(i)] >= 2) ++fresh_kept;
+    for (int i : P) inP_[U(i)] = 1;
+    primal(p, x);
+    if (multi && added > 0 && fresh_kept == 0) multi = false;  // the round was undone: one row at a time
+    else if (retry_multi) multi = true;                          // one single step, then rounds again
     retry_multi = false;
-    // violated rows outside P, most violated first; a batch takes at most one new row per robot
-    // (rows on one robot beyond two are dependent)
+    // violated rows outside P, most violated first
+    // (a violation counts when it exceeds 10x the round-off of the rows held at their bound:
+    // a row that duplicates one of P is not violated by that round-off)
     viol_.clear();
+    double pres = 0.0;  // rows of P off their bound (relative)
+    for (int i : P) {
+      double scale = 0.0;
+      pres = std::max(pres, std::abs(slack_of(p, x, U(i), scale)) / (1.0 + scale));
+    }
+    const double vtol = std::max(1e-12, 10.0 * pres);
     for (size_t i = 0; i < mu; ++i) {
       if (inP_[i]) continue;
       double scale = 0.0;
-      const double s = slack(i, scale);
-      if (s < -1e-12 * (1.0 + scale)) viol_.emplace_back(s, static_cast<int>(i));
+      const double s = slack_of(p, x, i, scale);
+      if (s < -vtol * (1.0 + scale)) viol_.emplace_back(s, static_cast<int>(i));
     }
-    if (viol_.empty()) break;  // KKT: λ ≥ 0, every row feasible, λ_i > 0 only on rows at their bound
+    if (viol_.empty()) {
+      // KKT: λ ≥ 0, every row feasible, λ_i > 0 only on rows at their bound. A subproblem solved
+      // through updates that leaves rows of P off their bound by more than 1e-11 is redone on a
+      // fresh factorization, which must bring them within 1e-9 (else: ill-conditioned, refused).
+      if (pres <= 1e-11 || P.empty() || (refactored_check && pres <= 1e-9)) break;
+      if (refactored_check) { failure_ = "ill-conditioned active rows"; return false; }
+      refactored_check = true;
+      have_base_ = false;
+      continue;
+    }
+    std::sort(viol_.begin(), viol_.end());
+    mark_.assign(U(nr), 0);
     added = 0;
-    if (multi) {
-      std::sort(viol_.begin(), viol_.end());
-      mark_.assign(static_cast<size_t>(nr), 0);
+    if (++iterations_ > max_iterations) { failure_ = "iteration cap"; return false; }
+    if (multi && !P.empty()) {
+      if (!prepare(p)) {  // P's rows dependent (an inaccurate update): refactor from P
+        failure_ = "dependent active rows";
+        return false;
+      }
+      const int st = exchange_round(p);
+      if (st < 0) return false;
+      added = st;
+    } else if (multi) {
       for (const auto& vi : viol_) {
-        const auto i = static_cast<size_t>(vi.second);
+        const auto i = U(vi.second);
         const int a = p.ra[i], b = p.rb[i];
-        if (mark_[static_cast<size_t>(a)] || (b >= 0 && mark_[static_cast<size_t>(b)])) continue;
-        mark_[static_cast<size_t>(a)] = 1;
-        if (b >= 0) mark_[static_cast<size_t>(b)] = 1;
+        if (mark_[U(a)] || (b >= 0 && mark_[U(b)])) continue;
+        mark_[U(a)] = 1;
+        if (b >= 0) mark_[U(b)] = 1;
         inP_[i] = 2;
         P.push_back(vi.second);
         ++added;
       }
-    } else {
-      const auto worst = std::min_element(viol_.begin(), viol_.end());
-      inP_[static_cast<size_t>(worst->second)] = 2;
-      P.push_back(worst->second);
-      fresh_row = worst->second;
-      retry_multi = true;
     }
-    if (iterations_ > max_iterations) { failure_ = "iteration cap"; return false; }
+    if (added == 0) {  // single mode: the most violated row
+      const int i = viol_.front().second;
+      inP_[U(i)] = 2;
+      P.push_back(i);
+      fresh_row = i;
+      retry_multi = true;
+      multi = false;
+      added = 1;
+    }
   }
-  warm_.clear();
-  for (int i : P) warm_.push_back(p.key[static_cast<size_t>(i)]);
-  std::sort(warm_.begin(), warm_.end());
+  store_warm(p);
   return true;
 }
 

@@ -3,17 +3,23 @@
 //   minimize ½ Σ_r (x_r − v_r)ᵀ H_r (x_r − v_r)   subject to   g_iᵀ x ≥ c_i  (one-sided rows).
 // Solved on its dual, a bound-constrained QP in the multipliers λ ≥ 0 with the sparse
 // Hessian M = G H⁻¹ Gᵀ (M_ij ≠ 0 only when rows i and j share a robot), by an active set on
-// the bounds (Lawson-Hanson steps: the dual objective decreases monotonically), each
-// subproblem a sparse LDLᵀ of M on the free set. Warm-started from the previous solve's
-// active rows (matched by key). Returns false (the caller falls back to the lexicographic
-// solver) when the subproblem is singular (dependent active rows), the primal is
-// infeasible (the dual grows without bound) or the iteration cap is reached.
+// the bounds (Lawson-Hanson steps: the dual objective never increases) whose subproblems
+// M_PP z = d_P use one sparse LDLᵀ of M on a base working set and, while the working set
+// differs from the base by a few rows, a small dense Schur complement for the rows that
+// joined and left (docs/design.md#crowds). Rows dependent on the working set are exchanged
+// along the zero-curvature dual direction, several per factorization. Warm-started from the
+// previous solve's active rows and multipliers (matched by key). Returns false (the caller
+// falls back to the lexicographic solver) when the primal is infeasible (a dual ray), the
+// subproblem is singular or the iteration cap is reached.
 #pragma once
 
 #include <cstdint>
 #include <utility>
 #include <vector>
 
+#include <Eigen/Core>
+#include <Eigen/LU>
+#include <Eigen/OrderingMethods>
 #include <Eigen/SparseCholesky>
 #include <Eigen/SparseCore>
 
@@ -35,10 +41,15 @@ struct BlockQP {
 
 class BlockQPSolver {
  public:
-  /// x: 2 x robots. True when the KKT conditions hold to round-off.
+  /// x: 2 x robots. True when the KKT conditions hold to round-off (checked on every row).
   bool solve(const BlockQP& p, double* x, int max_iterations);
   void reset_warm_start() { warm_.clear(); }
+  /// Subproblem solves of the last solve.
   int iterations() const { return iterations_; }
+  /// Sparse factorizations of the last solve (the rest of the subproblems were updates).
+  int factorizations() const { return factorizations_; }
+  /// Rows exchanged for a dependent one without a new factorization in the last solve.
+  int exchanges() const { return exchanges_; }
   /// Why the last solve returned false ("" after a success).
   const char* failure() const { return failure_; }
   /// Rows at their bound (positive multiplier) in the last solve.
@@ -47,18 +58,54 @@ class BlockQPSolver {
   double multiplier(int i) const { return lam_[static_cast<size_t>(i)]; }
 
  private:
-  bool factor_solve(const BlockQP& p, bool with_rhs = true);
+  // ---- the base factorization K = M_BB of the base working set B
+  bool factor_base(const BlockQP& p);
+  void base_solve(const double* rhs, double* out);  // out = K⁻¹ rhs (base positions)
+  // ---- the current working set P = B − R + A: Schur complement S of the bordered system
+  bool prepare(const BlockQP& p);             // A, R, S for P_ (refactors when needed)
+  void sys_solve(const double* rhs, double* out, bool use_u0);  // system coordinates: base, then A
+  void mcol(const BlockQP& p, size_t j, double* rhs) const;  // M_{P,j} in system coordinates
+  bool subproblem(const BlockQP& p);          // z_P = M_PP⁻¹ d_P
   double cross(const BlockQP& p, size_t i, size_t j) const;
-  std::vector<std::uint64_t> warm_;
-  std::vector<double> Hinv_, w_, d_, lam_, z_;
-  std::vector<int> P_, pos_, bucket_start_, bucket_;
+  // ---- iteration
+  void add_row(const BlockQP& p, double* x, size_t i, double delta) const;
+  double slack_of(const BlockQP& p, const double* x, size_t i, double& scale) const;
+  void primal(const BlockQP& p, double* x) const;
+  int polish(const BlockQP& p, double* x);
+  int exchange_round(const BlockQP& p);
+  bool dependent_exchange(const BlockQP& p, int j);
+  void store_warm(const BlockQP& p);
+
+  std::vector<std::pair<std::uint64_t, double>> warm_;  ///< (key, multiplier) of the last active rows
+  std::vector<double> Hinv_, w_, d_, mii_, lam_, z_;
+  std::vector<int> P_, dep_;
   std::vector<char> inP_, mark_;
   std::vector<std::pair<double, int>> viol_;
+  // base
+  bool have_base_ = false;
+  int nb_ = 0;
+  std::vector<int> base_rows_, basepos_, bucket_start_, bucket_, pos_, rank_, ord_, order_tmp_;
+  std::vector<double> u0_;
   std::vector<Eigen::Triplet<double>> trip_;
-  Eigen::SparseMatrix<double> M_;
-  Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>> ldlt_;
-  Eigen::VectorXd rhs_, sol_;
-  int iterations_ = 0;
+  Eigen::SparseMatrix<double> M_, full_;
+  Eigen::PermutationMatrix<Eigen::Dynamic, Eigen::Dynamic, int> amd_pinv_;
+  Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>, Eigen::Lower, Eigen::NaturalOrdering<int>> ldlt_;
+  Eigen::VectorXd perm_rhs_, perm_sol_;
+  bool rank_valid_ = false;
+  // updates on the base: joined rows A, left base positions R, cached columns per base
+  std::vector<int> A_, R_, psys_, slot_join_, slot_left_, slot_row_, upd_slot_;
+  std::vector<char> left_;
+  std::vector<double> ucol_, bcol_;  ///< per slot: K⁻¹ column, and M_{B,a} for a joined row
+  int slots_ = 0;
+  Eigen::MatrixXd S_;
+  Eigen::PartialPivLU<Eigen::MatrixXd> lu_;
+  int nupd_ = 0;  ///< |A| + |R| of the current system
+  Eigen::VectorXd srhs_, ssol_;
+  std::vector<double> sys_a_, sys_b_;
+  // exchange rounds
+  std::vector<int> eta_pos_, joins_, touch_, loc_;
+  std::vector<double> eta_, bslack_, jmpj_, jfac_, sfac_, rhoP_, rhsP_;
+  int iterations_ = 0, factorizations_ = 0, exchanges_ = 0, max_iterations_ = 0;
   const char* failure_ = "";
 };
 

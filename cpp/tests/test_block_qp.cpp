@@ -1,0 +1,203 @@
+// The controller's block QP (cpp/src/block_qp.hpp) on sequences of jam-like problems: robots
+// pulled through each other, each boxed by a polygon of single-robot rows around its previous
+// velocity, pairs coupled by rows on two robots, with degenerate vertices (several rows
+// through one point), duplicated rows and rows that are combinations of others. The answer is
+// checked by the KKT conditions computed here from the problem data (λ ≥ 0, every row holds,
+// complementarity, stationarity H(x − v) = Σ λ_i g_i): for a strictly convex QP they hold
+// only at its unique minimizer. Also: a problem whose rows cannot all hold is refused, and a
+// closed-form case (one robot, one binding row).
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "../src/block_qp.hpp"
+#include "check.hpp"
+
+using teamstack::detail::BlockQP;
+using teamstack::detail::BlockQPSolver;
+
+namespace {
+
+struct Kkt {
+  double dual = 0, primal = 0, comp = 0, stat = 0;
+};
+
+Kkt kkt(const BlockQP& p, const BlockQPSolver& s, const std::vector<double>& x) {
+  Kkt k;
+  std::vector<double> r(2 * static_cast<size_t>(p.robots), 0.0), scale(r.size(), 0.0);
+  for (int i = 0; i < p.robots; ++i) {
+    const double* h = p.H.data() + 3 * i;
+    const double dx = x[2 * i] - p.v[2 * i], dy = x[2 * i + 1] - p.v[2 * i + 1];
+    r[2 * i] = h[0] * dx + h[1] * dy;
+    r[2 * i + 1] = h[1] * dx + h[2] * dy;
+    scale[2 * i] = std::abs(h[0] * dx) + std::abs(h[1] * dy);
+    scale[2 * i + 1] = std::abs(h[1] * dx) + std::abs(h[2] * dy);
+  }
+  for (int i = 0; i < p.rows(); ++i) {
+    const double l = s.multiplier(i);
+    const double* g = p.g.data() + 4 * i;
+    const int a = p.ra[i], b = p.rb[i];
+    double gx = g[0] * x[2 * a] + g[1] * x[2 * a + 1];
+    double gs = std::abs(g[0] * x[2 * a]) + std::abs(g[1] * x[2 * a + 1]) + std::abs(p.c[i]) + 1.0;
+    if (b >= 0) {
+      gx += g[2] * x[2 * b] + g[3] * x[2 * b + 1];
+      gs += std::abs(g[2] * x[2 * b]) + std::abs(g[3] * x[2 * b + 1]);
+    }
+    const double slack = gx - p.c[i];
+    k.dual = std::max(k.dual, -l);
+    k.primal = std::max(k.primal, -slack / gs);
+    k.comp = std::max(k.comp, std::abs(l * slack) / gs);
+    for (int sl = 0; sl < (b >= 0 ? 2 : 1); ++sl) {
+      const int rob = sl == 0 ? a : b;
+      r[2 * rob] -= l * g[2 * sl];
+      r[2 * rob + 1] -= l * g[2 * sl + 1];
+      scale[2 * rob] += std::abs(l * g[2 * sl]);
+      scale[2 * rob + 1] += std::abs(l * g[2 * sl + 1]);
+    }
+  }
+  for (size_t j = 0; j < r.size(); ++j) k.stat = std::max(k.stat, std::abs(r[j]) / (1.0 + scale[j]));
+  return k;
+}
+
+// A jam: n robots on a jittered grid at spacing 1, each pulled towards the opposite side
+// (v), boxed by an 8-gon of half-width `box` around its previous velocity u (rows on one
+// robot), pairs of neighbours within 1.5 kept apart by e·(x_a − x_b) ≥ −γ(dist − 0.9) (rows on
+// two robots; their bound lowered to what u satisfies, so every problem is feasible). Degenerate extras: every `dup`-th row duplicated, and per robot a third row
+// through the vertex of two box rows when `vertex`.
+void jam(BlockQP& p, const std::vector<double>& pos, const std::vector<double>& u, const std::vector<double>& v,
+         std::mt19937& rng, double box, int dup, bool vertex) {
+  const int n = static_cast<int>(pos.size() / 2);
+  std::uniform_real_distribution<double> U(0.5, 2.0), A(-0.3, 0.3);
+  p.clear(n);
+  for (int i = 0; i < n; ++i) {
+    const double a = U(rng), c = U(rng), off = A(rng);
+    p.H[3 * i] = a;
+    p.H[3 * i + 1] = off * std::sqrt(a * c);
+    p.H[3 * i + 2] = c;
+    p.v[2 * i] = v[2 * i];
+    p.v[2 * i + 1] = v[2 * i + 1];
+  }
+  std::uint64_t key = 0;
+  for (int i = 0; i < n; ++i) {
+    for (int k = 0; k < 8; ++k) {  // −n_kᵀ x ≥ −(n_kᵀ u + box): the 8-gon
+      const double t = 2 * M_PI * k / 8, nx = std::cos(t), ny = std::sin(t);
+      p.add(i, -nx, -ny, -1, 0, 0, -(nx * u[2 * i] + ny * u[2 * i + 1] + box), key++);
+      if (dup > 0 && (key % static_cast<unsigned>(dup)) == 0)
+        p.add(i, -nx, -ny, -1, 0, 0, -(nx * u[2 * i] + ny * u[2 * i + 1] + box), key++);
+    }
+    if (vertex) {  // through the vertex of rows k = 0 and k = 1 (between their normals)
+      const double t0 = 0.0, t1 = 2 * M_PI / 8;
+      const double n0x = std::cos(t0), n0y = std::sin(t0), n1x = std::cos(t1), n1y = std::sin(t1);
+      const double det = n0x * n1y - n0y * n1x;
+      const double b0 = n0x * u[2 * i] + n0y * u[2 * i + 1] + box, b1 = n1x * u[2 * i] + n1y * u[2 * i + 1] + box;
+      const double vx = (b0 * n1y - b1 * n0y) / det, vy = (n0x * b1 - n1x * b0) / det;
+      const double mx = n0x + n1x, my = n0y + n1y, nm = std::hypot(mx, my);
+      p.add(i, -mx / nm, -my / nm, -1, 0, 0, -(mx * vx + my * vy) / nm, key++);
+    }
+  }
+  for (int i = 0; i < n; ++i)
+    for (int j = i + 1; j < n; ++j) {
+      const double dx = pos[2 * i] - pos[2 * j], dy = pos[2 * i + 1] - pos[2 * j + 1], d = std::hypot(dx, dy);
+      if (d > 1.5) continue;
+      const double ex = dx / d, ey = dy / d;
+      // the bound, lowered where needed so that x = u (the previous answer) satisfies it: every
+      // problem of the sequence is feasible
+      const double held = ex * (u[2 * i] - u[2 * j]) + ey * (u[2 * i + 1] - u[2 * j + 1]);
+      p.add(i, ex, ey, j, -ex, -ey, std::min(-2.0 * (d - 0.9), held), (1ull << 40) + static_cast<std::uint64_t>(i * n + j));
+    }
+}
+
+}  // namespace
+
+int main() {
+  // closed form: one robot, H = I, v = (1, 0), row x ≥ 0.25 binding only in its normal's direction
+  {
+    BlockQP p;
+    p.clear(1);
+    p.H = {1.0, 0.0, 1.0};
+    p.v = {1.0, 2.0};
+    p.add(0, -1.0, 0.0, -1, 0, 0, -0.25, 1);  // −x ≥ −0.25: x ≤ 0.25
+    BlockQPSolver s;
+    std::vector<double> x(2);
+    CHECK(s.solve(p, x.data(), 100), "one row: solved");
+    CHECK(std::abs(x[0] - 0.25) < 1e-15 && std::abs(x[1] - 2.0) < 1e-15, "one row: the projection");
+    CHECK(std::abs(s.multiplier(0) - 0.75) < 1e-15, "one row: λ = 0.75");
+  }
+  // jam sequences, warm-started from step to step
+  int worst_steps = 0;
+  long factorizations = 0, iterations = 0, exchanges = 0;
+  for (int variant = 0; variant < 6; ++variant) {
+    std::mt19937 rng(1234u + static_cast<unsigned>(variant));
+    const int side = variant < 3 ? 6 : 12, n = side * side;
+    std::normal_distribution<double> jit(0.0, 0.03);
+    std::vector<double> pos(2 * static_cast<size_t>(n)), u(pos.size(), 0.0), v(pos.size());
+    for (int i = 0; i < n; ++i) {
+      pos[2 * i] = i % side + jit(rng);
+      pos[2 * i + 1] = i / side + jit(rng);
+    }
+    const double cx = 0.5 * (side - 1);
+    BlockQP p;
+    BlockQPSolver s;
+    std::vector<double> x(pos.size());
+    const int dup = variant % 3 == 1 ? 5 : 0;
+    const bool vertex = variant % 3 == 2;
+    double worst_dual = 0, worst_primal = 0, worst_comp = 0, worst_stat = 0;
+    int solved = 0;
+    const int steps = 40;
+    for (int step = 0; step < steps; ++step) {
+      for (int i = 0; i < n; ++i) {  // pulled through the middle, harder as the steps go
+        v[2 * i] = 0.4 * (cx - pos[2 * i]) + 0.2 * std::sin(0.3 * step + i);
+        v[2 * i + 1] = 0.4 * (cx - pos[2 * i + 1]) + 0.2 * std::cos(0.2 * step + i);
+      }
+      jam(p, pos, u, v, rng, 0.05, dup, vertex);
+      if (!s.solve(p, x.data(), 50 + 4 * p.rows())) {
+        std::printf("variant %d step %d: %s\n", variant, step, s.failure());
+        continue;
+      }
+      ++solved;
+      const Kkt k = kkt(p, s, x);
+      worst_dual = std::max(worst_dual, k.dual);
+      worst_primal = std::max(worst_primal, k.primal);
+      worst_comp = std::max(worst_comp, k.comp);
+      worst_stat = std::max(worst_stat, k.stat);
+      factorizations += s.factorizations();
+      iterations += s.iterations();
+      exchanges += s.exchanges();
+      for (size_t j = 0; j < pos.size(); ++j) {
+        u[j] = x[j];
+        pos[j] += 0.1 * x[j];
+      }
+    }
+    worst_steps = std::max(worst_steps, steps - solved);
+    std::printf("jam variant %d (%d robots, dup %d, vertex %d): KKT dual %.1e primal %.1e comp %.1e stat %.1e\n",
+                variant, n, dup, static_cast<int>(vertex), worst_dual, worst_primal, worst_comp, worst_stat);
+    CHECK(solved == steps, "every jam step solved");
+    CHECK(worst_dual <= 0.0, "λ ≥ 0");
+    CHECK(worst_primal <= 1e-10, "every row holds");
+    CHECK(worst_comp <= 1e-9, "complementarity");
+    CHECK(worst_stat <= 1e-9, "stationarity H(x − v) = Σ λ_i g_i");
+  }
+  std::printf("subproblems %ld, factorizations %ld, exchanges %ld\n", iterations, factorizations, exchanges);
+  CHECK(factorizations < iterations, "working-set changes are mostly updates, not refactorizations");
+  CHECK(exchanges > 0, "dependent rows exchanged");
+  // rows that cannot all hold: x ≥ 1 and x ≤ 0 on one robot, with a pair row beside them
+  {
+    BlockQP p;
+    p.clear(2);
+    p.H = {1.0, 0.0, 1.0, 2.0, 0.5, 1.0};
+    p.v = {0.5, 0.0, 0.0, 0.0};
+    p.add(0, 1.0, 0.0, -1, 0, 0, 1.0, 1);
+    p.add(0, -1.0, 0.0, -1, 0, 0, 0.0, 2);
+    p.add(0, 0.6, 0.8, 1, -0.6, -0.8, -0.1, 3);
+    BlockQPSolver s;
+    std::vector<double> x(4);
+    CHECK(!s.solve(p, x.data(), 100), "infeasible rows refused");
+    CHECK(std::string(s.failure()).find("cannot all hold") != std::string::npos, "infeasibility reported");
+    for (double xi : x) CHECK(std::isfinite(xi), "finite x");
+  }
+  std::printf("%d checks, %d failures\n", g_checks, g_failures);
+  return g_failures == 0 ? 0 : 1;
+}
