@@ -43,6 +43,44 @@ void Controller::drop_barriers() {
   diag_.dropped_barrier_rows = dropped + pair_dropped_;
 }
 
+bool Controller::limit_pass(int r, int pass, RobotLimits& l, const RobotParams*& model, const double*& prev) const {
+  const auto ri = static_cast<size_t>(r);
+  model = nullptr;
+  prev = nullptr;
+  if (!limited_[ri]) return false;
+  l = limits_[ri];
+  if (pass == 0) {
+    l.max_acceleration = std::numeric_limits<double>::infinity();
+    if (has_model_[ri]) model = &models_[ri];
+    return true;
+  }
+  if (!(have_prev_ && step_dt_ > 0.0 && std::isfinite(l.max_acceleration))) return false;
+  l.max_speed = std::numeric_limits<double>::infinity();
+  l.wheels = false;
+  prev = prev_qdot_.data() + 2 * r;
+  return true;
+}
+
+int Controller::limit_pass_capacity(int r, int pass) const {
+  RobotLimits l;
+  const RobotParams* model;
+  const double* prev;
+  return limit_pass(r, pass, l, model, prev) ? max_limit_rows(l) : 0;
+}
+
+int Controller::limit_pass_rows(int r, int pass, std::vector<double>& a, std::vector<double>& lo,
+                                std::vector<double>& hi) const {
+  RobotLimits l;
+  const RobotParams* model;
+  const double* prev;
+  if (!limit_pass(r, pass, l, model, prev)) return 0;
+  const int cap = max_limit_rows(l);
+  grow(a, 2 * static_cast<size_t>(cap));
+  grow(lo, static_cast<size_t>(cap));
+  grow(hi, static_cast<size_t>(cap));
+  return limit_rows(l, model, theta_[static_cast<size_t>(r)], prev, step_dt_, a.data(), lo.data(), hi.data());
+}
+
 static void add_report(LevelReport& into, const LevelReport& r) {
   into.rows += r.rows;
   into.rank += r.rank;
@@ -80,47 +118,19 @@ void Controller::solve_subset_constrained(Group& g, int gi, int mask, double* ou
   };
 
   // ---- limits: speed and wheel rows (level L1), acceleration rows (level L2)
-  const double dt = step_dt_;
   for (int pass = 0; pass < 2; ++pass) {
     int rows = 0;
-    for (size_t lr = 0; lr < g.robots.size(); ++lr) {
-      const int r = g.robots[lr];
-      if (!limited_[static_cast<size_t>(r)]) continue;
-      RobotLimits l = limits_[static_cast<size_t>(r)];
-      if (pass == 0) l.max_acceleration = std::numeric_limits<double>::infinity();
-      else if (!(have_prev_ && dt > 0.0 && std::isfinite(l.max_acceleration))) continue;
-      rows += max_limit_rows(l);
-    }
+    for (size_t lr = 0; lr < g.robots.size(); ++lr) rows += limit_pass_capacity(g.robots[lr], pass);
     if (rows == 0) continue;
     Level& lv = next_level(rows, true);
     int row = 0;
     for (size_t lr = 0; lr < g.robots.size(); ++lr) {
-      const int r = g.robots[lr];
-      const auto ri = static_cast<size_t>(r);
-      if (!limited_[ri]) continue;
-      RobotLimits l = limits_[ri];
-      const RobotParams* model = nullptr;
-      const double* up = nullptr;
-      if (pass == 0) {
-        l.max_acceleration = std::numeric_limits<double>::infinity();
-        if (has_model_[ri]) model = &models_[ri];
-      } else {
-        if (!(have_prev_ && dt > 0.0 && std::isfinite(l.max_acceleration))) continue;
-        l.max_speed = std::numeric_limits<double>::infinity();
-        l.wheels = false;
-        up = prev_qdot_.data() + 2 * r;
-      }
-      const int cap = max_limit_rows(l);
-      grow(lim_a_, 2 * static_cast<size_t>(cap));
-      grow(lim_lo_, static_cast<size_t>(cap));
-      grow(lim_hi_, static_cast<size_t>(cap));
-      double *a = lim_a_.data(), *lo = lim_lo_.data(), *hi = lim_hi_.data();
-      const int k = limit_rows(l, model, theta_[ri], up, dt, a, lo, hi);
+      const int k = limit_pass_rows(g.robots[lr], pass, lim_a_, lim_lo_, lim_hi_);
       for (int i = 0; i < k; ++i, ++row) {
-        lv.jacobian(row, 2 * static_cast<int>(lr)) = a[2 * i];
-        lv.jacobian(row, 2 * static_cast<int>(lr) + 1) = a[2 * i + 1];
-        lv.lower[row] = lo[i];
-        lv.upper[row] = hi[i];
+        lv.jacobian(row, 2 * static_cast<int>(lr)) = lim_a_[2 * static_cast<size_t>(i)];
+        lv.jacobian(row, 2 * static_cast<int>(lr) + 1) = lim_a_[2 * static_cast<size_t>(i) + 1];
+        lv.lower[row] = lim_lo_[static_cast<size_t>(i)];
+        lv.upper[row] = lim_hi_[static_cast<size_t>(i)];
       }
     }
     if (row == 0) {

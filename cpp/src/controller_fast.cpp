@@ -84,30 +84,11 @@ bool Controller::solve_fast(Group& g, int gi, double* out) {
     p.v[2 * r + 1] = (H[0] * hv[2 * r + 1] - H[1] * hv[2 * r]) / det;
   }
   // ---- limit rows: speed and wheel rows (type 0), acceleration rows (type 1)
-  const double dt = step_dt_;
   int limit_rows_of[2] = {0, 0};
   for (int lr = 0; lr < nr; ++lr) {
     const int r = g.robots[static_cast<size_t>(lr)];
-    const auto ri = static_cast<size_t>(r);
-    if (!limited_[ri]) continue;
     for (int pass = 0; pass < 2; ++pass) {
-      RobotLimits l = limits_[ri];
-      const RobotParams* model = nullptr;
-      const double* up = nullptr;
-      if (pass == 0) {
-        l.max_acceleration = std::numeric_limits<double>::infinity();
-        if (has_model_[ri]) model = &models_[ri];
-      } else {
-        if (!(have_prev_ && dt > 0.0 && std::isfinite(l.max_acceleration))) continue;
-        l.max_speed = std::numeric_limits<double>::infinity();
-        l.wheels = false;
-        up = prev_qdot_.data() + 2 * r;
-      }
-      const int cap = max_limit_rows(l);
-      grow(F.a, 2 * static_cast<size_t>(cap));
-      grow(F.lo, static_cast<size_t>(cap));
-      grow(F.hi, static_cast<size_t>(cap));
-      const int k = limit_rows(l, model, theta_[ri], up, dt, F.a.data(), F.lo.data(), F.hi.data());
+      const int k = limit_pass_rows(r, pass, F.a, F.lo, F.hi);
       limit_rows_of[pass] += k;
       for (int i = 0; i < k; ++i) {
         const double ax = F.a[2 * static_cast<size_t>(i)], ay = F.a[2 * static_cast<size_t>(i) + 1];

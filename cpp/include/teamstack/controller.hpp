@@ -422,6 +422,14 @@ class Controller {
   void solve_subset_constrained(Group& g, int gi, int mask, double* out);
   void drop_barriers();
   bool has_limit_rows(int robot) const;
+  /// Limit rows of one robot for one pass (0: speed and wheel rows; 1: acceleration rows
+  /// around the previous command), shared by the constrained paths: the pass's limits, model
+  /// and previous command (false when the pass has no rows for this robot), its row capacity,
+  /// and its rows (a: 2 per row, lo, hi; the buffers grow as needed; returns the count).
+  bool limit_pass(int robot, int pass, RobotLimits& l, const RobotParams*& model, const double*& prev) const;
+  int limit_pass_capacity(int robot, int pass) const;
+  int limit_pass_rows(int robot, int pass, std::vector<double>& a, std::vector<double>& lo,
+                      std::vector<double>& hi) const;
   double speed_bound_of(int robot) const;
   /// In this step's stack: active and not a dropped barrier.
   static bool in_stack(const Entry& en) { return en.a > 0.0 && !en.dropped; }
