@@ -136,7 +136,7 @@ def test_simulated_pairs_and_sweep_columns_match_the_trajectories(tmp_path):
             - obstacle_ds
         assert row["success.clear"] == bool(obstacle >= 0.0 and d.min() >= 0.0)
         contacts.append(bool(inside.any()))
-    text, figures = ts.sweep.report(tmp_path / "s")  # type: ignore[operator]
+    text, figures = ts.sweep.report(tmp_path / "s")
     assert f"R1-R2 closer than its safety distance in {sum(contacts)}/2 ok runs" in text
     assert "pair.R1.R2.min_clearance" in text and "pair.R1.R2.safety_distance" not in text
     assert (tmp_path / "s" / "distributions.png") in figures

@@ -8,7 +8,7 @@
 The ``sweep:`` block (:mod:`teamstack.sweep.spec`), the runner and its
 directory layout (:mod:`teamstack.sweep.run`), the metric columns
 (:mod:`teamstack.sweep.metrics`) and the report
-(:mod:`teamstack.sweep.report`) are described in ``docs/sweeps.md``. Dask and
+(:mod:`teamstack.sweep.reporting`) are described in ``docs/sweeps.md``. Dask and
 pyarrow are imported only when a sweep runs (``pip install 'teamstack[sweep]'``).
 """
 
@@ -19,7 +19,9 @@ import types
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .run import SweepOutcome
+    from .reporting import report
+    from .run import SweepOutcome, read_runs
+    from .spec import bundled_studies, load_study
 
 __all__ = ["sweep", "load_study", "report", "read_runs", "bundled_studies"]
 
@@ -68,7 +70,7 @@ def __getattr__(name: str) -> Any:
         from .run import read_runs
         return read_runs
     if name == "report":
-        from .report import report
+        from .reporting import report
         return report
     raise AttributeError(name)
 

@@ -66,7 +66,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from .report import report
+    from .reporting import report
 
     text, paths = report(args.directory, figures=not args.no_figures)
     print(text)
