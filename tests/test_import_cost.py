@@ -121,4 +121,20 @@ def test_sweep_report_after_its_module_is_imported_reports(tmp_path):
 
 def test_the_check_sees_a_heavy_import():
     """The check can fail: importing the scenario package in the child is reported."""
-    assert "teamstack.scenario.models" in _heavy(_loaded_after("import teamstack.scenario"))
+    assert "teamstack.scenario.models" in _heavy(_loaded_after("import teamstack.scenario.loader"))
+
+
+@pytest.mark.parametrize("module", ["teamstack.sweep.run", "teamstack.sweep.spec", "teamstack.sweep.reporting",
+                                    "teamstack.scenario.models", "teamstack.scenario.schema", "teamstack.sim",
+                                    "teamstack.results", "teamstack.cli.main", "teamstack.lab.live",
+                                    "teamstack.viz.plots", "teamstack.export"])
+def test_any_module_imports_first(module):
+    """Whatever a program imports first loads (the scenario models and teamstack.sweep.spec import each other's
+    building blocks: no order may meet a half-initialised module)."""
+    assert module in _loaded_after(f"import {module}")
+
+
+def test_scenario_building_blocks_do_not_build_the_models():
+    """teamstack.sweep.spec uses the format's schema helpers; importing them does not build the models."""
+    loaded = _loaded_after("import teamstack.scenario.schema, teamstack.scenario.yamltree")
+    assert "teamstack.scenario.models" not in loaded and "teamstack.scenario.loader" not in loaded
