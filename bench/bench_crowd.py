@@ -227,6 +227,40 @@ def step_table():
     return lines
 
 
+def least_violation_table(n=100, steps=300):
+    """The N = n ring start closed loop (as step_timing) twice in one run: the least-violation
+    step off (the group falls back to the lexicographic solver when the rows cannot all hold,
+    "before") and on ("after"); CPU time of the process per step."""
+    R = ring_radius(n)
+    a = 2 * np.pi * np.arange(n) / n
+    ring = np.column_stack([R * np.cos(a), R * np.sin(a)])
+    lines = [f"## N = {n} ring start, {steps} steps: the steps whose limits and barriers cannot all hold", "",
+             "| least-violation step | CPU median [ms] | CPU max [ms] | wall max [ms] | fallbacks | "
+             "least-violation steps | slowest steps (step: CPU ms) | NaN |", "|---|---|---|---|---|---|---|---|"]
+    for label, on in tqdm((("off (before)", False), ("on (after)", True)), desc="least violation"):
+        c = _crowd_controller(n, ring, -ring)
+        c.set_fast_least_violation(on)
+        q, goals = ring.copy(), -ring
+        th = np.arctan2(goals[:, 1] - q[:, 1], goals[:, 0] - q[:, 0])
+        cpu, wall, fb, lv, nan = [], [], 0, 0, False
+        for k in range(steps):
+            t0, c0 = time.perf_counter(), time.process_time()
+            u = c.step(0.033 * k, q, headings=th)
+            wall.append(time.perf_counter() - t0)
+            cpu.append(time.process_time() - c0)
+            fb += c.diagnostics.fast_fallbacks
+            lv += c.diagnostics.least_violation
+            nan = nan or not bool(np.all(np.isfinite(u)))
+            u = u.reshape(-1, 2)
+            q = q + 0.033 * u
+            moving = np.linalg.norm(u, axis=1) > 1e-3
+            th = np.where(moving, np.arctan2(u[:, 1], u[:, 0]), th)
+        slow = ", ".join(f"{i}: {cpu[i] * 1e3:.1f}" for i in sorted(range(steps), key=lambda i: -cpu[i])[:3])
+        lines.append(f"| {label} | {np.median(cpu) * 1e3:.3f} | {max(cpu) * 1e3:.1f} | {max(wall) * 1e3:.1f} | {fb} | "
+                     f"{lv} | {slow} | {nan} |")
+    return lines
+
+
 def chain_timing(sizes=(50, 100, 200, 400), repeats=3, before_max=400):
     """A chain of pair tasks over goals, N = 50 .. 400: the pair tasks as equality tasks
     (level 1, structured path) with the sparse factorization of the chain's rows
@@ -389,7 +423,13 @@ def main() -> None:
     ap.add_argument("--only-chain", action="store_true", help="only the set-versus-pairs and chain tables")
     ap.add_argument("--steps-only", action="store_true",
                     help="only the controller step-timing table (N = 100 and 1000, ring and dense disc)")
+    ap.add_argument("--only-least-violation", action="store_true",
+                    help="only the N = 100 ring start with the least-violation step off and on")
     args = ap.parse_args()
+    if args.only_least_violation:
+        print("\n".join(machine_info() + [f"load average at start: {os.getloadavg()[0]:.1f}", ""]
+                        + least_violation_table() + ["", f"load average at end: {os.getloadavg()[0]:.1f}"]))
+        return
     if args.steps_only:
         print("\n".join(machine_info() + [f"load average at start: {os.getloadavg()[0]:.1f}", ""] + step_table()))
         return

@@ -26,6 +26,9 @@ void bind_controller(nb::module_& m) {
               "Groups solved as one strictly convex QP (limits, barriers, one full-rank equality level).")
       .def_ro("fast_fallbacks", &StepDiagnostics::fast_fallbacks,
               "Groups of that form that fell back to the lexicographic solver.")
+      .def_ro("least_violation", &StepDiagnostics::least_violation,
+              "Of fast_groups: groups whose limits and barriers could not all hold, answered by the "
+              "least-violation step (slack per level in levels / limit_levels).")
       .def_ro("fast_fallback_reason", &StepDiagnostics::fast_fallback_reason,
               "Why the last fallback of the step happened ('' if none).")
       .def_ro("sparse_components", &StepDiagnostics::sparse_components,
@@ -149,6 +152,9 @@ void bind_controller(nb::module_& m) {
       .def("set_fast_constrained", &Controller::set_fast_constrained, "on"_a,
            "Solve limits + barrier levels + one full-rank equality level of single-robot tasks as one "
            "strictly convex QP (exact; on by default). Off: always the lexicographic solver.")
+      .def("set_fast_least_violation", &Controller::set_fast_least_violation, "on"_a,
+           "When that QP's limits and barriers cannot all hold, answer by the least-violation step "
+           "(exact; on by default). Off: the lexicographic solver answers those steps.")
       .def("step", [](Controller& c, double t, nb::handle positions, nb::handle headings) {
         const int n = c.num_robots();
         CArray a = as_array(positions, "positions");

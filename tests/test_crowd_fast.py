@@ -2,8 +2,9 @@
 a group whose stack is limits -> barrier levels -> one full-rank equality level of
 single-robot tasks is solved as one strictly convex QP. It must give the lexicographic
 solver's answer (an independent implementation, itself checked against scipy in
-tests/test_inequality.py) to round-off, fall back to it when the barriers cannot all
-hold, and give the same answer whether the team is split into groups or not."""
+tests/test_inequality.py) to round-off, answer by the least-violation step with the
+lexicographic solver's commands and per-level slacks when the limits and barriers cannot
+all hold, and give the same answer whether the team is split into groups or not."""
 
 from typing import Any
 
@@ -78,8 +79,18 @@ def test_block_qp_equals_lexicographic_solver_on_random_crowds(seed, limits):
     assert all(b[1] == 0 for b in lex)           # the reference did not use it
 
 
-def test_block_qp_falls_back_when_the_barriers_cannot_hold():
-    # two robots start overlapping and are pushed together by their goals
+def same_slacks(a, b, tol=1e-9):
+    """Per-level slack and residual of two controllers' last steps agree (limits, then levels)."""
+    da, db = a.diagnostics, b.diagnostics
+    pairs = [(x.slack_norm, y.slack_norm) for x, y in zip(da.limit_levels, db.limit_levels)]
+    pairs += [(x.slack_norm, y.slack_norm) for x, y in zip(da.levels, db.levels)]
+    pairs += [(x.residual, y.residual) for x, y in zip(da.levels, db.levels)]
+    assert all(np.isfinite(x) and abs(x - y) <= tol * max(1.0, abs(y)) for x, y in pairs), pairs
+
+
+def test_least_violation_step_answers_when_the_barriers_cannot_hold():
+    # two robots start overlapping and are pushed together by their goals: the barrier needs
+    # a separation speed beyond the speed limits, the block QP finds no common point
     q0 = np.array([[0.0, 0.0], [0.3, 0.0]])
     goals = np.array([[2.0, 0.0], [-2.0, 0.0]])
     th = np.array([0.0, np.pi])
@@ -87,10 +98,65 @@ def test_block_qp_falls_back_when_the_barriers_cannot_hold():
     ref = crowd_controller(q0, goals, _core.RobotLimits(max_speed=0.3), False)
     u = c.step(0.0, q0, headings=th)
     r = ref.step(0.0, q0, headings=th)
-    assert c.diagnostics.fast_fallbacks == 1 and c.diagnostics.fast_groups == 0
-    assert c.diagnostics.levels[0].slack_norm > 0     # the least violation is reported
-    np.testing.assert_allclose(u, r, atol=1e-12)
+    d = c.diagnostics
+    assert (d.least_violation, d.fast_groups, d.fast_fallbacks) == (1, 1, 0), d.fast_fallback_reason
+    assert ref.diagnostics.fast_groups == 0 and ref.diagnostics.least_violation == 0
+    assert d.levels[0].slack_norm > 1e-3               # the least violation is reported
+    same_slacks(c, ref)
+    np.testing.assert_allclose(u, r, atol=1e-9)
     assert np.all(np.isfinite(u)) and np.abs(u).max() <= 0.3 * (1 + 1e-9)
+
+
+def test_fast_least_violation_off_falls_back():
+    q0 = np.array([[0.0, 0.0], [0.3, 0.0]])
+    goals = np.array([[2.0, 0.0], [-2.0, 0.0]])
+    th = np.array([0.0, np.pi])
+    c = crowd_controller(q0, goals, _core.RobotLimits(max_speed=0.3), True)
+    c.set_fast_least_violation(False)
+    c.step(0.0, q0, headings=th)
+    assert c.diagnostics.fast_fallbacks == 1 and c.diagnostics.least_violation == 0
+    assert "cannot all hold" in c.diagnostics.fast_fallback_reason
+
+
+def ring_closing(n, radius):
+    a = 2 * np.pi * np.arange(n) / n
+    return np.column_stack([radius * np.cos(a), radius * np.sin(a)])
+
+
+@pytest.mark.parametrize("case", ["closing ring", "boxed in"])
+def test_least_violation_step_equals_lexicographic_solver(case):
+    # robots driven into each other at full speed under wheel and acceleration limits (they
+    # cannot stop in time: the acceleration rows and barriers cannot all hold), or a robot
+    # boxed in by four overlapping neighbours pushed onto it; both controllers see the
+    # reference's trajectory
+    if case == "closing ring":
+        q0 = ring_closing(8, 1.5)
+        goals = -3 * q0
+    else:
+        q0 = np.vstack([[0.0, 0.0], ring_closing(4, 2 * FR - 0.35)])
+        goals = np.vstack([[1.0, 0.5], np.zeros((4, 2))])
+    th = np.arctan2(goals[:, 1] - q0[:, 1], goals[:, 0] - q0[:, 0])
+    lim = _core.RobotLimits(max_acceleration=0.5)
+    fast = crowd_controller(q0, goals, lim, True, goal_gain=5.0)
+    lex = crowd_controller(q0, goals, lim, False, goal_gain=5.0)
+    q = q0.copy()
+    worst, least, fell_back, slack = 0.0, 0, 0, 0.0
+    for k in range(38):
+        u = fast.step(0.033 * k, q, headings=th)
+        least += fast.diagnostics.least_violation
+        fell_back += fast.diagnostics.fast_fallbacks
+        r = lex.step(0.033 * k, q, headings=th)
+        assert np.all(np.isfinite(u))
+        worst = max(worst, float(np.abs(u - r).max()))
+        same_slacks(fast, lex)
+        slack = max(slack, fast.diagnostics.levels[0].slack_norm, fast.diagnostics.limit_levels[1].slack_norm)
+        u = r.reshape(-1, 2)
+        q = q + 0.033 * u
+        moving = np.linalg.norm(u, axis=1) > 1e-3
+        th = np.where(moving, np.arctan2(u[:, 1], u[:, 0]), th)
+    assert least >= 1 and fell_back == 0, (least, fell_back)
+    assert slack > 1e-3
+    assert worst <= 1e-9
 
 
 def test_split_groups_equal_one_team_wide_solve():

@@ -206,6 +206,7 @@ void Controller::step(double t, const double* q, double* qdot, const double* hea
   diag_.capped_levels = 0;
   diag_.fast_groups = 0;
   diag_.fast_fallbacks = 0;
+  diag_.least_violation = 0;
   diag_.sparse_components = 0;
   diag_.kkt_components = 0;
   diag_.fast_fallback_reason.clear();

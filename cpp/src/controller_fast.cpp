@@ -6,14 +6,24 @@
 //   minimize ‖J q̇ − ė'‖² over the limit and barrier rows, all hard,
 // whenever that QP is feasible: each higher level then reaches zero violation, so the
 // lexicographically optimal set is the feasible set, and the last level has a unique
-// minimizer on it. The QP is solved by the block QP (block_qp.hpp); an infeasible or
-// singular case falls back to the lexicographic solver, which also reports the least
-// violation.
+// minimizer on it. The QP is solved by the block QP (block_qp.hpp).
+//
+// When the rows cannot all hold (the block QP finds a dual ray), the least-violation step:
+// level by level (speed and wheel rows, acceleration rows, then each barrier level), the
+// level's optimal slack over the levels above as relaxed so far (LeastViolation on the rows
+// as sparse rows, KKT-certified), then its bounds relaxed to the values at that optimum
+// (LeastViolation::relax); the relaxed rows describe the set the lexicographic solver keeps,
+// so the block QP on the relaxed bounds gives the lexicographic answer. A level whose optimum
+// is not certified, or a block QP that still stops, falls back to the lexicographic solver;
+// so does a singular case.
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
 #include "block_qp.hpp"
 #include "controller_internal.hpp"
+#include "teamstack/least_violation.hpp"
+#include "teamstack/scaled_norm.hpp"
 
 namespace teamstack {
 
@@ -24,7 +34,121 @@ struct Controller::FastPath {
   detail::BlockQPSolver solver;
   std::vector<double> x, a, lo, hi;
   std::vector<int> level_rows;  // barrier rows per controller level
+  // least-violation step: the block QP's rows as sparse rows sorted by level
+  std::vector<int> group;        // per block-QP row: 0, 1 the limit passes, 2 + l barrier level l
+  std::vector<int> pos;          // per block-QP row: its row in `rows`
+  std::vector<int> row_of;       // per row of `rows`: its block-QP row
+  std::vector<int> start;        // rows of level group k: [start[k], start[k + 1])
+  SparseRows rows;
+  std::vector<double> rlo, rhi, rx, rw;
+  std::vector<LeastViolation> lv;  // per level group (warm starts kept)
+  LeastViolationReport lrep;
+  std::vector<double> clo;  // the block QP's bounds as given
+  std::vector<double> olo;  // rows' bounds before relaxing
+  std::vector<std::vector<double>> xs;  // per level group: its optimum
+  std::vector<char> solved;             // per level group: relaxed by its optimum
+  std::string why;
+
+  /// The least-violation step on the rows of `qp` (which cannot all hold), then the block QP
+  /// on the relaxed bounds into out. nullptr on success (rw: each row's violation at out, by
+  /// level group), else why it stopped; qp's bounds are restored either way.
+  const char* least_violation(double* out, int cap);
 };
+
+const char* Controller::FastPath::least_violation(double* out, int cap) {
+  const int m = qp.rows(), n = 2 * qp.robots;
+  int ng = 0;
+  for (int i = 0; i < m; ++i) ng = std::max(ng, group[static_cast<size_t>(i)] + 1);
+  start.assign(static_cast<size_t>(ng) + 1, 0);
+  for (int i = 0; i < m; ++i) ++start[static_cast<size_t>(group[static_cast<size_t>(i)]) + 1];
+  for (int k = 0; k < ng; ++k) start[static_cast<size_t>(k) + 1] += start[static_cast<size_t>(k)];
+  pos.resize(static_cast<size_t>(m));
+  row_of.assign(start.begin(), start.end() - 1);  // the next free row of each group
+  for (int i = 0; i < m; ++i) pos[static_cast<size_t>(i)] = row_of[static_cast<size_t>(group[static_cast<size_t>(i)])]++;
+  row_of.resize(static_cast<size_t>(m));
+  for (int i = 0; i < m; ++i) row_of[static_cast<size_t>(pos[static_cast<size_t>(i)])] = i;
+  rows.clear(n);
+  rlo.resize(static_cast<size_t>(m));
+  rhi.assign(static_cast<size_t>(m), std::numeric_limits<double>::infinity());
+  for (int r = 0; r < m; ++r) {
+    const size_t i = static_cast<size_t>(row_of[static_cast<size_t>(r)]);
+    int idx[4];
+    double val[4];
+    int cnt = 0;
+    const int a = qp.ra[i], b = qp.rb[i];
+    const double* gi = qp.g.data() + 4 * i;
+    auto put = [&](int robot, const double* c) {
+      idx[cnt] = 2 * robot;
+      val[cnt++] = c[0];
+      idx[cnt] = 2 * robot + 1;
+      val[cnt++] = c[1];
+    };
+    if (b < 0) {
+      put(a, gi);
+    } else if (a < b) {
+      put(a, gi);
+      put(b, gi + 2);
+    } else {
+      put(b, gi + 2);
+      put(a, gi);
+    }
+    rows.push_row(idx, val, cnt);
+    rlo[static_cast<size_t>(r)] = qp.c[i];
+  }
+  if (lv.size() < static_cast<size_t>(ng)) lv.resize(static_cast<size_t>(ng));
+  rx.assign(static_cast<size_t>(n), 0.0);  // the first proximal centre; then each level's optimum
+  rw.assign(static_cast<size_t>(m), 0.0);
+  olo.assign(rlo.begin(), rlo.end());
+  if (xs.size() < static_cast<size_t>(ng)) xs.resize(static_cast<size_t>(ng));
+  solved.assign(static_cast<size_t>(ng), 0);
+  for (int k = 0; k < ng; ++k) {
+    const int first = start[static_cast<size_t>(k)], last = start[static_cast<size_t>(k) + 1];
+    if (first == last) continue;
+    bool holds = true;  // the point reached so far holds this level too: its slack is 0
+    for (int r = 0; r < last && holds; ++r) {
+      const double v = rows.dot(r, rx.data()), lo = rlo[static_cast<size_t>(r)];
+      holds = v >= lo - 1e-12 * std::max(1.0, std::abs(lo));
+    }
+    if (holds) continue;
+    LeastViolation& S = lv[static_cast<size_t>(k)];
+    if (cap > 0 && S.options().max_iterations != cap) {
+      LeastViolationOptions o = S.options();
+      o.max_iterations = cap;
+      S.set_options(o);
+    }
+    if (!S.solve(rows, first, last, rlo.data(), rhi.data(), rx.data(), rw.data() + first, lrep))
+      return lrep.infeasible ? "least violation: the levels above have no common point"
+                             : "least violation: a level's optimum was not certified";
+    LeastViolation::relax(rows, first, last, rx.data(), rlo.data(), rhi.data());
+    xs[static_cast<size_t>(k)].assign(rx.begin(), rx.end());
+    solved[static_cast<size_t>(k)] = 1;
+  }
+  clo.assign(qp.c.begin(), qp.c.end());
+  // The relaxed rows with nonzero slack hold the set on a face of theirs; when round-off
+  // makes it look empty to the block QP, the bounds are relaxed again with a margin of
+  // round-off scale (LeastViolation::relax), which moves the answer by that much at most.
+  bool ok = false;
+  for (double margin : {0.0, 1e-13, 1e-11}) {
+    if (margin > 0.0) {
+      std::copy(olo.begin(), olo.end(), rlo.begin());
+      for (int k = 0; k < ng; ++k)
+        if (solved[static_cast<size_t>(k)])
+          LeastViolation::relax(rows, start[static_cast<size_t>(k)], start[static_cast<size_t>(k) + 1],
+                                xs[static_cast<size_t>(k)].data(), rlo.data(), rhi.data(), margin);
+    }
+    for (int i = 0; i < m; ++i) qp.c[static_cast<size_t>(i)] = rlo[static_cast<size_t>(pos[static_cast<size_t>(i)])];
+    ok = solver.solve(qp, out, cap);
+    if (ok || std::string(solver.failure()).find("cannot all hold") == std::string::npos) break;
+  }
+  std::copy(clo.begin(), clo.end(), qp.c.begin());
+  if (ok) {  // each row's violation at the answer, on its own bound
+    for (int r = 0; r < m; ++r)
+      rw[static_cast<size_t>(r)] = std::max(0.0, olo[static_cast<size_t>(r)] - rows.dot(r, out));
+    return nullptr;
+  }
+  why = std::string("least violation: the block QP on the relaxed bounds stopped (") + solver.failure() + ")";
+  return why.c_str();
+}
 
 namespace {
 constexpr std::uint64_t key_of(std::uint64_t type, std::uint64_t a, std::uint64_t b) {
@@ -55,6 +179,7 @@ bool Controller::solve_fast(Group& g, int gi, double* out) {
   detail::BlockQP& p = F.qp;
   const int nr = static_cast<int>(g.robots.size());
   p.clear(nr);
+  F.group.clear();
   // ---- the equality level: H_r = Σ JᵀJ, h_r = Σ Jᵀ ė*, v_r = H_r⁻¹ h_r
   grow(F.x, 2 * static_cast<size_t>(nr));
   std::fill(F.x.begin(), F.x.begin() + 2 * nr, 0.0);
@@ -92,8 +217,14 @@ bool Controller::solve_fast(Group& g, int gi, double* out) {
       limit_rows_of[pass] += k;
       for (int i = 0; i < k; ++i) {
         const double ax = F.a[2 * static_cast<size_t>(i)], ay = F.a[2 * static_cast<size_t>(i) + 1];
-        if (std::isfinite(F.lo[i])) p.add(lr, ax, ay, -1, 0, 0, F.lo[i], key_of(pass, r, 2 * i));
-        if (std::isfinite(F.hi[i])) p.add(lr, -ax, -ay, -1, 0, 0, -F.hi[i], key_of(pass, r, 2 * i + 1));
+        if (std::isfinite(F.lo[i])) {
+          p.add(lr, ax, ay, -1, 0, 0, F.lo[i], key_of(pass, r, 2 * i));
+          F.group.push_back(pass);
+        }
+        if (std::isfinite(F.hi[i])) {
+          p.add(lr, -ax, -ay, -1, 0, 0, -F.hi[i], key_of(pass, r, 2 * i + 1));
+          F.group.push_back(pass);
+        }
       }
     }
   }
@@ -112,6 +243,7 @@ bool Controller::solve_fast(Group& g, int gi, double* out) {
       const double ax = J[i], ay = J[i + en.m];
       const double bx = rb >= 0 ? J[i + 2 * en.m] : 0.0, by = rb >= 0 ? J[i + 3 * en.m] : 0.0;
       p.add(ra, ax, ay, rb, bx, by, b[i], key_of(2, static_cast<std::uint64_t>(idx), i));
+      F.group.push_back(2 + en.level);
     }
     F.level_rows[static_cast<size_t>(en.level)] += en.m;
     barrier_rows += en.m;
@@ -120,16 +252,46 @@ bool Controller::solve_fast(Group& g, int gi, double* out) {
     const PairRow& pr = prows_[static_cast<size_t>(prow_order_[static_cast<size_t>(k)])];
     p.add(local_of_[static_cast<size_t>(pr.a)], pr.ux, pr.uy, local_of_[static_cast<size_t>(pr.b)], -pr.ux, -pr.uy,
           pr.lower, key_of(3, static_cast<std::uint64_t>(pr.a), static_cast<std::uint64_t>(pr.b)));
+    F.group.push_back(2 + pr.level);
     F.level_rows[static_cast<size_t>(pr.level)] += 1;
     ++barrier_rows;
   }
   const int cap = options_.solver.max_iterations > 0 ? options_.solver.max_iterations : 50 + 4 * p.rows();
+  bool least = false;
   if (!F.solver.solve(p, out, cap)) {
-    ++diag_.fast_fallbacks;
-    diag_.fast_fallback_reason = F.solver.failure();
-    return false;
+    const char* why = F.solver.failure();
+    if (fast_least_violation_ && std::string(why).find("cannot all hold") != std::string::npos) why = F.least_violation(out, cap);
+    if (why) {
+      ++diag_.fast_fallbacks;
+      diag_.fast_fallback_reason = why;
+      return false;
+    }
+    least = true;
   }
   ++diag_.fast_groups;
+  {  // the equality level's slack is its residual ‖J q̇ − ė*‖ (as the lexicographic solver reports it)
+    ScaledNorm res;
+    for (size_t s = 0; s < ne; ++s) {
+      const Entry& en = entries_[g.entries[s]];
+      if (en.level != last) continue;
+      const int lr = local_of_[static_cast<size_t>(en.task->robot(0))];
+      const double* J = J_.data() + en.off_J;
+      const double* b = rate_.data() + en.off_e;
+      for (int i = 0; i < en.m; ++i) res.add(J[i] * out[2 * lr] + J[i + en.m] * out[2 * lr + 1] - b[i]);
+    }
+    LevelReport& d = diag_.levels[static_cast<size_t>(last)];
+    d.slack_norm = std::hypot(d.slack_norm, res.value());
+  }
+  if (least) {  // each level's slack, as the lexicographic solver reports it
+    ++diag_.least_violation;
+    const int ng = static_cast<int>(F.start.size()) - 1;
+    for (int k = 0; k < ng; ++k) {
+      const int a = F.start[static_cast<size_t>(k)], b = F.start[static_cast<size_t>(k) + 1];
+      if (a == b) continue;
+      LevelReport& d = k < 2 ? diag_.limit_levels[k] : diag_.levels[static_cast<size_t>(k - 2)];
+      d.slack_norm = std::hypot(d.slack_norm, scaled_norm(F.rw.data() + a, b - a));
+    }
+  }
   diag_.barrier_rows += barrier_rows;
   for (int pass = 0; pass < 2; ++pass) diag_.limit_levels[pass].rows += limit_rows_of[pass];
   diag_.limit_levels[0].iterations += F.solver.iterations();

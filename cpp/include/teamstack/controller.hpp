@@ -134,6 +134,11 @@ struct StepDiagnostics {
   /// lexicographic solver (dependent active rows, infeasible limits or barriers, cap).
   int fast_groups = 0;
   int fast_fallbacks = 0;
+  /// Of fast_groups: groups whose rows could not all hold, solved by the least-violation step
+  /// (each level's certified least violation, its bounds relaxed to it, then the block QP:
+  /// docs/design.md#crowds); their slack is in levels / limit_levels as the lexicographic
+  /// solver reports it.
+  int least_violation = 0;
   std::string fast_fallback_reason;  ///< why the last fallback of this step happened ("" if none)
   /// Structured path (docs/design.md#structure): components factored this step as sparse rows
   /// with the LDLᵀ of their Gram matrix, and levels' components solved through the KKT system
@@ -197,6 +202,9 @@ class Controller {
   /// level of single-robot tasks as one strictly convex QP (exact; default on). Off: always
   /// the lexicographic solver.
   void set_fast_constrained(bool on) { fast_constrained_ = on; }
+  /// When such a group's rows cannot all hold, answer by the least-violation step (exact;
+  /// default on). Off: the lexicographic solver answers those steps.
+  void set_fast_least_violation(bool on) { fast_least_violation_ = on; }
   /// Whether a step is running (task callbacks run inside it; edits are refused then).
   bool in_step() const { return in_step_; }
   Eigen::VectorXd step(double t, const Eigen::Ref<const Eigen::VectorXd>& q);
@@ -366,6 +374,7 @@ class Controller {
   struct FastPath;                   // the block QP of a group (controller_fast.cpp)
   std::vector<std::shared_ptr<FastPath>> fast_;  // per group index
   bool fast_constrained_ = true;
+  bool fast_least_violation_ = true;
   bool solve_fast(Group& g, int gi, double* out);
   std::vector<int> sorted_;          // entry indices by (level, order)
   std::vector<Group> groups_;
