@@ -242,7 +242,9 @@ def least_violation_table(n=100, steps=300):
         c.set_fast_least_violation(on)
         q, goals = ring.copy(), -ring
         th = np.arctan2(goals[:, 1] - q[:, 1], goals[:, 0] - q[:, 0])
-        cpu, wall, fb, lv, nan = [], [], 0, 0, False
+        cpu: list[float] = []
+        wall: list[float] = []
+        fb, lv, nan = 0, 0, False
         for k in range(steps):
             t0, c0 = time.perf_counter(), time.process_time()
             u = c.step(0.033 * k, q, headings=th)
