@@ -27,6 +27,16 @@ if(NOT Eigen3_FOUND)
   find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 endif()
 
+# Link-time optimization of Release builds (the core's steps are split over several
+# files; -DCMAKE_INTERPROCEDURAL_OPTIMIZATION=OFF turns it off).
+if(NOT DEFINED CMAKE_INTERPROCEDURAL_OPTIMIZATION AND CMAKE_BUILD_TYPE STREQUAL "Release")
+  include(CheckIPOSupported)
+  check_ipo_supported(RESULT TEAMSTACK_IPO LANGUAGES CXX)
+  if(TEAMSTACK_IPO)
+    set(CMAKE_INTERPROCEDURAL_OPTIMIZATION ON)
+  endif()
+endif()
+
 add_library(teamstack_core STATIC
   cpp/src/defaults.cpp
   cpp/src/errors.cpp
@@ -69,6 +79,14 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   endif()
 endif()
 target_compile_options(teamstack_core PRIVATE ${TEAMSTACK_WARNINGS})
+# The core is position-independent (linked into the Python modules): without this, GCC treats
+# every exported function as interposable and neither inlines nor calls directly the named
+# steps of one translation unit (LevelFactor::factor's steps, Controller::find_root); with
+# it and link-time optimization (above) the small steps split over the controller_*.cpp
+# files inline as v0.1's single large functions did (bench/README.md, before and after).
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  target_compile_options(teamstack_core PRIVATE -fno-semantic-interposition)
+endif()
 
 if(TEAMSTACK_BUILD_TESTS)
   enable_testing()
