@@ -89,7 +89,7 @@ def test_solver_lower_level_never_changes_higher_residuals(case):
         ra = np.linalg.norm(J @ a.qdot - rate)
         rb = np.linalg.norm(J @ b.qdot - rate)
         assert abs(ra - rb) <= 1e-7 * scale, (k, ra, rb)
-        assert a.levels[k].residual == pytest.approx(ra, abs=1e-7 * scale)
+        assert a.levels[k].residual == pytest.approx(ra, abs=float(1e-7 * scale))
 
 
 # ---------------------------------------------------------------------------
