@@ -24,7 +24,9 @@ import pytest
 
 import teamstack as ts
 
-SRC = Path(__file__).resolve().parents[1] / "src"
+# The directory holding the teamstack this process imported (src/ of a dev build, site-packages
+# of an installed one), so the fresh interpreters load the same package.
+SRC = Path(ts.__file__).resolve().parents[1]
 
 # Modules `import teamstack` must not load (a prefix matches the module and its submodules).
 HEAVY = ("pydantic", "pydantic_core", "matplotlib", "dask", "distributed", "pandas", "pyarrow", "yaml",
@@ -32,7 +34,7 @@ HEAVY = ("pydantic", "pydantic_core", "matplotlib", "dask", "distributed", "pand
 
 
 def _loaded_after(code: str) -> list[str]:
-    """The names in sys.modules after running ``code`` in a fresh interpreter with this tree's src/."""
+    """The names in sys.modules after running ``code`` in a fresh interpreter with this teamstack."""
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(SRC)] + [p for p in [os.environ.get("PYTHONPATH")] if p]))
     out = subprocess.run([sys.executable, "-c", code + "\nimport sys, json; print(json.dumps(sorted(sys.modules)))"],
                          env=env, capture_output=True, text=True, timeout=120, check=True)
