@@ -22,11 +22,13 @@
 #include <sstream>
 
 #include "solver_internal.hpp"
+#include "union_find.hpp"
 #include "teamstack/scaled_norm.hpp"
 #include "teamstack/solver.hpp"
 
 namespace teamstack {
 
+using detail::find_root;
 using solver_detail::scale_of;
 
 int HierarchySolver::fast_path_level(const std::vector<Level>& levels) const {
@@ -163,18 +165,6 @@ bool HierarchySolver::relax_infeasible_levels(int ks, bool same_rows, double mar
   }
   return true;
 }
-
-namespace {
-
-inline int find_root(std::vector<int>& parent, int c) {
-  while (parent[static_cast<size_t>(c)] != c) {
-    parent[static_cast<size_t>(c)] = parent[static_cast<size_t>(parent[static_cast<size_t>(c)])];
-    c = parent[static_cast<size_t>(c)];
-  }
-  return c;
-}
-
-}  // namespace
 
 int HierarchySolver::append_rank(double* rows, int mf, int c, int& nq) {
   // rows: mf x c row-major. Projected off the basis Q (nq orthonormal vectors of length c) of

@@ -13,7 +13,11 @@
 #include <cmath>
 #include <limits>
 
+#include "union_find.hpp"
+
 namespace teamstack {
+
+using detail::find_root;
 
 namespace {
 
@@ -22,13 +26,6 @@ inline void grow(std::vector<T>& v, size_t n) {
   if (v.size() < n) v.resize(n);
 }
 
-inline int find_root(std::vector<int>& parent, int c) {
-  while (parent[static_cast<size_t>(c)] != c) {
-    parent[static_cast<size_t>(c)] = parent[static_cast<size_t>(parent[static_cast<size_t>(c)])];
-    c = parent[static_cast<size_t>(c)];
-  }
-  return c;
-}
 
 }  // namespace
 
