@@ -300,7 +300,9 @@ class Section(BaseModel):
     (another task kind, another gain type) to an explanation.
     """
 
-    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
+    # defer_build: a model's validator is built on its first use (by itself or inside the model that holds
+    # it), not when its class is defined, so importing the format builds nothing.
+    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True, defer_build=True)
 
     what: ClassVar[str] = "a mapping"
     expect: ClassVar[str | None] = None

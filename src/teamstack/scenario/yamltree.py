@@ -72,6 +72,30 @@ Loader.add_implicit_resolver(
     list("-+0123456789."),
 )
 
+_FastLoader: Optional[type[Loader]] = None
+""":class:`Loader` reading its events from LibYAML's parser (None when PyYAML is built without it): the
+same events, several times faster than PyYAML's Python parser; the nodes are composed (depth guard,
+lines) and resolved (floats) by :class:`Loader`'s own Python composer and resolver."""
+
+try:
+    from yaml._yaml import CParser as _CParser
+except ImportError:  # pragma: no cover - PyYAML without LibYAML
+    pass
+else:
+    class _LibYAMLLoader(_CParser, Loader):
+        check_node = yaml.composer.Composer.check_node
+        get_node = yaml.composer.Composer.get_node
+        get_single_node = yaml.composer.Composer.get_single_node
+
+        def __init__(self, stream: str) -> None:
+            _CParser.__init__(self, stream)
+            yaml.composer.Composer.__init__(self)
+            yaml.constructor.SafeConstructor.__init__(self)
+            yaml.resolver.Resolver.__init__(self)
+
+    _FastLoader = _LibYAMLLoader
+
+
 _MAP_TAG = "tag:yaml.org,2002:map"
 _SEQ_TAG = "tag:yaml.org,2002:seq"
 _MERGE_TAG = "tag:yaml.org,2002:merge"
@@ -229,8 +253,18 @@ class _Builder:
 
 def compose(text: str) -> Node | None:
     """Parse YAML text into a :class:`Node` tree (None for an empty document)."""
+    ynode = None
+    if _FastLoader is not None:
+        try:
+            ynode = yaml.compose(text, Loader=_FastLoader)
+        except (yaml.YAMLError, Invalid):
+            ynode = None  # a bad document: read again below, so that its message is the Python parser's
+        else:
+            if ynode is None:
+                return None
     try:
-        ynode = yaml.compose(text, Loader=Loader)
+        if ynode is None:
+            ynode = yaml.compose(text, Loader=Loader)
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         line = None if mark is None else mark.line + 1
