@@ -5,17 +5,15 @@
 #include <limits>
 #include <sstream>
 
+#include "solver_internal.hpp"
 #include "teamstack/errors.hpp"
 #include "teamstack/scaled_norm.hpp"
 
 namespace teamstack {
 
-namespace {
+using solver_detail::grow;
 
-template <class T>
-inline void grow(std::vector<T>& v, size_t n) {
-  if (v.size() < n) v.resize(n);
-}
+namespace {
 
 // Householder reflector H = I − τ v vᵀ (v[0] = 1 implicit) with H x = β e1, x = (x0, x[1:]).
 // Overwrites x[1:] with v[1:], returns τ, sets beta.
@@ -70,16 +68,6 @@ Level Level::bounds(Eigen::MatrixXd J, Eigen::VectorXd lower, Eigen::VectorXd up
   if (!L.bounded()) throw_invalid("bounds: expected lower or upper bounds (one value per Jacobian row), got neither");
   validate_levels({L});
   return L;
-}
-
-double Level::lo(int i) const {
-  if (!bounded()) return rate[i];
-  return lower.size() ? lower[i] : -std::numeric_limits<double>::infinity();
-}
-
-double Level::hi(int i) const {
-  if (!bounded()) return rate[i];
-  return upper.size() ? upper[i] : std::numeric_limits<double>::infinity();
 }
 
 int validate_levels(const std::vector<Level>& levels) {

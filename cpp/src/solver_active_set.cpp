@@ -20,14 +20,10 @@
 
 namespace teamstack {
 
+using solver_detail::grow;
 using solver_detail::scale_of;
 
 namespace {
-
-template <class T>
-inline void grow(std::vector<T>& v, size_t n) {
-  if (v.size() < n) v.resize(n);
-}
 
 constexpr signed char kFree = 0, kUpper = 1, kLower = -1, kEquality = 2, kUnconstrained = 3;
 
@@ -195,29 +191,19 @@ void HierarchySolver::level_qp_buffers(LevelQP& c) {
 }
 
 void HierarchySolver::level_qp_start(LevelQP& c) {
-  [[maybe_unused]] const std::vector<Level>& levels = *c.levels;
-  [[maybe_unused]] const Level* L = c.L;
-  [[maybe_unused]] const double* Z = c.Z;
-  [[maybe_unused]] const int k = c.k, r = c.r, n = c.n, m = c.m, nh = c.nh;
-  [[maybe_unused]] const double lam = c.lam;
-  [[maybe_unused]] const bool final = c.final;
-  [[maybe_unused]] int& nw = c.nw;
-  [[maybe_unused]] int& mo = c.mo;
-  [[maybe_unused]] double* x = c.x;
-  [[maybe_unused]] double* xs = c.xs;
   // Row norms, values at q̇_{k−1} and the cold working set: the previous solve's active
   // sides, and every row violated at q̇_{k−1} (a row out of the working set must hold its
   // bounds); the hard rows keep what the level above left held.
   c.warm = nullptr;
-  if (!final && warm_[static_cast<size_t>(k)].size() == static_cast<size_t>(m)) c.warm = &warm_[static_cast<size_t>(k)];
+  if (!c.final && warm_[static_cast<size_t>(c.k)].size() == static_cast<size_t>(c.m)) c.warm = &warm_[static_cast<size_t>(c.k)];
   std::vector<signed char>* warm = c.warm;
-  for (int i = 0; i < m; ++i) {
-    const double lo = L->lo(i), hi = L->hi(i);
+  for (int i = 0; i < c.m; ++i) {
+    const double lo = c.L->lo(i), hi = c.L->hi(i);
     double s2 = 0.0;
-    const double* a = L->jacobian.data() + i;
-    for (int l = 0; l < n; ++l) s2 += a[static_cast<size_t>(l) * m] * a[static_cast<size_t>(l) * m];
+    const double* a = c.L->jacobian.data() + i;
+    for (int l = 0; l < c.n; ++l) s2 += a[static_cast<size_t>(l) * c.m] * a[static_cast<size_t>(l) * c.m];
     an_[i] = std::sqrt(s2);
-    const double v = row_dot(L->jacobian, i, x);
+    const double v = row_dot(c.L->jacobian, i, c.x);
     lv_[i] = v;
     signed char st;
     if (lo == hi) {
@@ -234,131 +220,101 @@ void HierarchySolver::level_qp_start(LevelQP& c) {
     }
     state_[i] = st;
   }
-  if (r == 0) return;
-  for (int j = 0; j < nh; ++j) {
+  if (c.r == 0) return;
+  for (int j = 0; j < c.nh; ++j) {
     const HardRow& h = hard_[j];
-    hv_[j] = row_dot(levels[h.level].jacobian, h.row, x);
+    hv_[j] = row_dot(c.level(h.level).jacobian, h.row, c.x);
   }
 }
 
 // Hard working set on Z, kept linearly independent: null basis Z2 in hard_factor_.
 void HierarchySolver::level_qp_factor_hard(LevelQP& c) {
-  [[maybe_unused]] const std::vector<Level>& levels = *c.levels;
-  [[maybe_unused]] const Level* L = c.L;
-  [[maybe_unused]] const double* Z = c.Z;
-  [[maybe_unused]] const int k = c.k, r = c.r, n = c.n, m = c.m, nh = c.nh;
-  [[maybe_unused]] const double lam = c.lam;
-  [[maybe_unused]] const bool final = c.final;
-  [[maybe_unused]] int& nw = c.nw;
-  [[maybe_unused]] int& mo = c.mo;
-  [[maybe_unused]] double* x = c.x;
-  [[maybe_unused]] double* xs = c.xs;
   for (;;) {
     hard_w_.clear();
-    for (int j = 0; j < nh; ++j)
+    for (int j = 0; j < c.nh; ++j)
       if (hard_[j].state != kFree) hard_w_.push_back(j);
-    nw = static_cast<int>(hard_w_.size());
-    grow(jw_, static_cast<size_t>(std::max(nw, 1)) * n);
-    for (int q = 0; q < nw; ++q) {
+    c.nw = static_cast<int>(hard_w_.size());
+    grow(jw_, static_cast<size_t>(std::max(c.nw, 1)) * c.n);
+    for (int q = 0; q < c.nw; ++q) {
       const HardRow& h = hard_[hard_w_[q]];
-      row_copy(levels[h.level].jacobian, h.row, jw_.data() + q, nw);
+      row_copy(c.level(h.level).jacobian, h.row, jw_.data() + q, c.nw);
     }
-    hard_factor_.factor(Z, r, jw_.data(), nw, nw, n, 0.0, options_);
-    if (hard_factor_.rank() == nw) break;
-    for (int q = hard_factor_.rank(); q < nw; ++q) hard_[hard_w_[hard_factor_.pivot(q)]].state = kFree;
+    hard_factor_.factor(c.Z, c.r, jw_.data(), c.nw, c.nw, c.n, 0.0, options_);
+    if (hard_factor_.rank() == c.nw) break;
+    for (int q = hard_factor_.rank(); q < c.nw; ++q) hard_[hard_w_[hard_factor_.pivot(q)]].state = kFree;
   }
 }
 
 // The working set's equality-constrained problem from a point x on the held hard rows: xs.
 void HierarchySolver::level_qp_solve_eqp(LevelQP& c) {
-  [[maybe_unused]] const std::vector<Level>& levels = *c.levels;
-  [[maybe_unused]] const Level* L = c.L;
-  [[maybe_unused]] const double* Z = c.Z;
-  [[maybe_unused]] const int k = c.k, r = c.r, n = c.n, m = c.m, nh = c.nh;
-  [[maybe_unused]] const double lam = c.lam;
-  [[maybe_unused]] const bool final = c.final;
-  [[maybe_unused]] int& nw = c.nw;
-  [[maybe_unused]] int& mo = c.mo;
-  [[maybe_unused]] double* x = c.x;
-  [[maybe_unused]] double* xs = c.xs;
   const double* Z2 = hard_factor_.null_basis();
   const int r2 = hard_factor_.nullity();
-  mo = 0;
-  if (final) {
-    project(Z2, r2, n, x, pz_.data());
-    for (int l = 0; l < n; ++l) xs[l] = x[l] - pz_[l];
+  c.mo = 0;
+  if (c.final) {
+    project(Z2, r2, c.n, c.x, pz_.data());
+    for (int l = 0; l < c.n; ++l) c.xs[l] = c.x[l] - pz_[l];
     return;
   }
   obj_rows_.clear();
-  for (int i = 0; i < m; ++i)
+  for (int i = 0; i < c.m; ++i)
     if (state_[i] == kEquality || state_[i] == kUpper || state_[i] == kLower) obj_rows_.push_back(i);
-  mo = static_cast<int>(obj_rows_.size());
-  grow(jo_, static_cast<size_t>(std::max(mo, 1)) * n);
-  for (int q = 0; q < mo; ++q) {
+  c.mo = static_cast<int>(obj_rows_.size());
+  grow(jo_, static_cast<size_t>(std::max(c.mo, 1)) * c.n);
+  for (int q = 0; q < c.mo; ++q) {
     const int i = obj_rows_[q];
-    row_copy(L->jacobian, i, jo_.data() + q, mo);
-    tw_[q] = state_[i] == kUpper ? L->hi(i) : L->lo(i);
+    row_copy(c.L->jacobian, i, jo_.data() + q, c.mo);
+    tw_[q] = state_[i] == kUpper ? c.L->hi(i) : c.L->lo(i);
     bw_[q] = tw_[q] - lv_[i];
   }
-  std::copy(x, x + n, xs);
-  if (lam > 0.0) {
+  std::copy(c.x, c.x + c.n, c.xs);
+  if (c.lam > 0.0) {
     // min ‖J (x + Z2 v) − t‖² + λ²‖x − x0 + Z2 v‖²: with u = v + Z2ᵀ(x − x0), a damped
     // least squares in u from the point x − Z2 Z2ᵀ (x − x0).
-    for (int l = 0; l < n; ++l) d_[l] = x[l] - x0_[l];
-    project(Z2, r2, n, d_.data(), pz_.data());
-    for (int l = 0; l < n; ++l) xs[l] -= pz_[l];
-    for (int q = 0; q < mo; ++q) bw_[q] += row_dot(L->jacobian, obj_rows_[q], pz_.data());
+    for (int l = 0; l < c.n; ++l) d_[l] = c.x[l] - x0_[l];
+    project(Z2, r2, c.n, d_.data(), pz_.data());
+    for (int l = 0; l < c.n; ++l) c.xs[l] -= pz_[l];
+    for (int q = 0; q < c.mo; ++q) bw_[q] += row_dot(c.L->jacobian, obj_rows_[q], pz_.data());
   }
-  if (mo > 0 && r2 > 0) {
-    obj_factor_.factor(Z2, r2, jo_.data(), mo, mo, n, lam, options_);
-    obj_factor_.solve(bw_.data(), xs);
+  if (c.mo > 0 && r2 > 0) {
+    obj_factor_.factor(Z2, r2, jo_.data(), c.mo, c.mo, c.n, c.lam, options_);
+    obj_factor_.solve(bw_.data(), c.xs);
   }
 }
 
 // At the working set's optimum x: the row whose multiplier has the wrong sign the most
 // (>= 0: level row; < -1: hard row −2 − j), or -1 when x is optimal.
 int HierarchySolver::level_qp_wrong_sign(LevelQP& c) {
-  [[maybe_unused]] const std::vector<Level>& levels = *c.levels;
-  [[maybe_unused]] const Level* L = c.L;
-  [[maybe_unused]] const double* Z = c.Z;
-  [[maybe_unused]] const int k = c.k, r = c.r, n = c.n, m = c.m, nh = c.nh;
-  [[maybe_unused]] const double lam = c.lam;
-  [[maybe_unused]] const bool final = c.final;
-  [[maybe_unused]] int& nw = c.nw;
-  [[maybe_unused]] int& mo = c.mo;
-  [[maybe_unused]] double* x = c.x;
-  [[maybe_unused]] double* xs = c.xs;
   int drop = -1;
   double worst = 0.0;
-  for (int i = 0; i < m; ++i) {
+  for (int i = 0; i < c.m; ++i) {
     const signed char st = state_[i];
     if (st != kUpper && st != kLower) continue;
-    const double bound = st == kUpper ? L->hi(i) : L->lo(i);
+    const double bound = st == kUpper ? c.L->hi(i) : c.L->lo(i);
     const double w = lv_[i] - bound;  // its multiplier: >= 0 at hi, <= 0 at lo
     const double an = std::max(an_[i], 1e-300);
     const double wrong = (st == kUpper ? -w : w) / an;
     if (wrong > 1e-12 * scale_of(bound) / an && wrong > worst) worst = wrong, drop = i;
   }
-  if (drop >= 0 || nw == 0) return drop;
+  if (drop >= 0 || c.nw == 0) return drop;
   // g = −∇f at x; the hard rows' multipliers ν solve (C Z)ᵀ ν = −Zᵀ ∇f.
   double gn2 = 0.0;
-  if (final) {
-    for (int l = 0; l < n; ++l) g_[l] = -x[l];
+  if (c.final) {
+    for (int l = 0; l < c.n; ++l) g_[l] = -c.x[l];
   } else {
-    for (int l = 0; l < n; ++l) g_[l] = -lam * lam * (x[l] - x0_[l]);
-    for (int q = 0; q < mo; ++q) {
+    for (int l = 0; l < c.n; ++l) g_[l] = -c.lam * c.lam * (c.x[l] - x0_[l]);
+    for (int q = 0; q < c.mo; ++q) {
       const int i = obj_rows_[q];
       const double res_i = lv_[i] - tw_[q];
       if (res_i == 0.0) continue;
-      const double* a = L->jacobian.data() + i;
-      for (int l = 0; l < n; ++l) g_[l] -= res_i * a[static_cast<size_t>(l) * m];
+      const double* a = c.L->jacobian.data() + i;
+      for (int l = 0; l < c.n; ++l) g_[l] -= res_i * a[static_cast<size_t>(l) * c.m];
     }
   }
-  for (int l = 0; l < n; ++l) gn2 += g_[l] * g_[l];
+  for (int l = 0; l < c.n; ++l) gn2 += g_[l] * g_[l];
   hard_factor_.multipliers(g_.data(), nu_.data());
   const double tol = 1e-10 * std::max(1.0, std::sqrt(gn2));
   worst = 0.0;
-  for (int q = 0; q < nw; ++q) {
+  for (int q = 0; q < c.nw; ++q) {
     const HardRow& h = hard_[hard_w_[q]];
     // Held at hi (c q̇ <= hi): ν >= 0; held at lo: ν <= 0.
     const double wrong = (h.state == kUpper ? -nu_[q] : nu_[q]) * h.norm;
@@ -368,63 +324,43 @@ int HierarchySolver::level_qp_wrong_sign(LevelQP& c) {
 }
 
 void HierarchySolver::level_qp_refresh(LevelQP& c) {
-  [[maybe_unused]] const std::vector<Level>& levels = *c.levels;
-  [[maybe_unused]] const Level* L = c.L;
-  [[maybe_unused]] const double* Z = c.Z;
-  [[maybe_unused]] const int k = c.k, r = c.r, n = c.n, m = c.m, nh = c.nh;
-  [[maybe_unused]] const double lam = c.lam;
-  [[maybe_unused]] const bool final = c.final;
-  [[maybe_unused]] int& nw = c.nw;
-  [[maybe_unused]] int& mo = c.mo;
-  [[maybe_unused]] double* x = c.x;
-  [[maybe_unused]] double* xs = c.xs;
-  for (int i = 0; i < m; ++i) lv_[i] = row_dot(L->jacobian, i, x);
-  for (int j = 0; j < nh; ++j) hv_[j] = row_dot(levels[hard_[j].level].jacobian, hard_[j].row, x);
+  for (int i = 0; i < c.m; ++i) lv_[i] = row_dot(c.L->jacobian, i, c.x);
+  for (int j = 0; j < c.nh; ++j) hv_[j] = row_dot(c.level(hard_[j].level).jacobian, hard_[j].row, c.x);
 }
 
 // The warm guess: true when it was tried (rep.iterations = 1 when it held).
 bool HierarchySolver::level_qp_warm_guess(LevelQP& c, LevelReport& rep) {
-  [[maybe_unused]] const std::vector<Level>& levels = *c.levels;
-  [[maybe_unused]] const Level* L = c.L;
-  [[maybe_unused]] const double* Z = c.Z;
-  [[maybe_unused]] const int k = c.k, r = c.r, n = c.n, m = c.m, nh = c.nh;
-  [[maybe_unused]] const double lam = c.lam;
-  [[maybe_unused]] const bool final = c.final;
-  [[maybe_unused]] int& nw = c.nw;
-  [[maybe_unused]] int& mo = c.mo;
-  [[maybe_unused]] double* x = c.x;
-  [[maybe_unused]] double* xs = c.xs;
   // --- warm guess: the previous solve's working sets (level rows and hard rows) as they
   // were, solved directly; kept when the result is feasible and its multipliers are right.
-  std::vector<signed char>* warm_hard = final ? nullptr : &warm_hard_[static_cast<size_t>(k)];
+  std::vector<signed char>* warm_hard = c.final ? nullptr : &warm_hard_[static_cast<size_t>(c.k)];
   std::vector<signed char>* warm = c.warm;
-  bool guess = warm && warm_hard && warm_hard->size() == static_cast<size_t>(nh);
-  for (int j = 0; guess && j < nh; ++j)
-    guess = warm_key_[static_cast<size_t>(k)][j] == static_cast<long>(hard_[j].level) * (1L << 32) + hard_[j].row;
+  bool guess = warm && warm_hard && warm_hard->size() == static_cast<size_t>(c.nh);
+  for (int j = 0; guess && j < c.nh; ++j)
+    guess = warm_key_[static_cast<size_t>(c.k)][j] == static_cast<long>(hard_[j].level) * (1L << 32) + hard_[j].row;
   if (guess) {
-    for (int i = 0; i < m; ++i) std::swap(state_[i], cold_state_[i]);  // state_: the warm sides as they were
-    for (int i = 0; i < m; ++i)
+    for (int i = 0; i < c.m; ++i) std::swap(state_[i], cold_state_[i]);  // state_: the warm sides as they were
+    for (int i = 0; i < c.m; ++i)
       if (cold_state_[i] == kEquality || cold_state_[i] == kUnconstrained) state_[i] = cold_state_[i];
-    for (int j = 0; j < nh; ++j) {
+    for (int j = 0; j < c.nh; ++j) {
       hard_cold_[j] = hard_[j].state;
       hard_[j].state = (*warm_hard)[j];
     }
     level_qp_factor_hard(c);
     // a point on the held hard rows: x0 + the minimum-norm correction in span Z
-    for (int q = 0; q < nw; ++q) {
+    for (int q = 0; q < c.nw; ++q) {
       const HardRow& h = hard_[hard_w_[q]];
       bw_[q] = (h.state == kUpper ? h.hi : h.lo) - hv_[hard_w_[q]];
     }
-    if (nw > 0) hard_factor_.solve(bw_.data(), x);
+    if (c.nw > 0) hard_factor_.solve(bw_.data(), c.x);
     level_qp_refresh(c);
     level_qp_solve_eqp(c);
-    std::copy(xs, xs + n, x);
+    std::copy(c.xs, c.xs + c.n, c.x);
     level_qp_refresh(c);
     bool ok = true;
-    for (int i = 0; ok && i < m; ++i)
+    for (int i = 0; ok && i < c.m; ++i)
       if (state_[i] == kFree)
-        ok = lv_[i] <= L->hi(i) + 1e-12 * scale_of(L->hi(i)) && lv_[i] >= L->lo(i) - 1e-12 * scale_of(L->lo(i));
-    for (int j = 0; ok && j < nh; ++j)
+        ok = lv_[i] <= c.L->hi(i) + 1e-12 * scale_of(c.L->hi(i)) && lv_[i] >= c.L->lo(i) - 1e-12 * scale_of(c.L->lo(i));
+    for (int j = 0; ok && j < c.nh; ++j)
       if (hard_[j].state == kFree)
         ok = hv_[j] <= hard_[j].hi + 1e-12 * scale_of(hard_[j].hi) && hv_[j] >= hard_[j].lo - 1e-12 * scale_of(hard_[j].lo);
     if (ok) ok = level_qp_wrong_sign(c) == -1;
@@ -433,36 +369,26 @@ bool HierarchySolver::level_qp_warm_guess(LevelQP& c, LevelReport& rep) {
       return true;
     }
     // back to the cold start at q̇_{k−1}
-    std::copy(x0_.begin(), x0_.begin() + n, x);
+    std::copy(x0_.begin(), x0_.begin() + c.n, c.x);
     level_qp_refresh(c);
-    for (int i = 0; i < m; ++i) std::swap(state_[i], cold_state_[i]);
-    for (int j = 0; j < nh; ++j) hard_[j].state = hard_cold_[j];
+    for (int i = 0; i < c.m; ++i) std::swap(state_[i], cold_state_[i]);
+    for (int j = 0; j < c.nh; ++j) hard_[j].state = hard_cold_[j];
   }
 
   return guess;
 }
 
 void HierarchySolver::level_qp_primal(LevelQP& c, bool guess, LevelReport& rep) {
-  [[maybe_unused]] const std::vector<Level>& levels = *c.levels;
-  [[maybe_unused]] const Level* L = c.L;
-  [[maybe_unused]] const double* Z = c.Z;
-  [[maybe_unused]] const int k = c.k, r = c.r, n = c.n, m = c.m, nh = c.nh;
-  [[maybe_unused]] const double lam = c.lam;
-  [[maybe_unused]] const bool final = c.final;
-  [[maybe_unused]] int& nw = c.nw;
-  [[maybe_unused]] int& mo = c.mo;
-  [[maybe_unused]] double* x = c.x;
-  [[maybe_unused]] double* xs = c.xs;
   // --- primal active set from q̇_{k−1}
-  const int cap = options_.max_iterations > 0 ? options_.max_iterations : 3 * (m + nh) + 20;
+  const int cap = options_.max_iterations > 0 ? options_.max_iterations : 3 * (c.m + c.nh) + 20;
   int it = 0;
   bool optimal = false;
   for (; it < cap; ++it) {
     level_qp_factor_hard(c);
     level_qp_solve_eqp(c);
     double dn2 = 0.0;
-    for (int l = 0; l < n; ++l) {
-      d_[l] = xs[l] - x[l];
+    for (int l = 0; l < c.n; ++l) {
+      d_[l] = c.xs[l] - c.x[l];
       dn2 += d_[l] * d_[l];
     }
     const double dn = std::sqrt(dn2);
@@ -481,18 +407,18 @@ void HierarchySolver::level_qp_primal(LevelQP& c, bool guess, LevelReport& rep) 
           if (a < alpha) alpha = a, block = who, block_side = kLower;
         }
       };
-      for (int i = 0; i < m; ++i) {
-        ls_[i] = row_dot(L->jacobian, i, d_.data());
-        if (state_[i] == kFree) test(lv_[i], ls_[i], L->lo(i), L->hi(i), an_[i], i);
+      for (int i = 0; i < c.m; ++i) {
+        ls_[i] = row_dot(c.L->jacobian, i, d_.data());
+        if (state_[i] == kFree) test(lv_[i], ls_[i], c.L->lo(i), c.L->hi(i), an_[i], i);
       }
-      for (int j = 0; j < nh; ++j) {
+      for (int j = 0; j < c.nh; ++j) {
         const HardRow& h = hard_[j];
-        hs_[j] = row_dot(levels[h.level].jacobian, h.row, d_.data());
+        hs_[j] = row_dot(c.level(h.level).jacobian, h.row, d_.data());
         if (h.state == kFree) test(hv_[j], hs_[j], h.lo, h.hi, h.norm, -2 - j);
       }
-      for (int l = 0; l < n; ++l) x[l] += alpha * d_[l];
-      for (int i = 0; i < m; ++i) lv_[i] += alpha * ls_[i];
-      for (int j = 0; j < nh; ++j) hv_[j] += alpha * hs_[j];
+      for (int l = 0; l < c.n; ++l) c.x[l] += alpha * d_[l];
+      for (int i = 0; i < c.m; ++i) lv_[i] += alpha * ls_[i];
+      for (int j = 0; j < c.nh; ++j) hv_[j] += alpha * hs_[j];
     }
     if (block >= 0) {
       state_[block] = block_side;
@@ -506,7 +432,7 @@ void HierarchySolver::level_qp_primal(LevelQP& c, bool guess, LevelReport& rep) 
     const int drop = level_qp_wrong_sign(c);
     if (drop >= 0) {
       const double v = lv_[drop];
-      state_[drop] = v < L->lo(drop) ? kLower : v > L->hi(drop) ? kUpper : kFree;
+      state_[drop] = v < c.L->lo(drop) ? kLower : v > c.L->hi(drop) ? kUpper : kFree;
       continue;
     }
     if (drop < -1) {
