@@ -5,6 +5,100 @@
 
 namespace teamstack_py {
 
+namespace {
+
+// A read-only view of the values of a 1-D array-like, for the per-call setters: a contiguous
+// float64 buffer (a numpy array) is read in place through the buffer protocol; anything else
+// (lists, other dtypes, strided arrays) goes through as_array's conversion. Refuses more than
+// one dimension.
+class Values {
+ public:
+  Values(nb::handle h, const char* what) {
+    PyObject* o = h.ptr();
+    if (PyObject_CheckBuffer(o)) {
+      if (PyObject_GetBuffer(o, &view_, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) == 0) {
+        held_ = true;
+        const char* f = view_.format ? view_.format : "B";
+        if (view_.itemsize == 8 && (f[0] == 'd' || ((f[0] == '<' || f[0] == '=' || f[0] == '@') && f[1] == 'd'))) {
+          set(static_cast<const double*>(view_.buf), static_cast<size_t>(view_.len / 8), view_.ndim, what);
+          return;
+        }
+        PyBuffer_Release(&view_);
+        held_ = false;
+      } else {
+        PyErr_Clear();
+      }
+    }
+    array_ = as_array(h, what);
+    set(array_.data(), array_.size(), static_cast<int>(array_.ndim()), what);
+  }
+  ~Values() {
+    if (held_) PyBuffer_Release(&view_);
+  }
+  Values(const Values&) = delete;
+  Values& operator=(const Values&) = delete;
+  const double* data() const { return data_; }
+  int size() const { return size_; }
+
+ private:
+  void set(const double* data, size_t size, int ndim, const char* what) {
+    if (ndim > 1)
+      throw_shape(std::string(what) + ": expected a 1-D array, got " + std::to_string(ndim) + " dimensions");
+    data_ = data;
+    size_ = static_cast<int>(size);
+  }
+  Py_buffer view_{};
+  bool held_ = false;
+  CArray array_;
+  const double* data_ = nullptr;
+  int size_ = 0;
+};
+
+// The levels of a Python sequence as the solver takes them. They are copied into `scratch`,
+// kept from call to call: the copies are assignments into the Levels of the last call (no
+// allocation when the shapes repeat). Scratch over kKeepValues values is released at the end
+// of the call (a large problem's copy is not kept alive between calls).
+constexpr size_t kKeepValues = size_t{1} << 16;
+
+struct LevelList {
+  explicit LevelList(nb::handle seq) : levels(scratch()) {
+    PyObject* fast = PySequence_Fast(seq.ptr(), "levels: expected a sequence of teamstack.Level");
+    if (!fast) throw nb::python_error();
+    nb::object hold = nb::steal(fast);
+    const Py_ssize_t p = PySequence_Fast_GET_SIZE(fast);
+    PyObject** items = PySequence_Fast_ITEMS(fast);
+    levels.resize(static_cast<size_t>(p));
+    size_t values = 0;
+    for (Py_ssize_t k = 0; k < p; ++k) {
+      nb::handle item(items[k]);
+      if (!nb::isinstance<Level>(item)) {
+        release();
+        throw nb::type_error(("levels[" + std::to_string(k) + "]: expected a teamstack.Level, got " +
+                              nb::cast<std::string>(nb::str(nb::handle(item.type()).attr("__name__"))))
+                                 .c_str());
+      }
+      const Level& L = *nb::inst_ptr<Level>(item);
+      levels[static_cast<size_t>(k)] = L;
+      values += static_cast<size_t>(L.jacobian.size() + L.rate.size() + L.lower.size() + L.upper.size());
+    }
+    keep = values <= kKeepValues;
+  }
+  ~LevelList() {
+    if (!keep) release();
+  }
+  void release() { std::vector<Level>().swap(levels); }
+  LevelList(const LevelList&) = delete;
+  LevelList& operator=(const LevelList&) = delete;
+  static std::vector<Level>& scratch() {
+    thread_local std::vector<Level> s;
+    return s;
+  }
+  std::vector<Level>& levels;
+  bool keep = true;
+};
+
+}  // namespace
+
 void bind_solver(nb::module_& m) {
   // ------------------------------------------------------------ solver
   nb::class_<Level>(m, "Level",
@@ -94,13 +188,18 @@ void bind_solver(nb::module_& m) {
     return o;
   };
   m.def("solve_hierarchy",
-        [make_options](const std::vector<Level>& levels, double rank_tolerance, double absolute_tolerance,
-                       int max_iterations, double slack_tolerance, bool fast_path) {
-          return solve_hierarchy(levels, make_options(rank_tolerance, absolute_tolerance, max_iterations, slack_tolerance,
-                                                      fast_path));
+        [make_options](nb::handle levels, double rank_tolerance, double absolute_tolerance, int max_iterations,
+                       double slack_tolerance, bool fast_path) {
+          const SolverOptions o =
+              make_options(rank_tolerance, absolute_tolerance, max_iterations, slack_tolerance, fast_path);
+          LevelList list(levels);
+          return solve_hierarchy(list.levels, o);
         },
         "levels"_a, "rank_tolerance"_a = defaults::rank_tolerance, "absolute_tolerance"_a = defaults::absolute_tolerance,
         "max_iterations"_a = 0, "slack_tolerance"_a = SolverOptions{}.slack_tolerance, "fast_path"_a = true,
+        nb::sig("def solve_hierarchy(levels: collections.abc.Sequence[Level], rank_tolerance: float = 1e-10, "
+                "absolute_tolerance: float = 1e-12, max_iterations: int = 0, slack_tolerance: float = 1e-09, "
+                "fast_path: bool = True) -> HierarchyResult"),
         "Solve the strict hierarchy; levels[0] has the highest priority. Equality levels follow eqs. (8)-(9);\n"
         "levels with bounds are solved lexicographically (docs/design.md#inequalities).");
   nb::class_<HierarchySolver>(m, "HierarchySolver",
@@ -115,31 +214,34 @@ void bind_solver(nb::module_& m) {
            "rank_tolerance"_a = defaults::rank_tolerance, "absolute_tolerance"_a = defaults::absolute_tolerance,
            "max_iterations"_a = 0, "slack_tolerance"_a = SolverOptions{}.slack_tolerance, "fast_path"_a = true)
       .def("solve",
-           [](HierarchySolver& s, std::optional<std::vector<Level>> levels) {
-             if (levels) return s.solve(*levels);
-             return s.solve_prepared();
+           [](HierarchySolver& s, nb::handle levels) {
+             if (levels.is_none()) return HierarchyResult(s.solve_prepared());
+             LevelList list(levels);
+             return s.solve(list.levels);
            },
            "levels"_a = nb::none(),
+           nb::sig("def solve(self, levels: collections.abc.Sequence[Level] | None = None) -> HierarchyResult"),
            "Solve the given levels, or with no argument the prepared ones (prepare(), set_bounds(), set_rate()).")
       .def("prepare", [](HierarchySolver& s, std::vector<Level> levels) { s.prepare(std::move(levels)); }, "levels"_a,
            "Keep a copy of the levels for solve() without arguments; their bounds and rates can then be changed\n"
            "in place (set_bounds, set_rate), and what depends only on the Jacobians is reused between solves.")
       .def("set_bounds",
            [](HierarchySolver& s, int level, nb::handle lower, nb::handle upper) {
-             CArray lo, hi;
-             if (!lower.is_none()) lo = as_array(lower, "lower");
-             if (!upper.is_none()) hi = as_array(upper, "upper");
-             s.set_bounds(level, lower.is_none() ? nullptr : lo.data(), lower.is_none() ? 0 : static_cast<int>(lo.size()),
-                          upper.is_none() ? nullptr : hi.data(), upper.is_none() ? 0 : static_cast<int>(hi.size()));
+             const bool has_lo = !lower.is_none(), has_hi = !upper.is_none();
+             std::optional<Values> lo, hi;
+             if (has_lo) lo.emplace(lower, "lower");
+             if (has_hi) hi.emplace(upper, "upper");
+             s.set_bounds(level, has_lo ? lo->data() : nullptr, has_lo ? lo->size() : 0, has_hi ? hi->data() : nullptr,
+                          has_hi ? hi->size() : 0);
            },
            "level"_a, "lower"_a.none() = nb::none(), "upper"_a.none() = nb::none(),
            "Replace the bounds of a prepared bounded level (numbered from 1; None keeps that side).")
       .def("set_rate",
            [](HierarchySolver& s, int level, nb::handle rate) {
-             CArray r = as_array(rate, "rate");
-             s.set_rate(level, r.data(), static_cast<int>(r.size()));
+             Values r(rate, "rate");
+             s.set_rate(level, r.data(), r.size());
            },
-           "level"_a, "rate"_a, "Replace the rates of a prepared equality level (numbered from 1).")
+           "level"_a, "rate"_a.none(), "Replace the rates of a prepared equality level (numbered from 1).")
       .def_prop_ro("prepared", [](const HierarchySolver& s) { return s.prepared(); }, "The prepared levels (copies).")
       .def("reset_warm_start", &HierarchySolver::reset_warm_start, "Forget the active sets of the last solve.");
 

@@ -9,6 +9,7 @@ void throw_invalid(const std::string& message) { throw Error(ErrorKind::InvalidA
 void throw_shape(const std::string& message) { throw Error(ErrorKind::Shape, message); }
 
 void require_finite(const Eigen::Ref<const Eigen::MatrixXd>& a, const char* what) {
+  if (a.allFinite()) return;  // vectorized; the loop below finds the entry for the message
   for (Eigen::Index j = 0; j < a.cols(); ++j)
     for (Eigen::Index i = 0; i < a.rows(); ++i)
       if (!std::isfinite(a(i, j))) {

@@ -455,8 +455,8 @@ static Level& prepared_level(std::vector<Level>& levels, int level) {
 void HierarchySolver::set_bounds(int level, const double* lower, int n_lower, const double* upper, int n_upper) {
   Level& L = prepared_level(prepared_, level);
   const int m = static_cast<int>(L.jacobian.rows());
-  std::ostringstream s;
   if (!L.bounded()) {
+    std::ostringstream s;
     s << "level " << level << ": expected a level given by bounds, got an equality level (use set_rate)";
     throw_invalid(s.str());
   }
@@ -465,11 +465,13 @@ void HierarchySolver::set_bounds(int level, const double* lower, int n_lower, co
     Eigen::VectorXd& have = side ? L.upper : L.lower;
     if (cnt == 0) continue;
     if (cnt != m) {
+      std::ostringstream s;
       s << "level " << level << ": " << (side ? "upper" : "lower") << ": expected " << m
         << " values (one per Jacobian row), got " << cnt;
       throw_shape(s.str());
     }
     if (have.size() == 0) {
+      std::ostringstream s;
       s << "level " << level << ": " << (side ? "upper" : "lower")
         << ": the level was prepared without this side; prepare it with that side (±inf where unbounded)";
       throw_invalid(s.str());
@@ -480,6 +482,7 @@ void HierarchySolver::set_bounds(int level, const double* lower, int n_lower, co
     const double lo = n_lower ? lower[i] : L.lo(i), hi = n_upper ? upper[i] : L.hi(i);
     if (std::isnan(lo) || std::isnan(hi) || lo > hi || lo == std::numeric_limits<double>::infinity() ||
         hi == -std::numeric_limits<double>::infinity()) {
+      std::ostringstream s;
       s << "level " << level << " row " << i
         << ": expected lower <= upper with lower < +inf and upper > -inf (no nan), got [" << lo << ", " << hi << "]";
       throw_invalid(s.str());
@@ -492,17 +495,19 @@ void HierarchySolver::set_bounds(int level, const double* lower, int n_lower, co
 void HierarchySolver::set_rate(int level, const double* rate, int n) {
   Level& L = prepared_level(prepared_, level);
   const int m = static_cast<int>(L.jacobian.rows());
-  std::ostringstream s;
   if (L.bounded()) {
+    std::ostringstream s;
     s << "level " << level << ": expected an equality level, got a level given by bounds (use set_bounds)";
     throw_invalid(s.str());
   }
   if (n != m) {
+    std::ostringstream s;
     s << "level " << level << ": rate: expected " << m << " values (one per Jacobian row), got " << n;
     throw_shape(s.str());
   }
   for (int i = 0; i < m; ++i)
     if (!std::isfinite(rate[i])) {
+      std::ostringstream s;
       s << "level " << level << ": rate[" << i << "]: expected a finite value, got " << rate[i];
       throw_invalid(s.str());
     }

@@ -18,6 +18,7 @@
 // Without damping, the result has the smallest norm among the lexicographic optima.
 #pragma once
 
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -88,8 +89,14 @@ struct Level {
   /// True when the level is given by bounds (rate empty).
   bool bounded() const { return lower.size() > 0 || upper.size() > 0; }
   /// Row i's bounds (rate_i twice for an equality level).
-  double lo(int i) const;
-  double hi(int i) const;
+  double lo(int i) const {
+    if (!bounded()) return rate[i];
+    return lower.size() ? lower[i] : -std::numeric_limits<double>::infinity();
+  }
+  double hi(int i) const {
+    if (!bounded()) return rate[i];
+    return upper.size() ? upper[i] : std::numeric_limits<double>::infinity();
+  }
 };
 
 struct LevelReport {
@@ -271,7 +278,8 @@ class HierarchySolver {
   /// One level's active-set solve on the null space Z (n x r, nullptr: identity) of the
   /// fixed rows above; updates x_. level < 0: the final minimum-norm problem.
   void solve_level_qp(const std::vector<Level>& levels, int level, const double* Z, int r, LevelReport& rep);
-  /// One level's solve: its data and the working set's sizes, passed to its steps.
+  /// One level's solve: its data and the working set's sizes, passed to its steps (which
+  /// read and update them as c.n, c.nw, ...).
   struct LevelQP {
     const std::vector<Level>* levels = nullptr;
     const Level* L = nullptr;  // nullptr: the final minimum-norm problem
@@ -283,6 +291,8 @@ class HierarchySolver {
     double* x = nullptr;   // the iterate (x_)
     double* xs = nullptr;  // the working set's solution (xs_)
     std::vector<signed char>* warm = nullptr;  // the level rows' sides of the last solve
+    /// Level j of the stack (the hard rows' own levels).
+    const Level& level(int j) const { return (*levels)[static_cast<size_t>(j)]; }
   };
   // The steps of solve_level_qp, in order (solver_active_set.cpp).
   void level_qp_buffers(LevelQP& c);
