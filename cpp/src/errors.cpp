@@ -1,15 +1,36 @@
 #include "teamstack/errors.hpp"
 
 #include <cmath>
+#include <cstdint>
+#include <cstring>
 #include <sstream>
 
 namespace teamstack {
+
+namespace {
+
+// True when none of the n values has all exponent bits set (±inf, NaN): integer operations
+// without an early exit, which the compiler vectorizes.
+bool all_finite(const double* p, Eigen::Index n) {
+  constexpr std::uint64_t kExponent = 0x7FF0000000000000ULL;
+  std::uint64_t bad = 0;
+  for (Eigen::Index i = 0; i < n; ++i) {
+    std::uint64_t bits;
+    std::memcpy(&bits, p + i, sizeof bits);
+    bad |= static_cast<std::uint64_t>((bits & kExponent) == kExponent);
+  }
+  return bad == 0;
+}
+
+}  // namespace
 
 void throw_invalid(const std::string& message) { throw Error(ErrorKind::InvalidArgument, message); }
 void throw_shape(const std::string& message) { throw Error(ErrorKind::Shape, message); }
 
 void require_finite(const Eigen::Ref<const Eigen::MatrixXd>& a, const char* what) {
-  if (a.allFinite()) return;  // vectorized; the loop below finds the entry for the message
+  bool finite = true;
+  for (Eigen::Index j = 0; j < a.cols(); ++j) finite = finite && all_finite(a.data() + j * a.outerStride(), a.rows());
+  if (finite) return;  // else the loop below finds the entry for the message
   for (Eigen::Index j = 0; j < a.cols(); ++j)
     for (Eigen::Index i = 0; i < a.rows(); ++i)
       if (!std::isfinite(a(i, j))) {
