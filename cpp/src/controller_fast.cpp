@@ -184,12 +184,15 @@ bool Controller::solve_fast(Group& g, int gi, double* out) {
   grow(F.x, 2 * static_cast<size_t>(nr));
   std::fill(F.x.begin(), F.x.begin() + 2 * nr, 0.0);
   double* hv = F.x.data();
-  for (size_t s = 0; s < ne; ++s) {
-    const Entry& en = entries_[g.entries[s]];
-    if (en.level != last) continue;
-    const int lr = local_of_[static_cast<size_t>(en.task->robot(0))];
-    const double* J = J_.data() + en.off_J;
-    const double* b = rate_.data() + en.off_e;
+  // f(entry, its robot in the group, J (m x 2, column-major), ė*) for each equality-level entry
+  auto each_equality = [&](auto&& f) {
+    for (size_t s = 0; s < ne; ++s) {
+      const Entry& en = entries_[g.entries[s]];
+      if (en.level == last)
+        f(en, local_of_[static_cast<size_t>(en.task->robot(0))], J_.data() + en.off_J, rate_.data() + en.off_e);
+    }
+  };
+  each_equality([&](const Entry& en, int lr, const double* J, const double* b) {
     std::copy(b, b + en.m, des_.data() + en.off_e);
     double* H = p.H.data() + 3 * lr;
     for (int i = 0; i < en.m; ++i) {
@@ -200,7 +203,7 @@ bool Controller::solve_fast(Group& g, int gi, double* out) {
       hv[2 * lr] += jx * b[i];
       hv[2 * lr + 1] += jy * b[i];
     }
-  }
+  });
   for (int r = 0; r < nr; ++r) {
     const double* H = p.H.data() + 3 * r;
     const double det = H[0] * H[2] - H[1] * H[1];
@@ -271,14 +274,9 @@ bool Controller::solve_fast(Group& g, int gi, double* out) {
   ++diag_.fast_groups;
   {  // the equality level's slack is its residual ‖J q̇ − ė*‖ (as the lexicographic solver reports it)
     ScaledNorm res;
-    for (size_t s = 0; s < ne; ++s) {
-      const Entry& en = entries_[g.entries[s]];
-      if (en.level != last) continue;
-      const int lr = local_of_[static_cast<size_t>(en.task->robot(0))];
-      const double* J = J_.data() + en.off_J;
-      const double* b = rate_.data() + en.off_e;
+    each_equality([&](const Entry& en, int lr, const double* J, const double* b) {
       for (int i = 0; i < en.m; ++i) res.add(J[i] * out[2 * lr] + J[i + en.m] * out[2 * lr + 1] - b[i]);
-    }
+    });
     LevelReport& d = diag_.levels[static_cast<size_t>(last)];
     d.slack_norm = std::hypot(d.slack_norm, res.value());
   }
@@ -297,10 +295,9 @@ bool Controller::solve_fast(Group& g, int gi, double* out) {
   diag_.limit_levels[0].iterations += F.solver.iterations();
   for (int l = 0; l < num_levels(); ++l) diag_.levels[static_cast<size_t>(l)].rows += F.level_rows[static_cast<size_t>(l)];
   diag_.levels[static_cast<size_t>(last)].rank += 2 * nr;
-  for (size_t s = 0; s < ne; ++s) {
-    const Entry& en = entries_[g.entries[s]];
-    if (en.level == last) diag_.levels[static_cast<size_t>(last)].rows += en.m;
-  }
+  each_equality([&](const Entry& en, int, const double*, const double*) {
+    diag_.levels[static_cast<size_t>(last)].rows += en.m;
+  });
   return true;
 }
 
