@@ -30,6 +30,7 @@ constexpr int kPool = 32;          // cached update columns per base
 constexpr int kMaxUpdates = 16;    // joined plus left rows on one base
 constexpr int kMaxTests = 4;       // violated rows tested per round (joins and exchanges)
 constexpr int kMaxExchanges = kMaxTests, kMaxJoins = kMaxTests;
+constexpr size_t kSorted = 64;     // violated rows put in order per round
 inline size_t U(int i) { return static_cast<size_t>(i); }
 }  // namespace
 
@@ -165,15 +166,20 @@ bool BlockQPSolver::factor_base(const BlockQP& p) {
       ord_[U(pinv[k])] = k;
       rank_[U(P_[U(pinv[k])])] = k;
     }
+    nranked_ = np;
     rank_valid_ = true;
   } else {
-    order_tmp_.resize(U(np));
-    for (int k = 0; k < np; ++k) order_tmp_[U(k)] = k;
-    std::sort(order_tmp_.begin(), order_tmp_.end(), [&](int u, int t) {
-      const int ru = rank_[U(P_[U(u)])], rt = rank_[U(P_[U(t)])];
-      return ru != rt ? ru < rt : u < t;
-    });
-    for (int k = 0; k < np; ++k) ord_[U(order_tmp_[U(k)])] = k;
+    // the ranked rows (distinct ranks below nranked_) in rank order, then the rest in P's order
+    order_tmp_.assign(U(nranked_), -1);
+    for (int u = 0; u < np; ++u) {
+      const int r = rank_[U(P_[U(u)])];
+      if (r < nranked_) order_tmp_[U(r)] = u;
+    }
+    int k = 0;
+    for (int r = 0; r < nranked_; ++r)
+      if (order_tmp_[U(r)] >= 0) ord_[U(order_tmp_[U(r)])] = k++;
+    for (int u = 0; u < np; ++u)
+      if (rank_[U(P_[U(u)])] >= nranked_) ord_[U(u)] = k++;
   }
   for (auto& t : trip_) {
     const int a = ord_[U(t.row())], b = ord_[U(t.col())];
@@ -244,15 +250,17 @@ bool BlockQPSolver::prepare(const BlockQP& p) {
   if (k > kmax) return factor_base(p);
   const auto nb = U(nb_);
   ucol_.resize(nb * kPool);
-  bcol_.resize(nb * kPool);
+  if (bscratch_.size() < nb) bscratch_.assign(nb, 0.0);  // zero between uses
+  bnz_start_.resize(U(kPool) + 1);
   sfac_.resize(U(kPool) * kPool);  // slot matrix: S entries between slots (row-major)
   slot_row_.resize(U(kPool));
   auto new_slot = [&](int row, int pos) -> int {  // row ≥ 0: a joined row; else base position pos
     const int s = slots_++;
     double* uc = ucol_.data() + U(s) * nb;
-    double* bc = bcol_.data() + U(s) * nb;
-    if (row >= 0) {  // M_{B,row}
-      std::fill(bc, bc + nb, 0.0);
+    double* bc = bscratch_.data();
+    if (s == 0) bnz_idx_.clear(), bnz_val_.clear();
+    bnz_start_[U(s)] = static_cast<int>(bnz_idx_.size());
+    if (row >= 0) {  // M_{B,row}: its nonzeros (the base rows sharing a robot with it) kept sparse
       const int a = p.ra[U(row)], b = p.rb[U(row)];
       for (int sl = 0; sl < (b >= 0 ? 2 : 1); ++sl) {
         const int r = sl == 0 ? a : b;
@@ -261,15 +269,25 @@ bool BlockQPSolver::prepare(const BlockQP& p) {
           const int e = bucket_[U(u)], kk = e / 2, su = e % 2;
           const double* gk = p.g.data() + 4 * U(base_rows_[U(kk)]) + 2 * su;
           bc[kk] += gk[0] * wj[0] + gk[1] * wj[1];
+          bnz_idx_.push_back(kk);
         }
       }
       base_solve(bc, uc);
+      size_t w = U(bnz_start_[U(s)]);
+      for (size_t e = w; e < bnz_idx_.size(); ++e) {  // gather (a position listed twice: once)
+        const int kk = bnz_idx_[e];
+        if (bc[kk] == 0.0) continue;
+        bnz_idx_[w++] = kk;
+        bnz_val_.push_back(bc[kk]);
+        bc[kk] = 0.0;
+      }
+      bnz_idx_.resize(w);
     } else {
-      std::fill(bc, bc + nb, 0.0);
       bc[pos] = 1.0;
       base_solve(bc, uc);
-      std::fill(bc, bc + nb, 0.0);  // E_R's column is handled through the position
+      bc[pos] = 0.0;  // E_R's column is handled through the position
     }
+    bnz_start_[U(s) + 1] = static_cast<int>(bnz_idx_.size());
     slot_row_[U(s)] = row >= 0 ? row : -1 - pos;
     // S entries against every slot so far (and itself)
     for (int t = 0; t <= s; ++t) {
@@ -278,7 +296,7 @@ bool BlockQPSolver::prepare(const BlockQP& p) {
       double v;
       if (row >= 0 && rt >= 0) {
         v = cross(p, U(row), U(rt));
-        for (size_t q = 0; q < nb; ++q) v -= bc[q] * ut[q];
+        for (int e = bnz_start_[U(s)]; e < bnz_start_[U(s) + 1]; ++e) v -= bnz_val_[U(e)] * ut[bnz_idx_[U(e)]];
       } else if (row >= 0) {
         v = -uc[U(-1 - rt)];
       } else {  // a left position against a joined row or another left position
@@ -332,9 +350,8 @@ void BlockQPSolver::sys_solve(const double* rhs, double* out, bool use_u0) {
   for (int q = 0; q < k; ++q) {
     const int s = upd_slot_[U(q)];
     if (q < nA) {
-      const double* bc = bcol_.data() + U(s) * nb;
       double v = rhs[nb + U(q)];
-      for (size_t t = 0; t < nb; ++t) v -= bc[t] * out[t];
+      for (int e = bnz_start_[U(s)]; e < bnz_start_[U(s) + 1]; ++e) v -= bnz_val_[U(e)] * out[bnz_idx_[U(e)]];
       srhs_[q] = v;
     } else {
       srhs_[q] = -out[U(R_[U(q - nA)])];
@@ -374,15 +391,28 @@ int BlockQPSolver::polish(const BlockQP& p, double* x) {
     inP_[i] = lam_[i] > 0.0 ? 1 : 0;
     if (inP_[i]) P_.push_back(static_cast<int>(i));
   }
+  psave_.assign(P_.begin(), P_.end());  // the warm start, for solve() to go on from
+  lsave_.resize(P_.size());
+  for (size_t k = 0; k < P_.size(); ++k) lsave_[k] = lam_[U(P_[k])];
   while (!P_.empty()) {
     if (++iterations_ > max_iterations_) { failure_ = "iteration cap"; return -1; }
     if (!subproblem(p)) {
       if (dep_.empty()) {  // not a dependence: start the iteration from nothing
         for (int i : P_) inP_[U(i)] = 0;
         P_.clear();
+        psave_.clear();
+        lsave_.clear();
         break;
       }
       for (int i : dep_) inP_[U(i)] = 0;
+      size_t ws = 0;  // the dependent rows leave the warm start too
+      for (size_t k = 0; k < psave_.size(); ++k)
+        if (inP_[U(psave_[k])] || std::find(dep_.begin(), dep_.end(), psave_[k]) == dep_.end()) {
+          psave_[ws] = psave_[k];
+          lsave_[ws++] = lsave_[k];
+        }
+      psave_.resize(ws);
+      lsave_.resize(ws);
       size_t w = 0;
       for (size_t k = 0; k < P_.size(); ++k)
         if (inP_[U(P_[k])]) P_[w++] = P_[k];
@@ -677,7 +707,23 @@ bool BlockQPSolver::solve(const BlockQP& p, double* x, int max_iterations) {
   }
   std::vector<int>& P = P_;
   bool multi = true;               // add violated rows in rounds until a round makes no progress
-  bool skip_inner = !P.empty();    // λ already solves the subproblem of P
+  bool skip_inner = false;         // λ already solves the subproblem of P
+  {
+    // Polish's point leaves rows violated: the iteration goes on from the warm multipliers
+    // themselves (dual feasible, next to the last step's answer) towards the subproblem optimum,
+    // dropping one blocking row at a time, rather than from polish's point, which drops every
+    // row of nonpositive exact multiplier at once and can land far from the answer (in a jam,
+    // a thousand rows violated where the warm multipliers leave a few hundred).
+    for (int i : P) {
+      inP_[U(i)] = 0;
+      lam_[U(i)] = 0.0;
+    }
+    P.assign(psave_.begin(), psave_.end());
+    for (size_t k = 0; k < P.size(); ++k) {
+      inP_[U(P[k])] = 1;
+      lam_[U(P[k])] = lsave_[k];
+    }
+  }
   bool refactored_check = false;   // the final check was redone on a fresh factorization
   int fresh_row = -1;              // single mode: the row just added
   bool retry_multi = false;
@@ -784,7 +830,10 @@ bool BlockQPSolver::solve(const BlockQP& p, double* x, int max_iterations) {
       have_base_ = false;
       continue;
     }
-    std::sort(viol_.begin(), viol_.end());
+    {  // most violated first: a round tests rows from the front (the rest join in any order)
+      const auto head = viol_.begin() + static_cast<std::ptrdiff_t>(std::min<size_t>(viol_.size(), kSorted));
+      std::partial_sort(viol_.begin(), head, viol_.end());
+    }
     mark_.assign(U(nr), 0);
     added = 0;
     if (++iterations_ > max_iterations) { failure_ = "iteration cap"; return false; }

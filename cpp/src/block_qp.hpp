@@ -78,7 +78,8 @@ class BlockQPSolver {
 
   std::vector<std::pair<std::uint64_t, double>> warm_;  ///< (key, multiplier) of the last active rows
   std::vector<double> Hinv_, w_, d_, mii_, lam_, z_;
-  std::vector<int> P_, dep_;
+  std::vector<int> P_, dep_, psave_;
+  std::vector<double> lsave_;
   std::vector<char> inP_, mark_;
   std::vector<std::pair<double, int>> viol_;
   // base
@@ -92,10 +93,13 @@ class BlockQPSolver {
   Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>, Eigen::Lower, Eigen::NaturalOrdering<int>> ldlt_;
   Eigen::VectorXd perm_rhs_, perm_sol_;
   bool rank_valid_ = false;
+  int nranked_ = 0;  ///< rows ranked by the first base's ordering (ranks 0 … nranked_ − 1)
   // updates on the base: joined rows A, left base positions R, cached columns per base
   std::vector<int> A_, R_, psys_, slot_join_, slot_left_, slot_row_, upd_slot_;
   std::vector<char> left_;
-  std::vector<double> ucol_, bcol_;  ///< per slot: K⁻¹ column, and M_{B,a} for a joined row
+  std::vector<double> ucol_;       ///< per slot: K⁻¹ column (dense)
+  std::vector<int> bnz_start_, bnz_idx_;  ///< per slot: M_{B,a} of a joined row, sparse (base positions)
+  std::vector<double> bnz_val_, bscratch_;
   int slots_ = 0;
   Eigen::MatrixXd S_;
   Eigen::PartialPivLU<Eigen::MatrixXd> lu_;
