@@ -154,7 +154,8 @@ def _disc(n, rng, gap=0.9):
 def step_timing(n, steps):
     """Controller step of the crowd (one PairAvoidanceSet, goals, Create limits) over a closed
     loop of `steps` periods (points integrated, headings along the motion), from the ring and
-    from a dense disc: median and max step time, kept/dropped rows, groups, fallbacks."""
+    from a dense disc: median and max step time (CPU: median, 99th percentile, max), kept/dropped
+    rows, groups, fallbacks."""
     R = ring_radius(n)
     a = 2 * np.pi * np.arange(n) / n
     ring = np.column_stack([R * np.cos(a), R * np.sin(a)])
@@ -182,6 +183,7 @@ def step_timing(n, steps):
             moving = np.linalg.norm(u, axis=1) > 1e-3
             th = np.where(moving, np.arctan2(u[:, 1], u[:, 0]), th)
         out[label] = dict(median=float(np.median(per)), max=float(np.max(per)), cpu_median=float(np.median(cpu)),
+                          cpu_p99=float(np.percentile(cpu, 99)),
                           cpu_max=float(np.max(cpu)), kept=float(np.mean(kept)), dropped=float(np.mean(dropped)),
                           groups=float(np.mean(groups)), fallbacks=fallbacks, reasons=", ".join(sorted(reasons)))
     return out
@@ -214,15 +216,15 @@ def step_table():
     """The step-timing table's lines (N = 100: 300 steps, N = 1000: 150 steps)."""
     lines = ["## Controller step of the crowd (one PairAvoidanceSet in barrier form, a goal per robot, "
              "Create wheel and acceleration limits), closed loop, from Python", "",
-             "| N | start | steps | step median [ms] | step max [ms] | CPU median [ms] | CPU max [ms] | "
+             "| N | start | steps | step median [ms] | step max [ms] | CPU median [ms] | CPU p99 [ms] | CPU max [ms] | "
              "rows kept / dropped (mean) | groups (mean) | fallbacks (why) |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
     for n in tqdm((100, 1000), desc="step timing"):
         steps = 300 if n == 100 else 150
         for label, r in step_timing(n, steps).items():
             why = f" ({r['reasons']})" if r["fallbacks"] else ""
             lines.append(f"| {n} | {label} | {steps} | {r['median'] * 1e3:.3f} | {r['max'] * 1e3:.3f} | "
-                         f"{r['cpu_median'] * 1e3:.3f} | {r['cpu_max'] * 1e3:.3f} | "
+                         f"{r['cpu_median'] * 1e3:.3f} | {r['cpu_p99'] * 1e3:.3f} | {r['cpu_max'] * 1e3:.3f} | "
                          f"{r['kept']:.0f} / {r['dropped']:.0f} | {r['groups']:.1f} | {r['fallbacks']}{why} |")
     return lines
 
