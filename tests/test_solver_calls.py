@@ -136,3 +136,39 @@ def test_level_sequences_of_changing_shapes():
         solver.solve([lv[0], ts.Level(np.eye(3), np.zeros(3))])
     # after the refusals the stored levels are those of the next call
     assert np.allclose(solver.solve(lv).qdot, 0.0, atol=1e-15)
+
+
+def crowd_stack(rng, N, Jb, lb, g):
+    th = 2 * np.pi * np.arange(8) / 8
+    Js = np.kron(np.eye(N), np.c_[np.cos(th), np.sin(th)])
+    return [ts.Level(Js, upper=np.full(8 * N, 0.5)), ts.Level(Jb, lower=lb, upper=np.full(len(lb), INF)),
+            ts.Level(np.eye(2 * N), g)]
+
+
+def test_repeated_jacobians_reuse_rows_and_stay_right():
+    """solve(levels) with the Jacobians of the last call reuses the fast path's rows: stacks A
+    and B of the same shapes but other Jacobians, interleaved with prepared solves of a third,
+    with bounds moving and some steps infeasible (least violation), must each give the answer
+    of the general lexicographic path on a fresh solver."""
+    rng = np.random.default_rng(21)
+    N = 4
+    n = 2 * N
+    JA, JB, JP = (rng.normal(size=(5, n)) for _ in range(3))
+    s = ts.HierarchySolver()
+    s.prepare(crowd_stack(rng, N, JP, np.full(5, -0.3), np.zeros(n)))
+    schedule = ["A", "A", "A", "B", "A", "P", "A", "A", "B", "B", "P", "P", "A"] * 3
+    for step, who in enumerate(schedule):
+        lb = -0.3 + 0.1 * rng.normal(size=5) + (1.0 if step % 7 == 3 else 0.0)  # some steps infeasible
+        g = rng.normal(size=n)
+        J = {"A": JA, "B": JB, "P": JP}[who]
+        levels = crowd_stack(rng, N, J, lb, g)
+        if who == "P":
+            s.set_bounds(2, lower=lb)
+            s.set_rate(3, g)
+            got = s.solve()
+        else:
+            got = s.solve(levels) if step % 2 else ts.solve_hierarchy(levels)
+        ref = ts.HierarchySolver(fast_path=False).solve(levels)
+        assert np.allclose(got.qdot, ref.qdot, rtol=0, atol=1e-9), (step, who)
+        for a, b in zip(got.levels, ref.levels):
+            assert abs(a.slack_norm - b.slack_norm) <= 1e-9 * max(1.0, b.slack_norm), (step, who)

@@ -272,6 +272,12 @@ class HierarchySolver {
   HierarchyResult prepared_result_;
   bool in_prepared_ = false;     // inside solve_prepared()
   bool cache_prepared_ = false;  // fa_, fj_ and qp_'s objective were built from prepared_
+  // Solves of levels passed in (solve(levels)): the Jacobians of the last one, kept when
+  // small, so that a stack whose Jacobians repeat reuses the fast path's rows as prepared
+  // levels do (solver.cpp, fast_rows_reusable).
+  std::vector<Eigen::MatrixXd> cache_jacobians_;
+  enum class CacheOwner { none, prepared, copy } cache_owner_ = CacheOwner::none;
+  bool fast_rows_reusable(const std::vector<Level>& levels);
 
   // Lexicographic path (some level has bounds), solver_active_set.cpp.
   void solve_lexicographic(const std::vector<Level>& levels, HierarchyResult& result);
