@@ -32,13 +32,16 @@ Methods, timed from Python in interleaved batches (GC off):
   `solve()` (the counterpart of DAQP's update + solve: the same data passed per call);
 * teamstack warm: one `HierarchySolver` called repeatedly with the list of prebuilt
   `Level`s (`solve(levels)`: the list is converted on every call);
+* teamstack plain: the function `solve_hierarchy(levels)` (its solver is kept per thread,
+  so it is warm-started too);
 * teamstack general: the same with `fast_path=False` (the lexicographic active set);
 * teamstack cold: `solve(levels)` after `reset_warm_start()` on every call;
 * DAQP Model: `daqp.Model` set up once, `update(bupper, blower)` + `solve()` per call
   (every row a soft constraint, sense 5 for equalities and 0 for inequalities,
   break_points at the level ends; its priorities are soft to ~1e-6).
 
-Columns: median and p90 µs per call, ratio DAQP / teamstack prepared, which path
+Columns: median and p90 µs per call, ratios DAQP / teamstack prepared and DAQP /
+teamstack plain, which path
 answered (fast / general), the rows per level, the largest difference of
 per-level violation ‖w_k‖ between the two. A fit of log time against log N over
 the sizes >= 30 gives the exponent of each family.
@@ -168,8 +171,8 @@ def teamstack_runs(ts, levels):
         cold.reset_warm_start()
         return cold.solve(L)
 
-    return {"prepared": prepared_call, "warm": lambda: warm.solve(L), "general": lambda: general.solve(L),
-            "cold": cold_call}, L, res
+    return {"prepared": prepared_call, "warm": lambda: warm.solve(L), "plain": lambda: ts.solve_hierarchy(L),
+            "general": lambda: general.solve(L), "cold": cold_call}, L, res
 
 
 def daqp_run(levels):
@@ -220,9 +223,10 @@ def main():
     lines += [f"- {m}" for m in machine_info()]
     lines += [f"- v_max = {VMAX} m/s ({SIDES}-gon), γ = {GAMMA} 1/s, d_s = {DS} m, goal gain {KGOAL} 1/s; "
               f"{batches} interleaved batches, median / p90 over batches of the per-call mean", ""]
-    lines += ["| problem | n | rows (speed/barrier/goal) | path | prepared µs | p90 | warm µs | general µs "
-              "| cold µs | DAQP µs | p90 | DAQP / prepared | iterations (warm, cold) | max Δ‖w_k‖ vs DAQP |",
-              "|---|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|"]
+    lines += ["| problem | n | rows (speed/barrier/goal) | path | prepared µs | p90 | warm µs | plain µs | general µs "
+              "| cold µs | DAQP µs | p90 | DAQP / prepared | DAQP / plain | iterations (warm, cold) "
+              "| max Δ‖w_k‖ vs DAQP |",
+              "|---|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|"]
     fam_t: Dict[str, Dict[int, float]] = {"crowd": {}, "packed": {}}
     notes = []
     problems = [("3 robots", problem_three(args.seed))]
@@ -235,7 +239,8 @@ def main():
         t_one = py_batch(calls["prepared"], 1)
         steps = max(1, int(2e7 / max(t_one, 1.0)))  # about 20 ms per batch
         runs = {"prepared": lambda c=calls["prepared"]: py_batch(c, steps),
-                "warm": lambda c=calls["warm"]: py_batch(c, steps)}
+                "warm": lambda c=calls["warm"]: py_batch(c, steps),
+                "plain": lambda c=calls["plain"]: py_batch(c, steps)}
         if len(p) <= args.general_max:
             runs["general"] = lambda c=calls["general"]: py_batch(c, max(1, steps // 4))
             runs["cold"] = lambda c=calls["cold"]: py_batch(c, max(1, steps // 4))
@@ -259,20 +264,22 @@ def main():
         path = ("fast + least violation" if rp.least_violation else "fast") if rp.fast_path else (
             "general (fallback)" if rp.fast_path_fallback else "general")
         ours = violations(levels, rw.qdot)
-        dv = ratio = "n/a"
+        dv = ratio = ratio_plain = "n/a"
         td = ("n/a", "n/a")
         if dq is not None:
             theirs = violations(levels, dq)
             dv = f"{max(abs(a - b) for a, b in zip(ours, theirs)):.1e}"
             td = (f"{out['daqp'][0] / 1e3:.1f}", f"{out['daqp'][1] / 1e3:.1f}")
             ratio = f"{out['daqp'][0] / out['prepared'][0]:.2f}"
+            ratio_plain = f"{out['daqp'][0] / out['plain'][0]:.2f}"
 
         def us(key):
             return f"{out[key][0] / 1e3:.1f}" if key in out else "n/a"
 
         rows = "/".join(str(J.shape[0]) for _, J, _, _ in levels)
         lines.append(f"| {name} | {n} | {rows} | {path} | {us('prepared')} | {out['prepared'][1] / 1e3:.1f} | "
-                     f"{us('warm')} | {us('general')} | {us('cold')} | {td[0]} | {td[1]} | {ratio} | {it_w}, {it_c} "
+                     f"{us('warm')} | {us('plain')} | {us('general')} | {us('cold')} | {td[0]} | {td[1]} | {ratio} "
+                     f"| {ratio_plain} | {it_w}, {it_c} "
                      f"| {dv} |")
         print(lines[-1], flush=True)
         fam = name.split()[0]
