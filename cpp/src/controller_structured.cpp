@@ -44,6 +44,22 @@ void times_cols(const SpMat& A, const double* v, const std::vector<int>& cols, E
     for (SpMat::InnerIterator it(A, c); it; ++it) t[it.row()] += it.value() * vc;
   }
 }
+// The projected rows `rows` (their supports `cols` and values `vals`) as a rows.size() x n
+// sparse matrix M, the nonzero values only (trip: workspace).
+void rows_matrix(const std::vector<int>& rows, const std::vector<std::vector<int>>& cols,
+                 const std::vector<std::vector<double>>& vals, int n, std::vector<Eigen::Triplet<double, int>>& trip,
+                 SpMat& M) {
+  trip.clear();
+  const int mc = static_cast<int>(rows.size());
+  for (int rr = 0; rr < mc; ++rr) {
+    const auto& sup = cols[static_cast<size_t>(rows[rr])];
+    const auto& val = vals[static_cast<size_t>(rows[rr])];
+    for (size_t t = 0; t < sup.size(); ++t)
+      if (val[t] != 0.0) trip.emplace_back(rr, sup[t], val[t]);
+  }
+  M.resize(mc, n);
+  M.setFromTriplets(trip.begin(), trip.end());
+}
 // (Aᵀ y)_c for column c
 double dot_col(const SpMat& A, int c, const Eigen::VectorXd& y) {
   double s = 0.0;
@@ -358,15 +374,7 @@ bool Controller::factor_sparse(StructuredNode::Comp& comp, int n, double damping
   if (!comp.sp) comp.sp = std::make_shared<SparseComp>();
   SparseComp& S = *comp.sp;
   const int mc = static_cast<int>(comp.rows.size());
-  S.trip.clear();
-  for (int rr = 0; rr < mc; ++rr) {
-    const auto& sup = prow_cols_[comp.rows[rr]];
-    const auto& vals = prow_vals_[comp.rows[rr]];
-    for (size_t t = 0; t < sup.size(); ++t)
-      if (vals[t] != 0.0) S.trip.emplace_back(rr, sup[t], vals[t]);
-  }
-  S.A.resize(mc, n);
-  S.A.setFromTriplets(S.trip.begin(), S.trip.end());
+  rows_matrix(comp.rows, prow_cols_, prow_vals_, n, S.trip, S.A);
   const SpMat G = S.A * S.A.transpose();
   S.ldlt.compute(G);
   if (S.ldlt.info() != Eigen::Success) return false;
@@ -409,16 +417,7 @@ bool Controller::factor_fixed(StructuredNode::Comp& comp, int n, double damping)
   S.base = base.sp;
   S.base_node = fc.node;
   S.base_comp = fc.comp;
-  const int mc = static_cast<int>(comp.rows.size());
-  S.trip.clear();
-  for (int rr = 0; rr < mc; ++rr) {
-    const auto& sup = prow_cols_[comp.rows[rr]];
-    const auto& vals = prow_vals_[comp.rows[rr]];
-    for (size_t t = 0; t < sup.size(); ++t)
-      if (vals[t] != 0.0) S.trip.emplace_back(rr, sup[t], vals[t]);
-  }
-  S.R.resize(mc, n);
-  S.R.setFromTriplets(S.trip.begin(), S.trip.end());
+  rows_matrix(comp.rows, prow_cols_, prow_vals_, n, S.trip, S.R);
   const SpMat H = S.R.transpose() * S.R;
   S.lambda2 = damping * damping;
   S.trip.clear();
