@@ -20,6 +20,7 @@ Controller::Controller(int num_robots, ControllerOptions options)
   options.validate();
   limits_.resize(static_cast<size_t>(num_robots));
   limited_.assign(static_cast<size_t>(num_robots), 0);
+  limit_rows_.assign(static_cast<size_t>(num_robots), 0);
   models_.resize(static_cast<size_t>(num_robots));
   has_model_.assign(static_cast<size_t>(num_robots), 0);
   theta_.assign(static_cast<size_t>(num_robots), 0.0);
@@ -71,6 +72,7 @@ void Controller::set_limits(int robot, const RobotLimits& limits) {
       limits_[static_cast<size_t>(r)] = limits;
       limited_[static_cast<size_t>(r)] = 1;
     }
+  refresh_limit_rows();
 }
 
 const RobotLimits& Controller::limits(int robot) const {
@@ -86,16 +88,25 @@ void Controller::set_robot_model(int robot, const RobotParams& params) {
       models_[static_cast<size_t>(r)] = params;
       has_model_[static_cast<size_t>(r)] = 1;
     }
+  refresh_limit_rows();
 }
 
-bool Controller::has_limit_rows(int r) const {
-  const auto i = static_cast<size_t>(r);
-  if (!limited_[i]) return false;
-  const RobotLimits& l = limits_[i];
-  const bool wheels = l.wheels && has_model_[i] && models_[i].model == RobotModel::Unicycle &&
-                      std::isfinite(models_[i].max_wheel_speed);
-  return wheels || l.any();
+// Which robots have limit rows, computed when their limits or models change (the step
+// skips the limit passes of a team without any).
+void Controller::refresh_limit_rows() {
+  any_limit_rows_ = false;
+  for (int r = 0; r < n_robots_; ++r) {
+    const auto i = static_cast<size_t>(r);
+    const RobotLimits& l = limits_[i];
+    const bool wheels = l.wheels && has_model_[i] && models_[i].model == RobotModel::Unicycle &&
+                        std::isfinite(models_[i].max_wheel_speed);
+    limit_rows_[i] = limited_[i] && (wheels || l.any());
+    any_limit_rows_ = any_limit_rows_ || limit_rows_[i];
+  }
+  ++limits_version_;
 }
+
+bool Controller::has_limit_rows(int r) const { return limit_rows_[static_cast<size_t>(r)] != 0; }
 
 double Controller::speed_bound_of(int r) const {
   const auto i = static_cast<size_t>(r);
@@ -193,7 +204,8 @@ void Controller::step(double t, const double* q, double* qdot, const double* hea
 
   evaluate_tasks(t, q);
   step_dt_ = have_prev_ ? t - prev_t_ : 0.0;
-  drop_barriers();
+  if (any_barrier_) drop_barriers();
+  else diag_.dropped_barrier_rows = pair_dropped_;  // no barrier entry: none is dropped (layout())
   build_groups();
   const int p = num_levels();
   diag_.levels.assign(levels_.size(), LevelReport{});

@@ -351,10 +351,13 @@ void Controller::layout() {
   dirty_ = false;
   ++version_;
   int off_e = 0, off_J = 0;
+  any_barrier_ = any_pairs_ = false;
   for (auto& en : entries_) {
     en.m = en.task->dim();
     en.k = en.task->num_robots(n_robots_);
     en.pairs = dynamic_cast<const PairAvoidanceSetTask*>(en.task.get());
+    any_pairs_ = any_pairs_ || en.pairs;
+    any_barrier_ = any_barrier_ || (en.opt.barrier && !en.pairs);
     en.off_e = off_e;
     en.off_J = off_J;
     off_e += en.m;

@@ -19,9 +19,30 @@ int Controller::find_root(int r) {
   return r;
 }
 
+// Whether last step's grouping holds for this step: it depends only on the layout, the
+// limits, which entries are in the stack and in U, and the pair rows (none now or then).
+// Records this step's key.
+bool Controller::same_grouping() {
+  bool same = group_key_version_ == version_ && group_key_limits_ == limits_version_ && !group_key_prows_ &&
+              prows_.empty() && group_key_.size() == entries_.size();
+  group_key_.resize(entries_.size());
+  for (size_t i = 0; i < entries_.size(); ++i) {
+    const Entry& en = entries_[i];
+    const unsigned char key =
+        in_stack(en) ? static_cast<unsigned char>(1 | (en.a < 1.0 || is_trigger(en.opt.policy)) << 1) : 0;
+    same = same && group_key_[i] == key;
+    group_key_[i] = key;
+  }
+  group_key_version_ = version_;
+  group_key_limits_ = limits_version_;
+  group_key_prows_ = !prows_.empty();
+  return same;
+}
+
 // Splits the robots into groups coupled by the active tasks (one group for all robots
 // when split_groups is off) and lays out each group's entries, U members and caches.
 void Controller::build_groups() {
+  if (same_grouping()) return;
   const int N = n_robots_;
   parent_.resize(N);
   robot_group_.resize(N);
@@ -54,7 +75,7 @@ void Controller::build_groups() {
     if (group_of_[static_cast<size_t>(root)] < 0) group_of_[static_cast<size_t>(root)] = G++;
   }
   // robots with limits are solved (and held within them) even without a task
-  for (int r = 0; r < N; ++r)
+  for (int r = 0; r < N && any_limit_rows_; ++r)
     if (has_limit_rows(r)) {
       const int root = find_root(r);
       if (group_of_[static_cast<size_t>(root)] < 0) group_of_[static_cast<size_t>(root)] = G++;
@@ -67,6 +88,7 @@ void Controller::build_groups() {
     groups_[g].robots.clear();
     groups_[g].has_active = false;
     groups_[g].constrained = false;
+    groups_[g].prepared = false;
   }
   for (int r = 0; r < N; ++r) {
     const int root = find_root(r);
@@ -100,6 +122,10 @@ void Controller::build_groups() {
     }
   }
   n_groups_ = G;
+  if (prows_.empty()) {
+    for (int g = 0; g < G; ++g) groups_[g].prow_begin = groups_[g].prow_end = 0;
+    return;
+  }
   order_pair_rows();
   for (int g = 0; g < G; ++g)
     if (groups_[g].prow_end > groups_[g].prow_begin) groups_[g].constrained = groups_[g].has_active = true;
@@ -115,6 +141,10 @@ void Controller::prepare_group(Group& g, double t) {
     s << "step at t = " << t << ": " << u << " coupled tasks are in transition (or active triggers) at once; "
       << "the cap is " << options_.transition_cap << " (ControllerOptions.transition_cap)";
     throw Error(ErrorKind::TransitionLimit, s.str());
+  }
+  if (g.prepared) {  // the same grouping as last step (build_groups()): only the factors are new
+    std::fill(g.factored.begin(), g.factored.begin() + g.nodes, 0);
+    return;
   }
   g.level_prefix.resize(p);
   g.node_offset.resize(p);
@@ -141,6 +171,8 @@ void Controller::prepare_group(Group& g, double t) {
         if (__builtin_popcount(static_cast<unsigned>(mask)) == c) g.masks.push_back(mask);
     g.masks_u = u;
   }
+  g.nodes = offset;
+  g.prepared = true;
 }
 
 // Solves every subset of the group's U in order of size, copies the full solution back into

@@ -336,6 +336,8 @@ class Controller {
     std::vector<int> masks;          // subsets by popcount
     int masks_u = -1;
     int prow_begin = 0, prow_end = 0;  // its pair-set rows: prow_order_[begin, end), by level
+    bool prepared = false;           // level_prefix .. masks laid out for the current grouping
+    int nodes = 0;                   // factor-cache nodes (entries of factored)
   };
   // One kept row of a pair set: u·(q̇_a − q̇_b) ≥ lower (team robots a, b).
   struct PairRow {
@@ -360,8 +362,18 @@ class Controller {
   std::vector<RobotLimits> limits_;
   std::vector<RobotParams> models_;
   std::vector<char> has_model_, limited_;
+  std::vector<char> limit_rows_;  // per robot: has_limit_rows() (set_limits, set_robot_model)
+  bool any_limit_rows_ = false;
+  bool any_barrier_ = false, any_pairs_ = false;  // of the entries (layout())
+  // What the grouping of the last build_groups() depended on: the layout and limits it saw,
+  // per entry in_stack | member << 1, and whether there were pair rows. Unchanged: reused.
+  std::vector<unsigned char> group_key_;
+  int group_key_version_ = -1, group_key_limits_ = -1, limits_version_ = 0;
+  bool group_key_prows_ = true;
+  bool same_grouping();
+  void refresh_limit_rows();
   std::vector<double> theta_, prev_qdot_;
-  bool have_prev_ = false, any_limits_ = false, drop_barriers_ = true;
+  bool have_prev_ = false, drop_barriers_ = true;
   double prev_t_ = 0.0, step_dt_ = 0.0;
   std::vector<double> lim_a_, lim_lo_, lim_hi_;
   struct Constrained {
