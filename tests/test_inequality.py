@@ -513,9 +513,11 @@ def test_least_violation_step_against_reference(kind):
         assert max(kkt) <= 1e-8, (kind, kkt)
         assert feas <= 1e-9, (kind, feas)
     assert drawn == 120, (kind, drawn, tries)
-    # the step must keep answering; the general path takes the rest (measured: 16 % of these
-    # adversarial draws, where the relaxed rows' face looks empty to the QP by round-off)
-    assert answered >= 0.75 * drawn, (kind, answered, fell_back)
+    # the step must keep answering; the general path takes the rest (measured, of 120 draws:
+    # 4 infeasible, 3 degenerate, 11 rank-deficient, mostly levels whose least violation is
+    # not certified within its step cap; before the round-off rules of SparseQP's Farkas test
+    # and the relaxation margin, 20, 10 and 19: the relaxed rows' face looked empty)
+    assert answered >= 0.9 * drawn, (kind, answered, fell_back)
 
 
 def crowd_levels(N, seed=0, frac=0.45, vmax=0.5, gamma=2.0, ds=0.35, sides=8):
@@ -580,3 +582,36 @@ def test_least_violation_step_on_the_crowd(N):
         c = ts.HierarchySolver(fast_path=False).solve(to_ts(lv))
         assert r.least_violation and np.linalg.norm(r.qdot - c.qdot) <= 1e-9 * (1 + np.linalg.norm(c.qdot))
         assert [x.rank for x in r.levels] == [x.rank for x in c.levels]
+
+
+def test_least_violation_step_on_the_crowd_of_100():
+    """The overlapping crowd at N = 100 (the relaxed rows' face holds many linearly dependent
+    barrier rows, where round-off used to make it look empty and the cubic general path
+    answered): the least-violation step answers, equal to the general path (slacks, ranks,
+    active rows, q̇), DAQP's hierarchical mode agrees on every level's violation (unit-norm
+    rows), and the KKT conditions hold per level."""
+    levels = crowd_levels(100)
+    a = ts.HierarchySolver().solve(to_ts(levels))
+    assert a.fast_path and a.least_violation and not a.fast_path_fallback
+    b = ts.HierarchySolver(fast_path=False).solve(to_ts(levels))
+    assert a.levels[1].slack_norm > 1e-3
+    for ra, rb in zip(a.levels, b.levels):
+        assert abs(ra.slack_norm - rb.slack_norm) <= 1e-9 * (1 + rb.slack_norm)
+        assert abs(ra.residual - ra.slack_norm) <= 1e-9 * (1 + ra.slack_norm)
+        assert ra.rank == rb.rank and list(ra.active) == list(rb.active)
+    assert np.linalg.norm(a.qdot - b.qdot) <= 1e-9 * (1 + np.linalg.norm(b.qdot))
+    daqp = pytest.importorskip("daqp")
+    A = np.vstack([J for J, *_ in levels])
+    lo = np.concatenate([lo for _, lo, _, _ in levels])
+    hi = np.concatenate([hi for _, _, hi, _ in levels])
+    n = A.shape[1]
+    sense = np.where(lo == hi, 5, 0).astype(np.intc)
+    bp = np.concatenate([[0], np.cumsum([J.shape[0] for J, *_ in levels])]).astype(np.intc)
+    x, _, ef, _ = daqp.solve(np.eye(n), np.zeros(n), np.ascontiguousarray(A), np.where(np.isinf(hi), 1e30, hi),
+                             np.where(np.isinf(lo), -1e30, lo), sense, break_points=bp)
+    assert ef > 0
+    for k, (J, l, u, _) in enumerate(levels):
+        wd = np.linalg.norm(violation(J @ np.asarray(x), l, u))
+        assert abs(a.levels[k].residual - wd) <= 1e-6 * (1 + wd), (k, a.levels[k].residual, wd)
+    kkt, feas = kkt_residuals(levels, a.qdot)
+    assert max(kkt) <= 1e-8 and feas <= 1e-9

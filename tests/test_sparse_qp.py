@@ -127,6 +127,28 @@ def test_kernel_infeasible_and_never_nan():
     assert rep.infeasible and np.all(np.isfinite(x))
 
 
+def test_kernel_rows_meeting_on_a_face():
+    """Rows held on a face: combinations of r < n base rows with lower bounds at their values
+    at a point x*, and minus their sum bounded the same way, so every row is tight on the
+    face B x = B x* and the bounds agree only to round-off. Feasible (never reported
+    infeasible); the answer is the projection of t onto the face (closed form)."""
+    rng = np.random.default_rng(5)
+    qp = ts.SparseQP()
+    for _ in range(200):
+        n = int(rng.integers(3, 9))
+        r = int(rng.integers(1, n))
+        B = rng.normal(size=(r, n))
+        xs = 3 * rng.normal(size=n)
+        C = rng.normal(size=(int(rng.integers(r + 1, 3 * n)), r))
+        A = np.vstack([C @ B, -(C.sum(0) @ B)[None, :]])
+        t = 3 * rng.normal(size=n)
+        qp.set_identity_objective(n)
+        x, rep = qp.solve(A, A @ xs, np.full(A.shape[0], INF), t)
+        assert not rep.infeasible and not rep.hit_cap
+        xe = t - np.linalg.pinv(B) @ (B @ t - B @ xs)
+        assert np.linalg.norm(x - xe) <= 1e-10 * (1 + np.linalg.norm(xe))
+
+
 def test_kernel_warm_start_across_shapes():
     rng = np.random.default_rng(5)
     warm = ts.SparseQP()

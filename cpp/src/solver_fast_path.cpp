@@ -394,10 +394,24 @@ bool HierarchySolver::solve_fast_path(const std::vector<Level>& levels, Hierarch
     // no common point, or its cap (degenerate rows without a common point can keep the dual
     // iteration from proving it): the least-violation step, right either way
   }
-  // No common point: the least-violation step, then the QP on the relaxed bounds.
+  // No common point: the least-violation step, then the QP on the relaxed bounds. The rows
+  // with nonzero slack hold that set on a face of theirs, at values a_i q̇* computed in
+  // floating point, and SparseQP holds each row only to its feasibility tolerance
+  // (× max(1, |bound|)): when round-off makes the face look empty (to the QP on the relaxed
+  // rows, or to a later level's least-violation QP, whose rows above are relaxed), the step is
+  // retried with the relaxed rows given a margin of that tolerance, then of ten times it
+  // (LeastViolation::relax: δ_i = margin × max(1, |a_i q̇*|)); a larger margin would move the
+  // answer by more than the tests' agreement with the general path allows, so the general
+  // path answers instead.
   last_least_ = false;
   bool solved = false;
-  if (relax_infeasible_levels(ks, reuse, 0.0)) {
+  const double tol = lqp_.options().feasibility_tolerance;
+  for (const double margin : {0.0, tol, 10.0 * tol}) {
+    if (margin > 0.0) load_fast_bounds(levels, ks);  // the levels' own bounds, relaxed again
+    if (!relax_infeasible_levels(ks, reuse || margin > 0.0, margin)) {
+      if (slack_report_.infeasible) continue;  // a relaxed level above looked empty
+      break;                                   // not certified (or its cap): the general path
+    }
     if (lqp_objective_ != rows_version_) {
       if (identity_objective_) {
         lqp_.set_identity_objective(fa_.cols);
@@ -406,13 +420,11 @@ bool HierarchySolver::solve_fast_path(const std::vector<Level>& levels, Hierarch
         lqp_objective_ = rows_version_;
       }
     }
-    if (lqp_objective_ == rows_version_) {
-      if (reuse && lqp_version_ == rows_version_) lqp_.assume_same_rows();
-      lqp_version_ = rows_version_;
-      // the relaxed rows with nonzero slack hold the set on a face of theirs: when round-off
-      // makes it look empty to the QP (infeasible), the general path answers
-      solved = lqp_.solve(fa_, flo_.data(), fhi_.data(), ft_.data(), x, qp_report_);
-    }
+    if (lqp_objective_ != rows_version_) break;
+    if (reuse && margin == 0.0 && lqp_version_ == rows_version_) lqp_.assume_same_rows();
+    lqp_version_ = rows_version_;
+    solved = lqp_.solve(fa_, flo_.data(), fhi_.data(), ft_.data(), x, qp_report_);
+    if (solved || !qp_report_.infeasible) break;
   }
   if (!solved) {
     res.fast_path_fallback = true;

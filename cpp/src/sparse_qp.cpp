@@ -346,6 +346,7 @@ void SparseQP::remove_at(int q) {
     dvec_[static_cast<size_t>(i) - 1] = dvec_[static_cast<size_t>(i)];
   }
   nw_ = k - 1;
+  ++epoch_;  // the rows set aside as implied by the working set are reconsidered
   for (int j = q; j < nw_; ++j) {
     double* Rj = R_.data() + j * ld;
     const double a = Rj[j], b = Rj[j + 1];
@@ -380,6 +381,8 @@ bool SparseQP::solve(const SparseRows& A, const double* lo, const double* hi, co
   if (scatter_.size() < static_cast<size_t>(n)) scatter_.assign(static_cast<size_t>(n), 0.0);
   if (bmark_.size() < static_cast<size_t>(std::max(nblocks_, 1))) bmark_.assign(static_cast<size_t>(std::max(nblocks_, 1)), -1);
   grow(in_w_, static_cast<size_t>(m));
+  grow(implied_, static_cast<size_t>(m));
+  ++epoch_;
   std::fill(in_w_.begin(), in_w_.begin() + m, 0);
   grow(rnorm_, static_cast<size_t>(m));
   grow(touched_, static_cast<size_t>(std::max(nblocks_, 1)));
@@ -468,9 +471,9 @@ bool SparseQP::solve(const SparseRows& A, const double* lo, const double* hi, co
     // the most violated row outside the working set (violation relative to the row norm)
     int join = -1;
     signed char join_side = 0;
-    double vmax = 0.0;
+    double vmax = 0.0, join_viol = 0.0;
     for (int r = 0; r < m; ++r) {
-      if (in_w_[static_cast<size_t>(r)]) continue;
+      if (in_w_[static_cast<size_t>(r)] || implied_[static_cast<size_t>(r)] == epoch_) continue;
       const double lr = lo[r], hr = hi[r];
       if (std::isinf(lr) && std::isinf(hr)) continue;
       const double v = A.dot(r, x);
@@ -481,7 +484,7 @@ bool SparseQP::solve(const SparseRows& A, const double* lo, const double* hi, co
       if (side == 0) continue;
       const double rel = rnorm_[static_cast<size_t>(r)] > 0.0 ? viol * rnorm_[static_cast<size_t>(r)]
                                                                : std::numeric_limits<double>::infinity();
-      if (rel > vmax) vmax = rel, join = r, join_side = side;
+      if (rel > vmax) vmax = rel, join = r, join_side = side, join_viol = viol;
     }
     if (join < 0) {
       optimal = true;
@@ -506,6 +509,22 @@ bool SparseQP::solve(const SparseRows& A, const double* lo, const double* hi, co
       }
     }
     if (leave < 0) {
+      // Farkas: n_join = Σ ρ_q n_q with every ρ_q ≤ 0 gives n_join x ≤ Σ ρ_q b_q on the working
+      // set's rows, so the row's bound is out of reach by the gap b_join − Σ ρ_q b_q, which is
+      // its violation here (the working set is tight). Each held row is known to the
+      // feasibility tolerance of its bound, so the combination only to Σ |ρ_q| × theirs: a gap
+      // within that is round-off (the rows meet on a face, e.g. rows fixed at the values of a
+      // common point), the row is implied by the working set and set aside until a row leaves.
+      double slack_tol = ftol * std::max(1.0, std::abs(join_side > 0 ? hi[join] : lo[join]));
+      for (int q = 0; q < nw_; ++q) {
+        const int r = w_row_[static_cast<size_t>(q)];
+        const double b = w_side_[static_cast<size_t>(q)] > 0 ? hi[r] : lo[r];
+        slack_tol += ftol * std::abs(pvec_[static_cast<size_t>(q)]) * std::max(1.0, std::abs(b));
+      }
+      if (join_viol <= slack_tol) {
+        implied_[static_cast<size_t>(join)] = epoch_;
+        continue;
+      }
       rep.infeasible = true;
       ++it;
       break;

@@ -162,6 +162,8 @@ class SparseQP {
   std::vector<std::vector<int>> slot_idx_;
   std::vector<std::vector<double>> slot_val_;
   std::vector<signed char> in_w_;
+  std::vector<long> implied_;  // per row: the epoch_ in which it was found implied by the working set
+  long epoch_ = 0;             // advanced at each solve and each time a row leaves the working set
   std::vector<double> x0_, work_, scatter_, vals_, v_;
   std::vector<int> touched_;
   std::vector<int> warm_rows_;
