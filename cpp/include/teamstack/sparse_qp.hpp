@@ -18,7 +18,8 @@
 // row (if any) joins W; otherwise it steps the multipliers towards them until one reaches
 // zero and that row leaves. A row that would join but is linearly dependent on W moves the
 // multipliers along the dependence until one of W reaches zero (it leaves); if none can, the
-// bounds have no common point: the problem is reported infeasible. The working set of the
+// bounds have no common point: the problem is reported infeasible (unless that gap is within
+// the round-off of the combination: the row is then implied by W, set aside until a row leaves). The working set of the
 // last solve is the start of the next (multipliers 0 on it: dual feasible for any working set),
 // so a sequence of similar problems takes one or two iterations each.
 //
