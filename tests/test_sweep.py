@@ -209,8 +209,8 @@ def test_local_overrides_equal_the_full_parse():
         assert fast is not None and fast == study.scenario.with_overrides(spec.overrides)
         assert apply_overrides(study.scenario, spec.overrides) == fast
         assert fast.robots[0].pose[:2] == tuple(spec.overrides["robots.R1.pose"][:2])
-    # an obstacle on waypoints: its path starts at the new position (the waypoint times stay:
-    # Scenario.to_dict writes a speed as the times it gives)
+    # an obstacle on waypoints: its path starts at the new position, at the speed the file gives
+    # (Scenario.to_dict writes the speed back as the speed: the times follow the new first segment)
     text = SMALL.read_text().split("\nsweep:")[0].replace(
         "{name: O1, position: [1.0, 0.08], safety_distance: 0.25}",
         "{name: O1, position: [1.0, 0.08], safety_distance: 0.25, waypoints: [[1.5, 0.5]], speed: 0.5}")
@@ -219,7 +219,8 @@ def test_local_overrides_equal_the_full_parse():
     fast = _local_overrides(base, change)
     assert fast is not None and fast == base.with_overrides(change)
     o = fast.obstacle("O1")
-    assert o.waypoints == ((0.9, 0.1), (1.5, 0.5)) and o.times == base.obstacle("O1").times
+    assert o.waypoints == ((0.9, 0.1), (1.5, 0.5)) and o.speed == 0.5
+    assert cast("tuple[float, ...]", o.times)[1] == pytest.approx(np.hypot(0.6, 0.4) / 0.5, rel=1e-12)
     assert cast("tuple[float, ...]", base.obstacle("O1").times)[1] == pytest.approx(np.hypot(0.5, 0.42) / 0.5,
                                                                                    rel=1e-12)
     # other paths take the full parse

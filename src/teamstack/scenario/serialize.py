@@ -68,7 +68,10 @@ def _obstacle_dict(o: ObstacleSpec) -> dict[str, Any]:
         out["velocity"] = list(o.velocity or ())
     elif o.motion == "waypoints":
         out["waypoints"] = [list(p) for p in (o.waypoints or ())[1:]]
-        out["times"] = list((o.times or ())[1:])
+        if o.speed is not None:  # as written: the times follow from the speed
+            out["speed"] = o.speed
+        else:
+            out["times"] = list((o.times or ())[1:])
     return out
 
 

@@ -66,7 +66,8 @@ class ObstacleSpec:
     ``motion`` is ``'static'``, ``'velocity'`` (``position + velocity * t``)
     or ``'waypoints'``: piecewise-linear through ``waypoints`` at ``times``
     (``waypoints[0]`` is ``position`` and ``times[0]`` is 0), holding the last
-    waypoint afterwards.
+    waypoint afterwards. ``speed`` is the speed along the waypoints when the
+    file gave one (``times`` are then derived from it), None when it gave times.
     """
 
     name: str
@@ -76,6 +77,7 @@ class ObstacleSpec:
     velocity: tuple[float, float] | None = None
     waypoints: tuple[tuple[float, float], ...] | None = None
     times: tuple[float, ...] | None = None
+    speed: float | None = None
 
     def path(self) -> Any:
         """The core's reference path of the obstacle (a :class:`teamstack.Path`), from its motion's entry."""

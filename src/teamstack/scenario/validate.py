@@ -147,7 +147,7 @@ def _obstacle_spec(m: Any) -> ObstacleSpec:
         return ObstacleSpec(m.name, position, m.safety_distance, "velocity", tuple(m.velocity))
     if m.motion == "waypoints":
         points, times = m.timing()
-        return ObstacleSpec(m.name, position, m.safety_distance, "waypoints", None, points, times)
+        return ObstacleSpec(m.name, position, m.safety_distance, "waypoints", None, points, times, m.speed)
     return ObstacleSpec(m.name, position, m.safety_distance)
 
 
