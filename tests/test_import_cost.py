@@ -61,10 +61,42 @@ def test_core_use_loads_nothing_heavy():
     assert _heavy(_loaded_after(code)) == []
 
 
+# Modules reading a scenario file must not load: the figures, the sweeps (teamstack.sweep.spec holds the
+# sweep: block's model, built only for a file that has one), the simulator and the results, and the
+# numerical and data libraries they use.
+NOT_FOR_A_SCENARIO = ("matplotlib", "scipy", "dask", "distributed", "pandas", "pyarrow", "tqdm",
+                      "teamstack.sweep", "teamstack.viz", "teamstack.sim", "teamstack.results", "teamstack.export",
+                      "teamstack.lab", "teamstack.cli")
+
+
+def _not_for_a_scenario(modules: list[str]) -> list[str]:
+    return [m for m in modules if any(m == h or m.startswith(h + ".") for h in NOT_FOR_A_SCENARIO)]
+
+
 def test_the_scenario_format_loads_on_first_use():
     loaded = _loaded_after("import teamstack as ts\nts.load_scenario('exp1')")
     assert "pydantic" in loaded and "teamstack.scenario.models" in loaded
-    assert not [m for m in loaded if m.split(".")[0] in ("matplotlib", "dask", "pandas", "pyarrow")]
+    assert _not_for_a_scenario(loaded) == []
+
+
+def test_reading_any_bundled_scenario_loads_nothing_heavy():
+    """Every bundled scenario (variants, events, crowds) is read with the scenario package, pydantic and
+    PyYAML only: a module set, not a time (the time is in bench/README.md)."""
+    code = ("import warnings, teamstack as ts\nwarnings.simplefilter('ignore')\n"
+            "names = [n for n, _ in ts.list_scenarios()]\nassert len(names) >= 8, names\n"
+            "[ts.load_scenario(n) for n in names]\n"
+            "ts.scenario.validate_file(ts.scenario.loader._scenario_dir().joinpath('exp1.yaml'))\n")
+    assert _not_for_a_scenario(_loaded_after(code)) == []
+
+
+def test_the_scenario_check_sees_a_heavy_import(tmp_path):
+    """The check can fail: a file with a sweep: block does load teamstack.sweep.spec (its model), and
+    importing the plots loads matplotlib."""
+    study = Path(__file__).parent / "data" / "sweeps" / "small.yaml"
+    assert "sweep:" in study.read_text(encoding="utf-8")
+    loaded = _loaded_after(f"import teamstack as ts\nts.load_scenario({str(study)!r})")
+    assert "teamstack.sweep.spec" in _not_for_a_scenario(loaded)
+    assert "matplotlib" in _not_for_a_scenario(_loaded_after("import teamstack.viz.plots"))
 
 
 def test_public_names_resolve_to_their_definitions():

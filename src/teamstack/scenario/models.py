@@ -28,9 +28,8 @@ from .registry import (GAINS, INTEGRATORS, POLICIES, PRESETS, ROBOT_MODELS, SHAP
                        TaskContext, TaskKind, register_task_kind, registry_version)
 from .schema import name as Name
 from .schema import (Omittable, Section, a, choice, error, fmt, integer, mapping_of, number, one_or_list, point,
-                     sequence, text, vector)
+                     sequence, text, validated_by, vector)
 from .yamltree import describe, did_you_mean
-from ..sweep.spec import SweepSpec  # the sweep: block's model (its paths are checked by teamstack.sweep)
 
 ALL = "all"
 
@@ -814,8 +813,7 @@ class DocumentBase(Section):
                      Field(description="free text, ignored")]] = None
     geometry_note: Annotated[Omittable[str], text("geometry note", "free text, ignored")] = None
     limits: Omittable[Limits] = None
-    sweep: Omittable[Annotated[SweepSpec, Field(description="a parameter sweep over this scenario, run by "
-                                                  "'teamstack sweep' (docs/sweeps.md)")]] = None
+    sweep: Any = None  # the model of teamstack.sweep.spec (see _document)
     variants: Omittable[Annotated[list[Any], BeforeValidator(sequence("the list of variants")),
                         WithJsonSchema({"type": "array", "items": {"type": "object"},
                                         "description": "other runs: changes deep-merged into this scenario"})]] = None
@@ -845,8 +843,21 @@ class Variant(Section):
     obstacles: Omittable[dict[str, dict[str, Any]]] = Field(default=None, description="changes per obstacle")
 
 
-@lru_cache(maxsize=4)
-def _document(version: int) -> Any:
+def _sweep_model() -> Any:
+    from ..sweep.spec import SweepSpec  # the sweep: block's model (its paths are checked by teamstack.sweep)
+    return SweepSpec
+
+
+@lru_cache(maxsize=8)
+def _document(version: int, lazy: bool) -> Any:
+    """The model of a scenario file from the registries at ``version``.
+
+    Two forms of one definition, told apart by the ``sweep:`` block only: ``lazy=False`` holds the
+    sweep's model (teamstack.sweep.spec; the JSON Schema is written from this form), ``lazy=True``, the
+    model files are validated with, validates a ``sweep:`` block with that model on first use
+    (:func:`~.schema.validated_by`: the same checks and messages), so that reading a file without one
+    neither imports teamstack.sweep nor builds the sweep's validator.
+    """
     gain = tagged(GAINS, "type", "a gain", " (constant or tbg)" if GAINS.names() == ("constant", "tbg") else "")
     tasks = [task_model(kind, gain) for kind in TASK_KINDS]
     task_union = tasks[0] if len(tasks) == 1 else Annotated[Union[tuple(tasks)], Field(discriminator="kind")]
@@ -857,12 +868,13 @@ def _document(version: int) -> Any:
         return _task_tag(v)
 
     # the models below are built at run time from the registries: no static type to check them against
-    task_type = Annotated[task_union, BeforeValidator(task_check)]  # type: ignore[valid-type]
-    robot = tagged(ROBOT_MODELS, "model", "a robot")
-    event = create_model("Event", __base__=_EventBase,
-                         insert=(task_type, Field(default=None, description="a task, as in `tasks`")))
+    task_type: Any = Annotated[task_union, BeforeValidator(task_check)]
+    robot: Any = tagged(ROBOT_MODELS, "model", "a robot")
+    event: Any = create_model("Event", __base__=_EventBase,
+                              insert=(task_type, Field(default=None, description="a task, as in `tasks`")))
+    sweep: Any = Annotated[Any, validated_by(lambda v: _sweep_model())] if lazy else _sweep_model()
     document_fields: dict[str, Any] = {  # typed as Any: see task_model
-        "robots": (Annotated[list[robot], BeforeValidator(sequence(  # type: ignore[valid-type]
+        "robots": (Annotated[list[robot], BeforeValidator(sequence(
             "the list of robots", empty="expected at least one robot, got an empty list"))],
             Field(description="the team, in order")),
         "obstacles": (Annotated[list[Obstacle], BeforeValidator(sequence("the list of obstacles"))],
@@ -872,6 +884,9 @@ def _document(version: int) -> Any:
             Field(description="the hierarchy: each task with its priority level")),
         "events": (Annotated[list[event], BeforeValidator(sequence("the list of events"))],
                    Field(default=None, description="edits of the stack at given times: swap, remove, insert")),
+        # omittable (default None; a null is refused by the sweep's model), as Omittable[...] writes it
+        "sweep": (Annotated[sweep, Field(description="a parameter sweep over this scenario, run by "
+                                         "'teamstack sweep' (docs/sweeps.md)")], None),
     }
     doc = create_model("ScenarioFile", __base__=DocumentBase, **document_fields)
     return doc, task_type, event
@@ -890,18 +905,18 @@ def _task_tag(v: dict[Any, Any]) -> dict[Any, Any]:
 
 
 def document_model() -> Any:
-    """The model of a whole scenario file, from the registries as they are now."""
-    return _document(registry_version())[0]
+    """The model scenario files are validated with, from the registries as they are now."""
+    return _document(registry_version(), True)[0]
 
 
 def task_entry_model() -> Any:
     """The (tagged union) type of one task entry."""
-    return _document(registry_version())[1]
+    return _document(registry_version(), True)[1]
 
 
 def json_schema() -> dict[str, Any]:
     """JSON Schema (draft 2020-12) of the scenario format."""
-    schema = document_model().model_json_schema()
+    schema = _document(registry_version(), False)[0].model_json_schema()
     variant = Variant.model_json_schema()
     schema.setdefault("$defs", {}).update(variant.pop("$defs", {}))
     schema["$defs"]["Variant"] = variant

@@ -23,14 +23,15 @@ import math
 from typing import TYPE_CHECKING, Any, Callable, ClassVar, Iterable, Iterator, Optional, Sequence, TypeVar, Union
 
 from annotated_types import GroupedMetadata
-from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, WithJsonSchema, model_validator
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, PlainValidator, ValidationError, WithJsonSchema
+from pydantic import model_validator
 from pydantic_core import PydanticCustomError
 
 from .facts import MAX_MAGNITUDE, MAX_NAME_LENGTH
 from .yamltree import REMOVED, describe, did_you_mean
 
 __all__ = ["error", "Section", "Meta", "Omittable", "number", "integer", "point", "vector", "name", "text", "choice",
-           "one_or_list", "a", "fmt", "ERROR_TYPE"]
+           "one_or_list", "a", "fmt", "ERROR_TYPE", "explain", "validated_by"]
 
 ERROR_TYPE = "teamstack"
 
@@ -63,6 +64,58 @@ class Meta(GroupedMetadata):
 def error(message: str, *at: Any) -> PydanticCustomError:
     """A schema error; ``at`` are keys below the value being validated (a missing or unknown key)."""
     return PydanticCustomError(ERROR_TYPE, "{message}", {"message": message, "at": at})
+
+
+def explain(err: Any) -> tuple[str, tuple[Any, ...], tuple[Any, ...]]:
+    """The message of one pydantic error (``ValidationError.errors()[0]``), the location of the value it is
+    about and the keys below that value (a missing or unknown key)."""
+    ctx = err.get("ctx") or {}
+    if err["type"] == ERROR_TYPE:
+        return ctx["message"], tuple(err["loc"]), tuple(ctx.get("at", ()))
+    # pydantic's own checks (the format's types make these rare): its message, our location
+    if err["type"] == "missing":
+        return f"missing required key {err['loc'][-1]!r}", tuple(err["loc"][:-1]), tuple(err["loc"][-1:])
+    return f"{err['msg'][:1].lower()}{err['msg'][1:]}, got {describe(err.get('input'))}", tuple(err["loc"]), ()
+
+
+TAG_KEYS = ("kind", "model", "type")
+"""The keys that tell the members of a union apart (task kind, robot model, gain type): pydantic puts the
+tag's value in the location of an error inside a tagged mapping."""
+
+
+def _keys_below(data: Any, loc: Sequence[Any]) -> list[Any]:
+    """The steps of ``loc`` that are keys and indices of ``data`` (without union tags and schema labels)."""
+    out: list[Any] = []
+    tagged = False
+    for step in loc:
+        if isinstance(step, bool):
+            continue
+        if isinstance(data, dict) and not tagged and any(data.get(k) == step for k in TAG_KEYS):
+            tagged = True
+            continue
+        tagged = False
+        if isinstance(data, dict) and step in data:
+            data = data[step]
+            out.append(step)
+        elif isinstance(data, list) and isinstance(step, int) and 0 <= step < len(data):
+            data = data[step]
+            out.append(step)
+    return out
+
+
+def validated_by(pick: Callable[[Any], Any]) -> PlainValidator:
+    """Validation of a value by the model class ``pick(value)`` returns, looked up (imported, built) when a
+    value is first validated rather than when the model holding the field is built: the ``sweep:`` block of a
+    scenario file, whose model lives in teamstack.sweep.spec. An error keeps its message and its location:
+    the keys below the value go into the error's ``at``, as for an error of the value itself."""
+    def check(v: Any) -> Any:
+        model = pick(v)
+        try:
+            return model.model_validate(v)
+        except ValidationError as exc:
+            message, loc, at = explain(exc.errors()[0])
+            raise error(message, *_keys_below(v, loc), *at) from None
+    return PlainValidator(check)
 
 
 def a(word: str) -> str:

@@ -16,11 +16,11 @@ from .facts import DEFAULT_ALPHA, DEFAULT_ALPHA0, DEFAULT_DELTA, TBG_PEAK
 from .models import ALL, document_model
 from .registry import POLICIES, TASK_KINDS, TaskContext
 from .registry import PRESETS as _PRESET_REGISTRY
-from .schema import ERROR_TYPE
+from .schema import TAG_KEYS, explain
 from .schema import a as _a
 from .schema import fmt as _fmt
 from .spec import ActivationSpec, GainSpec, LevelSpec, LimitsSpec, ObstacleSpec, RobotSpec, TaskSpec, TransitionSpec
-from .yamltree import Invalid, Node, describe, did_you_mean, to_plain
+from .yamltree import Invalid, Node, did_you_mean, to_plain
 
 _Warnings = list[tuple[int | None, str, str]]
 
@@ -53,7 +53,7 @@ def _where(root: Node, loc: Sequence[Any], at: Sequence[Any] = ()) -> tuple[int 
     return node.line, node.key or None
 
 
-_TAG_KEYS = ("kind", "model", "type")
+_TAG_KEYS = TAG_KEYS
 
 
 def _is_tag(node: Node, step: Any) -> bool:
@@ -70,18 +70,9 @@ def _fail_at(root: Node, loc: Sequence[Any], message: str) -> NoReturn:
 
 
 def _schema_error(root: Node, exc: ValidationError) -> Invalid:
-    errors = exc.errors()
-    err = errors[0]
-    ctx = err.get("ctx") or {}
-    if err["type"] == ERROR_TYPE:
-        line, key = _where(root, err["loc"], ctx.get("at", ()))
-        return Invalid(ctx["message"], line, key)
-    # pydantic's own checks (the format's types make these rare): its message, our location
-    if err["type"] == "missing":
-        line, key = _where(root, err["loc"][:-1], err["loc"][-1:])
-        return Invalid(f"missing required key {err['loc'][-1]!r}", line, key)
-    line, key = _where(root, err["loc"])
-    return Invalid(f"{err['msg'][:1].lower()}{err['msg'][1:]}, got {describe(err.get('input'))}", line, key)
+    message, loc, at = explain(exc.errors()[0])
+    line, key = _where(root, loc, at)
+    return Invalid(message, line, key)
 
 
 def _validate(root: Node) -> Any:
