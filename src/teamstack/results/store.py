@@ -437,7 +437,17 @@ class SimulationResult:
             pose = pose_arr
         self.pose = _float_array("pose", pose, (K, N, 3), "(K, N, 3)")
 
-        # --- tasks -------------------------------------------------------------
+        # --- tasks, obstacles, timing, bodies, descriptions -------------------
+        self._init_tasks(K, tasks, task_names, task_levels, task_kinds, task_robots, task_error, activation, gain,
+                         tbg_tf, tbg_t0, delta, tbg_alpha0, gain_windows)
+        self._init_obstacles(K, obstacle_names, obstacle_position, obstacle_safety)
+        self._init_rest(K, N, step_wall_time, solve_count, radius, saturated, scenario, geometry, pair_safety,
+                        extra_arrays, extra_summary)
+
+    def _init_tasks(self, K: int, tasks: Any, task_names: Any, task_levels: Any, task_kinds: Any,
+                    task_robots: Any, task_error: Any, activation: Any, gain: Any, tbg_tf: Any, tbg_t0: Any,
+                    delta: Any, tbg_alpha0: Any, gain_windows: Any) -> None:
+        """The per-task fields of __init__ (records or parallel lists), validated into ``self.tasks``."""
         if tasks is not None:
             given = [task_names, task_levels, task_kinds, task_robots, task_error, activation, gain, tbg_tf,
                      tbg_t0, delta, tbg_alpha0, gain_windows]
@@ -545,7 +555,8 @@ class SimulationResult:
             for i, name in enumerate(names))
         self._index = {r.name: i for i, r in enumerate(self.tasks)}
 
-        # --- obstacles -------------------------------------------------------
+    def _init_obstacles(self, K: int, obstacle_names: Any, obstacle_position: Any, obstacle_safety: Any) -> None:
+        """The obstacle fields of __init__, validated."""
         self.obstacle_names = _name_list("obstacle_names", obstacle_names)
         O = len(self.obstacle_names)  # noqa: E741  (K, N, T, O: the array dimensions of the docs)
         self.obstacle_position = _float_array(
@@ -558,6 +569,9 @@ class SimulationResult:
             "obstacle_safety", np.zeros(O) if obstacle_safety is None else obstacle_safety, (O,), "(O,)"
         )
 
+    def _init_rest(self, K: int, N: int, step_wall_time: Any, solve_count: Any, radius: Any, saturated: Any,
+                   scenario: Any, geometry: Any, pair_safety: Any, extra_arrays: Any, extra_summary: Any) -> None:
+        """Timing, bodies, saturation counts, descriptions and extra arrays of __init__, validated."""
         # --- timing ------------------------------------------------------------
         self.step_wall_time = _float_array(
             "step_wall_time", np.full(K, np.nan) if step_wall_time is None else step_wall_time, (K,), "(K,)"
@@ -597,6 +611,7 @@ class SimulationResult:
         self.extra_summary = {} if extra_summary is None else _jsonable(extra_summary, "extra_summary")
         self._summary: Optional[str] = None  # the summary as JSON text, once computed
         self._half_step: Optional[float] = None
+
 
     # ------------------------------------------------------------------ tasks
     def task(self, name: str) -> TaskRecord:
