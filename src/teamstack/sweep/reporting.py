@@ -99,9 +99,17 @@ def format_table(table: Any, doc: Dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def _save(fig: Any, path: Path) -> Path:
-    _atomic_write(path, lambda tmp: fig.savefig(tmp, format="png", dpi=110))
-    return path
+def _save(fig: Any, path: Path, title: str, top: float) -> Path:
+    """Titles and lays out the figure, writes it to ``path`` (atomically) and closes it."""
+    import matplotlib.pyplot as plt
+
+    try:
+        fig.suptitle(title, fontsize=10)
+        fig.tight_layout(rect=(0, 0, 1, top))
+        _atomic_write(path, lambda tmp: fig.savefig(tmp, format="png", dpi=110))
+        return path
+    finally:
+        plt.close(fig)
 
 
 def _grid(n: int, cols: int = 4) -> Tuple[Any, List[Any]]:
@@ -116,7 +124,6 @@ def _grid(n: int, cols: int = 4) -> Tuple[Any, List[Any]]:
 
 
 def _distributions(table: Any, metrics: List[str], doc: Dict[str, Any], path: Path) -> Optional[Path]:
-    import matplotlib.pyplot as plt
 
     # the ratio stands for the error at t_f and the residual; step time by its median
     shown = [m for m in metrics if not m.endswith((".error_at_tf", ".residual")) and m != "step_time_us.max"
@@ -146,12 +153,7 @@ def _distributions(table: Any, metrics: List[str], doc: Dict[str, Any], path: Pa
         ax.set_title(title, fontsize=8)
         ax.tick_params(labelsize=7)
         ax.set_ylabel("runs", fontsize=7)
-    fig.suptitle(f"{doc.get('name')}: metric distributions over {table.num_rows} runs", fontsize=10)
-    fig.tight_layout(rect=(0, 0, 1, 0.97))
-    try:
-        return _save(fig, path)
-    finally:
-        plt.close(fig)
+    return _save(fig, path, f"{doc.get('name')}: metric distributions over {table.num_rows} runs", 0.97)
 
 
 def _bins(x: np.ndarray) -> Tuple[np.ndarray, List[float]]:
@@ -170,7 +172,6 @@ def _bins(x: np.ndarray) -> Tuple[np.ndarray, List[float]]:
 
 
 def _success_plot(table: Any, params: List[str], path: Path, doc: Dict[str, Any]) -> Optional[Path]:
-    import matplotlib.pyplot as plt
 
     flags = [f for f in _FLAGS if f in table.column_names]
     numeric = []
@@ -201,12 +202,7 @@ def _success_plot(table: Any, params: List[str], path: Path, doc: Dict[str, Any]
         ax.set_ylabel("success [%]", fontsize=7)
         ax.tick_params(labelsize=7)
     axes[0].legend(fontsize=7)
-    fig.suptitle(f"{doc.get('name')}: success rate against each swept parameter", fontsize=10)
-    fig.tight_layout(rect=(0, 0, 1, 0.96))
-    try:
-        return _save(fig, path)
-    finally:
-        plt.close(fig)
+    return _save(fig, path, f"{doc.get('name')}: success rate against each swept parameter", 0.96)
 
 
 def report(directory: Union[str, os.PathLike], *, figures: bool = True) -> Tuple[str, List[Path]]:
