@@ -5,14 +5,12 @@
 
 #include "teamstack/controller.hpp"
 #include "teamstack/tasks.hpp"
+#include "workspace.hpp"
 
 namespace teamstack {
 namespace controller_detail {
 
-template <class T>
-inline void grow(std::vector<T>& v, size_t n) {
-  if (v.size() < n) v.resize(n);
-}
+using detail::grow;
 
 inline bool is_trigger(Policy p) { return p == Policy::Early || p == Policy::Paper; }
 

@@ -5,14 +5,13 @@
 #include <algorithm>
 #include <cmath>
 
+#include "workspace.hpp"
+
 namespace teamstack {
 
 namespace {
 
-template <class T>
-inline void grow(std::vector<T>& v, size_t n) {
-  if (v.size() < n) v.resize(n);
-}
+using detail::grow;
 
 inline double scale_of(double bound) { return std::isinf(bound) ? 1.0 : std::max(1.0, std::abs(bound)); }
 

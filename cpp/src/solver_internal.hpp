@@ -7,15 +7,12 @@
 
 #include "teamstack/scaled_norm.hpp"
 #include "teamstack/solver.hpp"
+#include "workspace.hpp"
 
 namespace teamstack {
 namespace solver_detail {
 
-/// Grows v to at least n elements (workspaces grow, never shrink).
-template <class T>
-inline void grow(std::vector<T>& v, size_t n) {
-  if (v.size() < n) v.resize(n);
-}
+using detail::grow;
 
 inline double scale_of(double bound) { return std::max(1.0, std::abs(bound)); }
 

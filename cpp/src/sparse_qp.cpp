@@ -14,20 +14,12 @@
 #include <limits>
 
 #include "union_find.hpp"
+#include "workspace.hpp"
 
 namespace teamstack {
 
 using detail::find_root;
-
-namespace {
-
-template <class T>
-inline void grow(std::vector<T>& v, size_t n) {
-  if (v.size() < n) v.resize(n);
-}
-
-
-}  // namespace
+using detail::grow;
 
 void SparseQP::set_identity_objective(int n) {
   if (n != n_) reset_warm_start();
