@@ -81,9 +81,10 @@ bool LeastViolation::solve(const SparseRows& rows, int first, int last, const do
   }
   for (int ph = 0; ph < 2; ++ph) {
     if (qp_[ph].cols() != nz || !qp_[ph].has_objective()) qp_[ph].set_identity_objective(nz);
-    if (qp_[ph].options().max_iterations != options_.max_iterations) {
+    if (qp_[ph].options().max_iterations != options_.max_iterations || qp_[ph].options().match_columns != n) {
       SparseQPOptions o = qp_[ph].options();
       o.max_iterations = options_.max_iterations;
+      o.match_columns = n;  // the warm start matches rows by their x entries (v_i is numbered by position)
       qp_[ph].set_options(o);
     }
   }

@@ -22,7 +22,6 @@ using detail::find_root;
 using detail::grow;
 
 void SparseQP::set_identity_objective(int n) {
-  if (n != n_) reset_warm_start();
   factor_valid_ = false;
   n_ = n;
   identity_ = true;
@@ -32,7 +31,6 @@ void SparseQP::set_identity_objective(int n) {
 
 bool SparseQP::set_objective(const SparseRows& J) {
   const int n = J.cols;
-  if (n != n_) reset_warm_start();
   factor_valid_ = false;
   n_ = n;
   identity_ = false;
@@ -355,6 +353,167 @@ void SparseQP::remove_at(int q) {
   }
 }
 
+// ------------------------------------------------------------------ warm start by content
+
+namespace {
+
+inline unsigned long long mix_column(int c) {  // splitmix64 finalizer
+  unsigned long long z = static_cast<unsigned long long>(c) + 0x9e3779b97f4a7c15ULL;
+  z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+  z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+  return z ^ (z >> 31);
+}
+
+// The cosine a warm-start row must reach with a held row of the last solve to stand for it,
+// and the one above which the row at the held row's old index is taken without a search.
+constexpr double kMatchCosine = 0.9;
+constexpr double kSameCosine = 0.99;
+
+}  // namespace
+
+int SparseQP::match_entries(const SparseRows& A, int r, unsigned long long& h) {
+  const int mc = options_.match_columns < 0 ? A.cols : options_.match_columns;
+  const int e0 = A.start[static_cast<size_t>(r)], e1 = A.start[static_cast<size_t>(r) + 1];
+  int k = 0;
+  h = 0;
+  for (int e = e0; e < e1; ++e) {
+    const int c = A.index[static_cast<size_t>(e)];
+    const double v = A.value[static_cast<size_t>(e)];
+    if (c >= mc || v == 0.0) continue;
+    // insertion by column (rows are usually sorted already: no moves)
+    int j = k++;
+    for (; j > 0 && midx_[static_cast<size_t>(j) - 1] > c; --j) {
+      midx_[static_cast<size_t>(j)] = midx_[static_cast<size_t>(j) - 1];
+      mval_[static_cast<size_t>(j)] = mval_[static_cast<size_t>(j) - 1];
+    }
+    midx_[static_cast<size_t>(j)] = c;
+    mval_[static_cast<size_t>(j)] = v;
+    h += mix_column(c);
+  }
+  return k;
+}
+
+// Cosine between remembered row q and the k entries in midx_/mval_ (0 when the patterns differ).
+double SparseQP::held_cosine(int q, int k) const {
+  const int o = ws_start_[static_cast<size_t>(q)];
+  if (ws_start_[static_cast<size_t>(q) + 1] - o != k) return 0.0;
+  double d = 0.0, s2 = 0.0;
+  for (int j = 0; j < k; ++j) {
+    if (ws_idx_[static_cast<size_t>(o + j)] != midx_[static_cast<size_t>(j)]) return 0.0;
+    const double v = mval_[static_cast<size_t>(j)];
+    d += ws_val_[static_cast<size_t>(o + j)] * v;
+    s2 += v * v;
+  }
+  return s2 > 0.0 ? d / std::sqrt(s2) : 0.0;
+}
+
+// After a solve: the working set's rows by content, for the next solve's start.
+void SparseQP::remember_working_set(const SparseRows& A) {
+  grow(midx_, static_cast<size_t>(n_));
+  grow(mval_, static_cast<size_t>(n_));
+  grow(ws_start_, static_cast<size_t>(nw_) + 1);
+  grow(ws_row_, static_cast<size_t>(nw_));
+  grow(ws_side_, static_cast<size_t>(nw_));
+  grow(ws_hash_, static_cast<size_t>(nw_));
+  grow(ws_next_, static_cast<size_t>(nw_));
+  unsigned buckets = 8;
+  while (buckets < 2u * static_cast<unsigned>(nw_)) buckets *= 2;
+  grow(ws_table_, buckets);
+  ws_mask_ = buckets - 1;
+  std::fill(ws_table_.begin(), ws_table_.begin() + buckets, -1);
+  int cnt = 0, at = 0;
+  ws_start_[0] = 0;
+  for (int q = 0; q < nw_; ++q) {
+    const int r = w_row_[static_cast<size_t>(q)];
+    unsigned long long h;
+    const int k = match_entries(A, r, h);
+    double s2 = 0.0;
+    for (int j = 0; j < k; ++j) s2 += mval_[static_cast<size_t>(j)] * mval_[static_cast<size_t>(j)];
+    if (k == 0 || !(s2 > 0.0)) continue;
+    const double inv = 1.0 / std::sqrt(s2);
+    grow(ws_idx_, static_cast<size_t>(at + k));
+    grow(ws_val_, static_cast<size_t>(at + k));
+    for (int j = 0; j < k; ++j) {
+      ws_idx_[static_cast<size_t>(at + j)] = midx_[static_cast<size_t>(j)];
+      ws_val_[static_cast<size_t>(at + j)] = mval_[static_cast<size_t>(j)] * inv;
+    }
+    at += k;
+    ws_row_[static_cast<size_t>(cnt)] = r;
+    ws_side_[static_cast<size_t>(cnt)] = w_side_[static_cast<size_t>(q)];
+    ws_hash_[static_cast<size_t>(cnt)] = h;
+    const unsigned b = static_cast<unsigned>(h) & ws_mask_;
+    ws_next_[static_cast<size_t>(cnt)] = ws_table_[b];
+    ws_table_[b] = cnt;
+    ws_start_[static_cast<size_t>(++cnt)] = at;
+  }
+  ws_count_ = cnt;
+}
+
+// Before a solve on other rows: each remembered row picks the row of A with the same pattern
+// and the largest cosine (at least kMatchCosine; on a tie the row at its old index; the row
+// at its old index outright when within kSameCosine), which joins the working set on the
+// remembered side if that bound is finite.
+void SparseQP::warm_from_content(const SparseRows& A, const double* lo, const double* hi) {
+  if (ws_count_ == 0) return;
+  const int m = A.rows(), cnt = ws_count_;
+  grow(midx_, static_cast<size_t>(n_));
+  grow(mval_, static_cast<size_t>(n_));
+  grow(match_row_, static_cast<size_t>(cnt));
+  grow(match_cos_, static_cast<size_t>(cnt));
+  // first the row at the old index: the same row when its pattern is the same and its
+  // direction within kSameCosine (rows kept in place); the others are looked up by pattern
+  int left = 0;
+  for (int q = 0; q < cnt; ++q) {
+    const int r = ws_row_[static_cast<size_t>(q)];
+    match_row_[static_cast<size_t>(q)] = -1;
+    match_cos_[static_cast<size_t>(q)] = kMatchCosine;
+    if (r < m && !(std::isinf(lo[r]) && std::isinf(hi[r]))) {
+      unsigned long long h;
+      const int k = match_entries(A, r, h);
+      const double cs = k > 0 && h == ws_hash_[static_cast<size_t>(q)] ? held_cosine(q, k) : 0.0;
+      if (cs >= kSameCosine) {
+        match_row_[static_cast<size_t>(q)] = r;
+        match_cos_[static_cast<size_t>(q)] = 2.0;  // settled
+        continue;
+      }
+    }
+    ++left;
+  }
+  const int mc = options_.match_columns < 0 ? A.cols : options_.match_columns;
+  for (int r = 0; left > 0 && r < m; ++r) {
+    if (std::isinf(lo[r]) && std::isinf(hi[r])) continue;
+    // the pattern's hash first (cheap); entries only when a remembered row has it
+    unsigned long long h = 0;
+    int k = 0;
+    for (int e = A.start[static_cast<size_t>(r)]; e < A.start[static_cast<size_t>(r) + 1]; ++e) {
+      const int c = A.index[static_cast<size_t>(e)];
+      if (c < mc && A.value[static_cast<size_t>(e)] != 0.0) h += mix_column(c), ++k;
+    }
+    if (k == 0) continue;
+    int q = ws_table_[static_cast<unsigned>(h) & ws_mask_];
+    while (q >= 0 && ws_hash_[static_cast<size_t>(q)] != h) q = ws_next_[static_cast<size_t>(q)];
+    if (q < 0) continue;
+    match_entries(A, r, h);
+    for (; q >= 0; q = ws_next_[static_cast<size_t>(q)]) {
+      if (ws_hash_[static_cast<size_t>(q)] != h || match_cos_[static_cast<size_t>(q)] > 1.0) continue;
+      const double cs = held_cosine(q, k);
+      const double best = match_cos_[static_cast<size_t>(q)];
+      if (cs > best || (cs == best && r == ws_row_[static_cast<size_t>(q)])) {
+        match_cos_[static_cast<size_t>(q)] = cs;
+        match_row_[static_cast<size_t>(q)] = r;
+      }
+    }
+  }
+  for (int q = 0; q < cnt; ++q) {
+    const int r = match_row_[static_cast<size_t>(q)];
+    if (r < 0 || in_w_[static_cast<size_t>(r)]) continue;
+    const signed char s = ws_side_[static_cast<size_t>(q)];
+    if (s > 0 ? !std::isfinite(hi[r]) : !std::isfinite(lo[r])) continue;
+    bool dep;
+    try_add(A, r, s, lo, hi, dep);
+  }
+}
+
 bool SparseQP::solve(const SparseRows& A, const double* lo, const double* hi, const double* t, double* x,
                      SparseQPReport& rep) {
   const int n = n_, m = A.rows();
@@ -421,14 +580,7 @@ bool SparseQP::solve(const SparseRows& A, const double* lo, const double* hi, co
   }
   last_m_ = m;
   factor_valid_ = true;
-  for (size_t j = 0; !keep && j < warm_rows_.size(); ++j) {
-    const int r = warm_rows_[j];
-    const signed char s = warm_sides_[j];
-    if (r < 0 || r >= m || in_w_[static_cast<size_t>(r)]) continue;
-    if (s > 0 ? !std::isfinite(hi[r]) : !std::isfinite(lo[r])) continue;
-    bool dep;
-    try_add(A, r, s, lo, hi, dep);
-  }
+  if (!keep) warm_from_content(A, lo, hi);
   const int cap = options_.max_iterations > 0 ? options_.max_iterations : 3 * (m + n) + 50;
   const double ftol = options_.feasibility_tolerance;
   bool optimal = false;
@@ -537,8 +689,7 @@ bool SparseQP::solve(const SparseRows& A, const double* lo, const double* hi, co
   rep.rows.assign(w_row_.begin(), w_row_.begin() + nw_);
   rep.sides.assign(w_side_.begin(), w_side_.begin() + nw_);
   rep.multipliers.assign(lam_.begin(), lam_.begin() + nw_);
-  warm_rows_.assign(w_row_.begin(), w_row_.begin() + nw_);
-  warm_sides_.assign(w_side_.begin(), w_side_.begin() + nw_);
+  remember_working_set(A);
   return optimal;
 }
 

@@ -6,6 +6,7 @@
 // changes, the fast path of solve_hierarchy against the general path.
 #include <cmath>
 #include <cstdio>
+#include <algorithm>
 #include <cstdlib>
 #include <limits>
 #include <random>
@@ -231,10 +232,124 @@ static void fast_path_matches_general_path() {
             std::to_string(fell_back) + " fallbacks");
 }
 
+// The warm start by content: a sequence of problems whose rows are perturbed, permuted,
+// dropped and added between solves (and whose column count changes once), each solved by
+// one warm SparseQP and by a fresh one; the optima must agree (the QP is strictly convex: any
+// start gives the same x) and satisfy the KKT conditions. Rows are pairs of "robots" (4
+// entries) and per-robot rows (2 entries), so patterns repeat within a robot; some rows are
+// written negated (−a x ≥ −hi, the same row's pattern with the opposite direction), some
+// duplicated with a nearby direction. A pure permutation is solved in one iteration (the
+// held rows are found by content, not by index).
+static void warm_start_by_content() {
+  std::mt19937 gen(21);
+  std::normal_distribution<double> N01(0.0, 1.0);
+  std::uniform_real_distribution<double> U(0.0, 1.0);
+  struct Row {
+    std::vector<int> idx;
+    std::vector<double> val;
+    double lo, hi;
+  };
+  int robots = 8;
+  std::vector<Row> rows;
+  auto add_pair = [&](int a, int b) {
+    const double th = 2 * M_PI * U(gen);
+    const double c = std::cos(th), s = std::sin(th);
+    rows.push_back({{2 * a, 2 * a + 1, 2 * b, 2 * b + 1}, {c, s, -c, -s}, -0.3 * U(gen) - 0.05, inf});
+  };
+  auto add_single = [&](int a) {
+    const double th = 2 * M_PI * U(gen);
+    rows.push_back({{2 * a, 2 * a + 1}, {std::cos(th), std::sin(th)}, -inf, 0.2 + 0.3 * U(gen)});
+  };
+  for (int a = 0; a < robots; ++a) {
+    for (int k = 0; k < 3; ++k) add_single(a);
+    for (int b = a + 1; b < robots; ++b)
+      if (U(gen) < 0.4) add_pair(a, b);
+  }
+  SparseQP warm;
+  Eigen::VectorXd t;
+  int permutation_steps = 0, one_iteration = 0;
+  for (int step = 0; step < 60; ++step) {
+    if (step == 30) {  // two more robots: the column count changes, the held rows stay
+      robots += 2;
+      for (int b = 0; b < robots - 2; ++b) add_pair(robots - 1, b);
+      add_single(robots - 2);
+    }
+    const int n = 2 * robots;
+    const bool permute_only = step % 5 == 4;
+    if (!permute_only && step > 0) {
+      for (Row& r : rows) {  // drift: directions turn a little, bounds move
+        for (double& v : r.val) v += 0.02 * N01(gen);
+        if (std::isfinite(r.lo)) r.lo += 0.02 * N01(gen);
+        if (std::isfinite(r.hi)) r.hi += 0.02 * N01(gen);
+      }
+      for (size_t i = 0; i < rows.size();)  // drop some rows, add others
+        if (U(gen) < 0.08) rows.erase(rows.begin() + static_cast<long>(i));
+        else ++i;
+      for (int k = 0; k < 3; ++k) {
+        const int a = static_cast<int>(U(gen) * robots), b = static_cast<int>(U(gen) * robots);
+        if (a != b) add_pair(a, b);
+        else add_single(a);
+      }
+      // one row written negated, one duplicated with a nearby direction
+      Row& r = rows[static_cast<size_t>(U(gen) * rows.size())];
+      for (double& v : r.val) v = -v;
+      std::swap(r.lo, r.hi);
+      r.lo = -r.lo;
+      r.hi = -r.hi;
+      Row d = rows[static_cast<size_t>(U(gen) * rows.size())];
+      for (double& v : d.val) v += 0.1 * N01(gen);
+      rows.push_back(d);
+    }
+    std::shuffle(rows.begin(), rows.end(), gen);
+    if (t.size() != n || !permute_only) t = Eigen::VectorXd::NullaryExpr(n, [&]() { return 1.5 * N01(gen); });
+    SparseRows A;
+    A.clear(n);
+    Eigen::VectorXd lo(static_cast<Eigen::Index>(rows.size())), hi(lo.size());
+    for (size_t i = 0; i < rows.size(); ++i) {
+      A.push_row(rows[i].idx.data(), rows[i].val.data(), static_cast<int>(rows[i].idx.size()));
+      lo[static_cast<Eigen::Index>(i)] = rows[i].lo;
+      hi[static_cast<Eigen::Index>(i)] = rows[i].hi;
+    }
+    warm.set_identity_objective(n);
+    SparseQP fresh;
+    fresh.set_identity_objective(n);
+    Eigen::VectorXd xw(n), xf(n);
+    SparseQPReport rw, rf;
+    const bool ow = warm.solve(A, lo.data(), hi.data(), t.data(), xw.data(), rw);
+    const bool of = fresh.solve(A, lo.data(), hi.data(), t.data(), xf.data(), rf);
+    const std::string at = " (step " + std::to_string(step) + ")";
+    CHECK(ow == of && !rw.infeasible && !rw.hit_cap, "warm and fresh solves agree on the outcome" + at);
+    if (!ow || !of) continue;
+    CHECK((xw - xf).norm() < 1e-10 * (1.0 + xf.norm()), "warm x = fresh x" + at);
+    Eigen::VectorXd g = xw - t;  // stationarity: x − t = Σ λ_q (−side_q) a_q ... (sign: side)
+    for (size_t q = 0; q < rw.rows.size(); ++q) {
+      const int r = rw.rows[q];
+      CHECK(rw.multipliers[q] >= -1e-12, "multiplier sign" + at);
+      const double b = rw.sides[q] > 0 ? hi[r] : lo[r];
+      CHECK(std::abs(A.dot(r, xw.data()) - b) < 1e-9 * (1.0 + std::abs(b)), "held row on its bound" + at);
+      for (int e = A.start[static_cast<size_t>(r)]; e < A.start[static_cast<size_t>(r) + 1]; ++e)
+        g[A.index[static_cast<size_t>(e)]] += rw.sides[q] * rw.multipliers[q] * A.value[static_cast<size_t>(e)];
+    }
+    CHECK(g.norm() < 1e-9 * (1.0 + t.norm()), "stationarity of the warm solve" + at);
+    for (int r = 0; r < A.rows(); ++r) {
+      const double v = A.dot(r, xw.data());
+      CHECK(v >= lo[r] - 1e-9 * (1 + std::abs(lo[r])) && v <= hi[r] + 1e-9 * (1 + std::abs(hi[r])), "feasible" + at);
+    }
+    if (permute_only) {
+      ++permutation_steps;
+      one_iteration += rw.iterations == 1;
+    }
+  }
+  CHECK(permutation_steps == 12 && one_iteration == permutation_steps,
+        "permuted rows: the warm start finds the held rows (" + std::to_string(one_iteration) + " of " +
+            std::to_string(permutation_steps) + " in one iteration)");
+}
+
 int main() {
   closed_forms();
   random_against_enumeration();
   fast_path_matches_general_path();
+  warm_start_by_content();
   std::printf("%d checks, %d failures\n", g_checks, g_failures);
   return g_failures == 0 ? 0 : 1;
 }

@@ -19,9 +19,15 @@
 // zero and that row leaves. A row that would join but is linearly dependent on W moves the
 // multipliers along the dependence until one of W reaches zero (it leaves); if none can, the
 // bounds have no common point: the problem is reported infeasible (unless that gap is within
-// the round-off of the combination: the row is then implied by W, set aside until a row leaves). The working set of the
-// last solve is the start of the next (multipliers 0 on it: dual feasible for any working set),
-// so a sequence of similar problems takes one or two iterations each.
+// the round-off of the combination: the row is then implied by W, set aside until a row leaves).
+//
+// Warm start. The working set of the last solve is the start of the next (multipliers 0 on it:
+// dual feasible for any working set, so any start gives the same optimum), found by content,
+// not by row index: each held row is remembered by its column pattern, its unit-norm values
+// and its side, and the next problem's row with the same pattern and the closest direction
+// (cosine ≥ 0.9) joins on that side. Rows may be permuted, dropped or added between solves
+// (a control loop's barrier rows, kept only where they can bind) and the rows still held
+// are found; a sequence of similar problems takes one or two iterations each.
 //
 // Allocation: none once the workspace has grown to the problem's shape (rows, columns, the
 // largest working set).
@@ -89,6 +95,10 @@ struct SparseQPOptions {
   /// what is left of it (in the metric of H⁻¹), once projected off the working set, is at most
   /// this × its squared norm.
   double dependence_tolerance = 1e-12;
+  /// The warm start matches rows by their entries in columns [0, match_columns) (−1: all
+  /// columns): columns at or beyond it (e.g. one slack variable per row, numbered by the
+  /// row's position) say nothing about which row of the next problem is the same row.
+  int match_columns = -1;
 };
 
 struct SparseQPReport {
@@ -113,8 +123,8 @@ class SparseQP {
   /// Factors H = JᵀJ (J: m_J x n CSR, kept as a copy for Jᵀt). Returns false when H is not
   /// numerically positive definite (a Cholesky pivot, squared, at most 1e-10 × its diagonal
   /// entry or × the block's largest diagonal entry, or not finite); solve() then must not be
-  /// called until an objective is accepted. Keeps the warm start unless the column count
-  /// changes.
+  /// called until an objective is accepted. Keeps the warm start (rows are matched by content,
+  /// so it carries over a change of the column count too).
   bool set_objective(const SparseRows& J);
   /// The objective ½‖x − t‖² (J = I, n columns).
   void set_identity_objective(int n);
@@ -127,8 +137,9 @@ class SparseQP {
   /// values each, lo_i <= hi_i, ±inf allowed), t (the m_J targets of the objective's rows),
   /// x (n, output). Returns true at the optimum; false when the report says infeasible or
   /// hit_cap (x is then the last iterate: finite, but it may violate some bounds).
-  /// Rows of the previous solve's working set are the start (those still within A, with a
-  /// finite bound on their side); it works for any start.
+  /// The rows of A that match the previous solve's working set (same column pattern, closest
+  /// direction; see the header comment) are the start, held on the same side where that bound
+  /// is finite; it works for any start.
   bool solve(const SparseRows& A, const double* lo, const double* hi, const double* t, double* x,
              SparseQPReport& report);
 
@@ -139,8 +150,7 @@ class SparseQP {
 
   /// Forgets the working set (the next solve starts from the unconstrained optimum).
   void reset_warm_start() {
-    warm_rows_.clear();
-    warm_sides_.clear();
+    ws_count_ = 0;
     factor_valid_ = false;
   }
 
@@ -167,8 +177,16 @@ class SparseQP {
   long epoch_ = 0;             // advanced at each solve and each time a row leaves the working set
   std::vector<double> x0_, work_, scatter_, vals_, v_;
   std::vector<int> touched_;
-  std::vector<int> warm_rows_;
-  std::vector<signed char> warm_sides_;
+  // The last working set by content (warm start): per held row q its side, its entries in the
+  // matched columns sorted by column (ws_idx_/ws_val_ from ws_start_[q], values of unit norm),
+  // its pattern's hash, chained per hash bucket of ws_table_ (ws_mask_ + 1 buckets).
+  int ws_count_ = 0;
+  unsigned ws_mask_ = 0;
+  std::vector<int> ws_start_, ws_idx_, ws_row_, ws_next_, ws_table_, match_row_;
+  std::vector<double> ws_val_, match_cos_, mval_;
+  std::vector<int> midx_;
+  std::vector<unsigned long long> ws_hash_;
+  std::vector<signed char> ws_side_;
 
   SparseRows J_;
   int nblocks_ = 0, stamp_ = 0;
@@ -185,6 +203,12 @@ class SparseQP {
   void remove_at(int q);
   void solve_gram(const double* rhs, double* out) const;  // (R Rᵀ) out = rhs
   void primal(double* x);            // x = x₀ + L⁻ᵀ Σ μ_q m_q
+  // Row r's entries in the matched columns, sorted by column, into midx_/mval_; returns the
+  // count (0 when none) and their hash (order-independent) in h.
+  int match_entries(const SparseRows& A, int r, unsigned long long& h);
+  double held_cosine(int q, int k) const;  // remembered row q against midx_/mval_ (k entries)
+  void remember_working_set(const SparseRows& A);  // the warm start by content
+  void warm_from_content(const SparseRows& A, const double* lo, const double* hi);
 };
 
 }  // namespace teamstack
