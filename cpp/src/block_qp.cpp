@@ -31,6 +31,7 @@ constexpr int kMaxUpdates = 16;    // joined plus left rows on one base
 constexpr int kMaxTests = 4;       // violated rows tested per round (joins and exchanges)
 constexpr int kMaxExchanges = kMaxTests, kMaxJoins = kMaxTests;
 constexpr size_t kSorted = 64;     // violated rows put in order per round
+constexpr int kTested = 16;        // K⁻¹ columns of tested rows kept for their update slots
 inline size_t U(int i) { return static_cast<size_t>(i); }
 }  // namespace
 
@@ -92,6 +93,22 @@ double BlockQPSolver::slack_of(const BlockQP& p, const double* x, size_t i, doub
   return s - p.c[i];
 }
 
+inline double BlockQPSolver::slack(const BlockQP& p, const double* x, size_t i) const {
+  const double* gi = p.g.data() + 4 * i;
+  const int a = p.ra[i], b = p.rb[i];
+  double s = gi[0] * x[2 * a] + gi[1] * x[2 * a + 1];
+  if (b >= 0) s += gi[2] * x[2 * b] + gi[3] * x[2 * b + 1];
+  return s - p.c[i];
+}
+
+// s_i < −vtol (1 + scale_i): the scale (|c_i| and the row's terms at x) only for a negative slack.
+inline bool BlockQPSolver::violated(const BlockQP& p, const double* x, size_t i, double vtol, double& s) const {
+  if (!(slack(p, x, i) < 0.0)) return false;
+  double scale = 0.0;
+  s = slack_of(p, x, i, scale);
+  return s < -vtol * (1.0 + scale);
+}
+
 void BlockQPSolver::primal(const BlockQP& p, double* x) const {
   std::copy(p.v.begin(), p.v.end(), x);
   for (int i : P_) add_row(p, x, U(i), lam_[U(i)]);
@@ -103,6 +120,7 @@ void BlockQPSolver::primal(const BlockQP& p, double* x) const {
 // 1e-12 of the largest, in elimination order) or the factorization fails.
 bool BlockQPSolver::factor_base(const BlockQP& p) {
   ++factorizations_;
+  ++base_id_;
   have_base_ = false;
   dep_.clear();
   for (int r : base_rows_) basepos_[U(r)] = -1;
@@ -272,7 +290,12 @@ bool BlockQPSolver::prepare(const BlockQP& p) {
           bnz_idx_.push_back(kk);
         }
       }
-      base_solve(bc, uc);
+      int cached = -1;
+      if (tcol_base_ == base_id_)
+        for (int q = 0; q < kTested; ++q)
+          if (tcol_row_[U(q)] == row) cached = q;
+      if (cached >= 0) std::copy(tcol_.data() + U(cached) * nb, tcol_.data() + U(cached + 1) * nb, uc);
+      else base_solve(bc, uc);
       size_t w = U(bnz_start_[U(s)]);
       for (size_t e = w; e < bnz_idx_.size(); ++e) {  // gather (a position listed twice: once)
         const int kk = bnz_idx_[e];
@@ -338,12 +361,31 @@ bool BlockQPSolver::prepare(const BlockQP& p) {
   return true;
 }
 
+// sys_b_ = the bordered system's solution for sys_a_ = mcol(j) (a row tested against P); its
+// base solve K⁻¹ M_{B,j} is kept, so that j's update slot, if it joins, costs no second solve.
+void BlockQPSolver::tested_solve(size_t j) {
+  const auto nb = U(nb_);
+  if (tcol_base_ != base_id_) tcol_row_.assign(U(kTested), -1), tcol_base_ = base_id_, tcol_next_ = 0;
+  tcol_.resize(nb * kTested);
+  double* col = tcol_.data() + U(tcol_next_) * nb;
+  base_solve(sys_a_.data(), col);
+  tcol_row_[U(tcol_next_)] = static_cast<int>(j);
+  tcol_next_ = (tcol_next_ + 1) % kTested;
+  std::copy(col, col + nb, sys_b_.begin());
+  sys_finish(sys_a_.data(), sys_b_.data());
+}
+
 // out = the bordered system's solution for rhs (system coordinates: base positions, then A).
 // With use_u0, the base part of rhs is d_B (its solve is cached).
 void BlockQPSolver::sys_solve(const double* rhs, double* out, bool use_u0) {
-  const auto nb = U(nb_);
   if (use_u0) std::copy(u0_.begin(), u0_.begin() + nb_, out);
   else base_solve(rhs, out);
+  sys_finish(rhs, out);
+}
+
+// The updates of the bordered solve, on out's base part K⁻¹ rhs_B.
+void BlockQPSolver::sys_finish(const double* rhs, double* out) {
+  const auto nb = U(nb_);
   const int k = nupd_, nA = static_cast<int>(A_.size());
   if (k == 0) return;
   srhs_.resize(k);
@@ -438,11 +480,9 @@ int BlockQPSolver::polish(const BlockQP& p, double* x) {
   }
   if (pres > 1e-11) return 0;  // solve() refactors and decides
   const double vtol = std::max(1e-12, 10.0 * pres);  // as in solve()
-  for (size_t i = 0; i < m; ++i) {
-    if (inP_[i]) continue;
-    double scale = 0.0;
-    if (slack_of(p, x, i, scale) < -vtol * (1.0 + scale)) return 0;
-  }
+  double s = 0.0;
+  for (size_t i = 0; i < m; ++i)
+    if (!inP_[i] && violated(p, x, i, vtol, s)) return 0;
   return 1;
 }
 
@@ -489,7 +529,7 @@ int BlockQPSolver::exchange_round(const BlockQP& p) {
         const double* gk = p.g.data() + 4 * U(loc_[r]);
         const double* gj = p.g.data() + 4 * j + 2 * sl;
         const double cr = gk[0] * gj[1] - gk[1] * gj[0];
-        if (std::abs(cr) > 1e-9 * std::hypot(gk[0], gk[1]) * std::hypot(gj[0], gj[1])) return true;
+        if (cr * cr > 1e-18 * (gk[0] * gk[0] + gk[1] * gk[1]) * (gj[0] * gj[0] + gj[1] * gj[1])) return true;
       }
     }
     return false;
@@ -510,7 +550,7 @@ int BlockQPSolver::exchange_round(const BlockQP& p) {
     if (tests >= kMaxTests || static_cast<int>(eta_pos_.size()) >= kMaxExchanges) continue;
     ++tests;
     mcol(p, j, sys_a_.data());
-    sys_solve(sys_a_.data(), sys_b_.data(), false);
+    tested_solve(j);
     for (int k = 0; k < np; ++k) {
       rhsP_[U(k)] = sys_a_[U(psys_[U(k)])];
       rhoP_[U(k)] = sys_b_[U(psys_[U(k)])];
@@ -599,7 +639,7 @@ bool BlockQPSolver::dependent_exchange(const BlockQP& p, int jrow) {
   sys_a_.resize(ns);
   sys_b_.resize(ns);
   mcol(p, j, sys_a_.data());
-  sys_solve(sys_a_.data(), sys_b_.data(), false);
+  tested_solve(j);
   const int np = static_cast<int>(P_.size());
   rhoP_.resize(U(np));
   for (int k = 0; k < np; ++k) rhoP_[U(k)] = sys_b_[U(psys_[U(k)])];
@@ -639,6 +679,7 @@ bool BlockQPSolver::solve(const BlockQP& p, double* x, int max_iterations) {
   const auto mu = U(m);
   iterations_ = 0;
   factorizations_ = 0;
+  tcol_base_ = -1;
   exchanges_ = 0;
   max_iterations_ = max_iterations;
   failure_ = "";
@@ -815,10 +856,8 @@ bool BlockQPSolver::solve(const BlockQP& p, double* x, int max_iterations) {
     }
     const double vtol = std::max(1e-12, 10.0 * pres);
     for (size_t i = 0; i < mu; ++i) {
-      if (inP_[i]) continue;
-      double scale = 0.0;
-      const double s = slack_of(p, x, i, scale);
-      if (s < -vtol * (1.0 + scale)) viol_.emplace_back(s, static_cast<int>(i));
+      double s = 0.0;
+      if (!inP_[i] && violated(p, x, i, vtol, s)) viol_.emplace_back(s, static_cast<int>(i));
     }
     if (viol_.empty()) {
       // KKT: λ ≥ 0, every row feasible, λ_i > 0 only on rows at their bound. A subproblem solved

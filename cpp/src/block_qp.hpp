@@ -64,12 +64,16 @@ class BlockQPSolver {
   // ---- the current working set P = B − R + A: Schur complement S of the bordered system
   bool prepare(const BlockQP& p);             // A, R, S for P_ (refactors when needed)
   void sys_solve(const double* rhs, double* out, bool use_u0);  // system coordinates: base, then A
+  void sys_finish(const double* rhs, double* out);  // out holds K⁻¹ rhs_B: the updates
   void mcol(const BlockQP& p, size_t j, double* rhs) const;  // M_{P,j} in system coordinates
   bool subproblem(const BlockQP& p);          // z_P = M_PP⁻¹ d_P
   double cross(const BlockQP& p, size_t i, size_t j) const;
   // ---- iteration
   void add_row(const BlockQP& p, double* x, size_t i, double delta) const;
   double slack_of(const BlockQP& p, const double* x, size_t i, double& scale) const;
+  double slack(const BlockQP& p, const double* x, size_t i) const;  // slack_of without the scale
+  bool violated(const BlockQP& p, const double* x, size_t i, double vtol, double& s) const;
+  void tested_solve(size_t j);  // sys_b_ = the system's solution for sys_a_ = mcol(j), K⁻¹ part kept
   void primal(const BlockQP& p, double* x) const;
   int polish(const BlockQP& p, double* x);
   int exchange_round(const BlockQP& p);
@@ -100,6 +104,10 @@ class BlockQPSolver {
   std::vector<double> ucol_;       ///< per slot: K⁻¹ column (dense)
   std::vector<int> bnz_start_, bnz_idx_;  ///< per slot: M_{B,a} of a joined row, sparse (base positions)
   std::vector<double> bnz_val_, bscratch_;
+  // K⁻¹ M_{B,j} of the rows tested against this base (a row that then joins reuses it as its slot)
+  std::vector<double> tcol_;
+  std::vector<int> tcol_row_;
+  int tcol_next_ = 0, tcol_base_ = -1, base_id_ = 0;
   int slots_ = 0;
   Eigen::MatrixXd S_;
   Eigen::PartialPivLU<Eigen::MatrixXd> lu_;

@@ -13,6 +13,8 @@
 #include <string>
 #include <vector>
 
+#include <Eigen/Dense>
+
 #include "../src/block_qp.hpp"
 #include "check.hpp"
 
@@ -110,6 +112,55 @@ void jam(BlockQP& p, const std::vector<double>& pos, const std::vector<double>& 
     }
 }
 
+// The minimizer of a small problem by enumeration, independent of the solver: every subset S
+// of rows whose gradients are independent gives x_S = v + H⁻¹G_Sᵀλ_S with G_S x_S = c_S; the
+// one with λ_S ≥ 0 and every row holding is the unique minimizer (for a feasible problem
+// some independent S qualifies). Returns false when none does.
+bool enumerate(const BlockQP& p, std::vector<double>& xbest) {
+  const int n = 2 * p.robots, m = p.rows();
+  Eigen::MatrixXd G = Eigen::MatrixXd::Zero(m, n), Hinv = Eigen::MatrixXd::Zero(n, n);
+  Eigen::VectorXd v(n), c(m);
+  for (int r = 0; r < p.robots; ++r) {
+    Eigen::Matrix2d h;
+    h << p.H[3 * r], p.H[3 * r + 1], p.H[3 * r + 1], p.H[3 * r + 2];
+    Hinv.block<2, 2>(2 * r, 2 * r) = h.inverse();
+    v[2 * r] = p.v[2 * r];
+    v[2 * r + 1] = p.v[2 * r + 1];
+  }
+  for (int i = 0; i < m; ++i) {
+    G(i, 2 * p.ra[i]) = p.g[4 * i];
+    G(i, 2 * p.ra[i] + 1) = p.g[4 * i + 1];
+    if (p.rb[i] >= 0) {
+      G(i, 2 * p.rb[i]) = p.g[4 * i + 2];
+      G(i, 2 * p.rb[i] + 1) = p.g[4 * i + 3];
+    }
+    c[i] = p.c[i];
+  }
+  for (unsigned mask = 0; mask < (1u << m); ++mask) {
+    std::vector<int> S;
+    for (int i = 0; i < m; ++i)
+      if (mask & (1u << i)) S.push_back(i);
+    if (static_cast<int>(S.size()) > n) continue;
+    Eigen::MatrixXd GS(S.size(), n);
+    Eigen::VectorXd cS(S.size());
+    for (size_t k = 0; k < S.size(); ++k) GS.row(static_cast<Eigen::Index>(k)) = G.row(S[k]), cS[static_cast<Eigen::Index>(k)] = c[S[k]];
+    Eigen::VectorXd x = v;
+    if (!S.empty()) {
+      const Eigen::MatrixXd MS = GS * Hinv * GS.transpose();
+      Eigen::FullPivLU<Eigen::MatrixXd> lu(MS);
+      lu.setThreshold(1e-9);
+      if (lu.rank() < static_cast<Eigen::Index>(S.size())) continue;
+      const Eigen::VectorXd lam = lu.solve(cS - GS * v);
+      if (lam.minCoeff() < -1e-10) continue;
+      x = v + Hinv * GS.transpose() * lam;
+    }
+    if (((G * x - c).array() < -1e-10 * (1.0 + c.cwiseAbs().maxCoeff())).any()) continue;
+    xbest.assign(x.data(), x.data() + n);
+    return true;
+  }
+  return false;
+}
+
 }  // namespace
 
 int main() {
@@ -183,6 +234,74 @@ int main() {
   std::printf("subproblems %ld, factorizations %ld, exchanges %ld\n", iterations, factorizations, exchanges);
   CHECK(factorizations < iterations, "working-set changes are mostly updates, not refactorizations");
   CHECK(exchanges > 0, "dependent rows exchanged");
+  // small problems against enumeration, warm-started in sequences (rows keep their keys while
+  // their bounds and the targets move): 2-3 robots, 6-9 rows on one or two robots, duplicated
+  // rows and rows through a common point, every problem feasible (the rows hold at a point x0)
+  {
+    std::mt19937 rng(99);
+    std::uniform_real_distribution<double> Uu(-1.0, 1.0), Up(0.5, 2.0);
+    double worst = 0.0;
+    int cases = 0, failed = 0;
+    for (int seq = 0; seq < 60; ++seq) {
+      const int nr = 2 + seq % 2, m = 6 + seq % 4;
+      BlockQP p;
+      BlockQPSolver s;
+      std::vector<double> gs(4 * static_cast<size_t>(m));
+      std::vector<int> ras(static_cast<size_t>(m)), rbs(static_cast<size_t>(m));
+      for (int i = 0; i < m; ++i) {
+        ras[static_cast<size_t>(i)] = static_cast<int>(rng() % static_cast<unsigned>(nr));
+        rbs[static_cast<size_t>(i)] = (i % 3 == 0) ? -1 : (ras[static_cast<size_t>(i)] + 1) % nr;
+        for (int k = 0; k < 4; ++k) gs[4 * static_cast<size_t>(i) + static_cast<size_t>(k)] = Uu(rng);
+        if (i % 4 == 3) {  // a duplicate of the previous row
+          ras[static_cast<size_t>(i)] = ras[static_cast<size_t>(i - 1)];
+          rbs[static_cast<size_t>(i)] = rbs[static_cast<size_t>(i - 1)];
+          for (int k = 0; k < 4; ++k) gs[4 * static_cast<size_t>(i) + static_cast<size_t>(k)] = gs[4 * static_cast<size_t>(i - 1) + static_cast<size_t>(k)];
+        }
+      }
+      std::vector<double> H(3 * static_cast<size_t>(nr)), x0(2 * static_cast<size_t>(nr));
+      for (int r = 0; r < nr; ++r) {
+        const double a = Up(rng), c = Up(rng), off = 0.4 * Uu(rng);
+        H[3 * static_cast<size_t>(r)] = a;
+        H[3 * static_cast<size_t>(r) + 1] = off * std::sqrt(a * c);
+        H[3 * static_cast<size_t>(r) + 2] = c;
+      }
+      for (int step = 0; step < 8; ++step) {
+        p.clear(nr);
+        p.H = H;
+        for (auto& xi : x0) xi = 0.3 * Uu(rng);
+        for (int k = 0; k < 2 * nr; ++k) p.v[static_cast<size_t>(k)] = 2.0 * Uu(rng);
+        for (int i = 0; i < m; ++i) {
+          const auto iu = static_cast<size_t>(i);
+          const double* g = gs.data() + 4 * iu;
+          const int a = ras[iu], b = rbs[iu];
+          double at = g[0] * x0[2 * static_cast<size_t>(a)] + g[1] * x0[2 * static_cast<size_t>(a) + 1];
+          if (b >= 0) at += g[2] * x0[2 * static_cast<size_t>(b)] + g[3] * x0[2 * static_cast<size_t>(b) + 1];
+          // every other row exactly at x0 (several rows through one point), the rest below it
+          const double slack = (i % 2 == 0 || i % 4 == 3) ? 0.0 : 0.2 * (1.0 + Uu(rng));
+          const double bound = (i % 4 == 3) ? p.c.back() : at - slack;
+          p.add(a, g[0], g[1], b, g[2], g[3], bound, static_cast<std::uint64_t>(i));
+        }
+        std::vector<double> x(2 * static_cast<size_t>(nr)), xr;
+        ++cases;
+        if (!s.solve(p, x.data(), 50 + 4 * m)) {
+          ++failed;
+          std::printf("small seq %d step %d: %s\n", seq, step, s.failure());
+          continue;
+        }
+        if (!enumerate(p, xr)) {
+          ++failed;
+          std::printf("small seq %d step %d: no subset qualifies\n", seq, step);
+          continue;
+        }
+        for (size_t k = 0; k < x.size(); ++k) worst = std::max(worst, std::abs(x[k] - xr[k]) / (1.0 + std::abs(xr[k])));
+        const Kkt k = kkt(p, s, x);
+        worst = std::max({worst, k.primal, k.comp, k.stat});
+      }
+    }
+    std::printf("small problems against enumeration: %d cases, %d failed, worst %.1e\n", cases, failed, worst);
+    CHECK(failed == 0, "small problems: solved and an enumerated minimizer found");
+    CHECK(worst <= 1e-9, "small problems: the enumerated minimizer, KKT to round-off");
+  }
   // rows that cannot all hold: x ≥ 1 and x ≤ 0 on one robot, with a pair row beside them
   {
     BlockQP p;
