@@ -166,6 +166,7 @@ def step_timing(n, steps):
         q = q0.copy()
         th = np.arctan2(goals[:, 1] - q[:, 1], goals[:, 0] - q[:, 0])
         per, cpu, kept, dropped, groups, fallbacks, reasons = [], [], [], [], [], 0, set()
+        iters = []
         for k in range(steps):
             t0, c0 = time.perf_counter(), time.thread_time()
             u = c.step(0.033 * k, q, headings=th)
@@ -173,6 +174,7 @@ def step_timing(n, steps):
             cpu.append(time.thread_time() - c0)
             d = c.diagnostics
             kept.append(d.barrier_rows)
+            iters.append(d.limit_levels[0].iterations)
             dropped.append(d.dropped_barrier_rows)
             groups.append(d.groups)
             fallbacks += d.fast_fallbacks
@@ -185,7 +187,8 @@ def step_timing(n, steps):
         out[label] = dict(median=float(np.median(per)), max=float(np.max(per)), cpu_median=float(np.median(cpu)),
                           cpu_p99=float(np.percentile(cpu, 99)),
                           cpu_max=float(np.max(cpu)), kept=float(np.mean(kept)), dropped=float(np.mean(dropped)),
-                          groups=float(np.mean(groups)), fallbacks=fallbacks, reasons=", ".join(sorted(reasons)))
+                          groups=float(np.mean(groups)), fallbacks=fallbacks, reasons=", ".join(sorted(reasons)),
+                          iters_median=float(np.median(iters)), iters_slowest=int(iters[int(np.argmax(cpu))]))
     return out
 
 
@@ -217,15 +220,16 @@ def step_table():
     lines = ["## Controller step of the crowd (one PairAvoidanceSet in barrier form, a goal per robot, "
              "Create wheel and acceleration limits), closed loop, from Python", "",
              "| N | start | steps | step median [ms] | step max [ms] | CPU median [ms] | CPU p99 [ms] | CPU max [ms] | "
-             "rows kept / dropped (mean) | groups (mean) | fallbacks (why) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "QP iterations median / slowest step | rows kept / dropped (mean) | groups (mean) | fallbacks (why) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for n in tqdm((100, 1000), desc="step timing"):
         steps = 300 if n == 100 else 150
         for label, r in step_timing(n, steps).items():
             why = f" ({r['reasons']})" if r["fallbacks"] else ""
             lines.append(f"| {n} | {label} | {steps} | {r['median'] * 1e3:.3f} | {r['max'] * 1e3:.3f} | "
                          f"{r['cpu_median'] * 1e3:.3f} | {r['cpu_p99'] * 1e3:.3f} | {r['cpu_max'] * 1e3:.3f} | "
-                         f"{r['kept']:.0f} / {r['dropped']:.0f} | {r['groups']:.1f} | {r['fallbacks']}{why} |")
+                         f"{r['iters_median']:.0f} / {r['iters_slowest']} | {r['kept']:.0f} / {r['dropped']:.0f} | "
+                         f"{r['groups']:.1f} | {r['fallbacks']}{why} |")
     return lines
 
 
