@@ -54,6 +54,44 @@ class Values {
   int size_ = 0;
 };
 
+// A Jacobian from Python: a C-contiguous 2-D float64 buffer (a numpy array) is read in place
+// and copied into the column-major matrix in blocks of rows (each block's cache lines are
+// reused across the columns); anything else goes through as_matrix's conversion.
+Eigen::MatrixXd jacobian_of(nb::handle h) {
+  PyObject* o = h.ptr();
+  if (PyObject_CheckBuffer(o)) {
+    Py_buffer view{};
+    if (PyObject_GetBuffer(o, &view, PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) == 0) {
+      const char* f = view.format ? view.format : "B";
+      const bool f64 = view.itemsize == 8 && (f[0] == 'd' || ((f[0] == '<' || f[0] == '=' || f[0] == '@') && f[1] == 'd'));
+      if (f64 && view.ndim == 2) {
+        const Eigen::Index m = view.shape[0], n = view.shape[1];
+        const double* a = static_cast<const double*>(view.buf);
+        Eigen::MatrixXd M(m, n);
+        double* d = M.data();
+        constexpr Eigen::Index B = 8;
+        for (Eigen::Index i0 = 0; i0 < m; i0 += B) {
+          const Eigen::Index i1 = std::min(m, i0 + B);
+          for (Eigen::Index c = 0; c < n; ++c)
+            for (Eigen::Index i = i0; i < i1; ++i) d[i + c * m] = a[i * n + c];
+        }
+        PyBuffer_Release(&view);
+        return M;
+      }
+      PyBuffer_Release(&view);
+    } else {
+      PyErr_Clear();
+    }
+  }
+  return as_matrix(h, "jacobian");
+}
+
+// A 1-D level argument (rate, lower, upper) as as_vector gives it, read through Values.
+Eigen::VectorXd vector_of(nb::handle h, const char* what) {
+  const Values v(h, what);
+  return Eigen::Map<const Eigen::VectorXd>(v.data(), v.size());
+}
+
 // The levels of a Python sequence as the solver takes them. They are copied into `scratch`,
 // kept from call to call: the copies are assignments into the Levels of the last call (no
 // allocation when the shapes repeat). Scratch over kKeepValues values is released at the end
@@ -108,7 +146,7 @@ void bind_solver(nb::module_& m) {
                     "damping λ >= 0 adds λ²‖q̇ − q̇_above‖² to the level's problem.")
       .def("__init__",
            [](Level* self, nb::handle J, nb::handle rate, double damping, nb::handle lower, nb::handle upper) {
-             Eigen::MatrixXd Jm = as_matrix(J, "jacobian");
+             Eigen::MatrixXd Jm = jacobian_of(J);
              const bool bounded = !lower.is_none() || !upper.is_none();
              if (bounded && !rate.is_none())
                throw_invalid("Level: expected either rate (equality rows) or lower/upper (bounds), got both; "
@@ -116,12 +154,12 @@ void bind_solver(nb::module_& m) {
              if (!bounded) {
                if (rate.is_none())
                  throw_invalid("Level: expected rate (equality rows) or lower/upper (bounds), got neither");
-               new (self) Level(std::move(Jm), as_vector(rate, "rate"), damping);
+               new (self) Level(std::move(Jm), vector_of(rate, "rate"), damping);
                return;
              }
              Eigen::VectorXd lo, hi;
-             if (!lower.is_none()) lo = as_vector(lower, "lower");
-             if (!upper.is_none()) hi = as_vector(upper, "upper");
+             if (!lower.is_none()) lo = vector_of(lower, "lower");
+             if (!upper.is_none()) hi = vector_of(upper, "upper");
              if (lo.size() == 0 && hi.size() == 0 && Jm.rows() > 0)
                throw_shape("Level: lower/upper: expected one value per Jacobian row, got empty arrays");
              if (lo.size() == 0 && hi.size() == 0) hi = Eigen::VectorXd::Constant(0, 0.0);

@@ -125,3 +125,35 @@ def test_rows_permuted_dropped_and_added_between_solves():
         check_same(a, general.solve(L), f"trial {trial}: general path")
         if trial % 2 == 0 and trial % 3 != 2:  # the same problem, rows in another order
             check_same(a, first, f"trial {trial}: permuted rows, same answer")
+
+
+def test_level_reads_every_array_form_alike():
+    # Level reads C-contiguous float64 arrays in place (bindings/bind_solver.cpp) and converts
+    # anything else: every form must give the same Jacobian and bounds, and bad values the
+    # same refusals
+    import pytest  # noqa: PLC0415
+
+    from teamstack.errors import ShapeError, TeamstackError  # noqa: PLC0415
+
+    rng = np.random.default_rng(5)
+    J = rng.normal(size=(7, 4))
+    lo, hi = -rng.random(7), rng.random(7)
+    wide = np.repeat(J, 2, axis=1)
+    forms = [J, np.asfortranarray(J), J.tolist(), wide[:, ::2], J.astype(">f8"), J.astype(np.float32)]
+    for F in forms:
+        want = np.asarray(F, dtype=np.float64)
+        for L in (ts.Level(F, lower=lo, upper=hi), ts.Level(F, hi)):
+            assert np.array_equal(L.jacobian, want)
+        L = ts.Level(F, lower=list(lo), upper=hi.astype(">f8"))
+        assert np.array_equal(L.lower, lo) and np.array_equal(L.upper, hi)
+    bad = J.copy()
+    bad[3, 2] = np.nan
+    with pytest.raises(TeamstackError, match="jacobian"):
+        ts.Level(bad, hi)
+    with pytest.raises(TeamstackError, match="jacobian"):
+        ts.Level(bad, lower=lo, upper=hi)
+    for shape in [(28,), (7, 2, 2)]:
+        with pytest.raises(ShapeError, match="jacobian"):
+            ts.Level(J.reshape(shape), hi)
+    with pytest.raises(ShapeError, match="lower"):
+        ts.Level(J, lower=np.zeros((7, 1)), upper=hi)

@@ -10,14 +10,15 @@ namespace teamstack {
 namespace {
 
 // True when none of the n values has all exponent bits set (±inf, NaN): integer operations
-// without an early exit, which the compiler vectorizes.
+// without an early exit, which the compiler vectorizes (on the high 32 bits, which hold the
+// exponent: 32-bit compares are in every x86-64's SSE2, 64-bit ones are not).
 bool all_finite(const double* p, Eigen::Index n) {
-  constexpr std::uint64_t kExponent = 0x7FF0000000000000ULL;
-  std::uint64_t bad = 0;
+  constexpr std::uint32_t kExponent = 0x7FF00000u;
+  std::uint32_t bad = 0;
   for (Eigen::Index i = 0; i < n; ++i) {
     std::uint64_t bits;
     std::memcpy(&bits, p + i, sizeof bits);
-    bad |= static_cast<std::uint64_t>((bits & kExponent) == kExponent);
+    bad |= static_cast<std::uint32_t>((static_cast<std::uint32_t>(bits >> 32) & kExponent) == kExponent);
   }
   return bad == 0;
 }

@@ -66,15 +66,17 @@ Level Level::bounds(Eigen::MatrixXd J, Eigen::VectorXd lower, Eigen::VectorXd up
   L.upper = std::move(upper);
   L.damping = d;
   if (!L.bounded()) throw_invalid("bounds: expected lower or upper bounds (one value per Jacobian row), got neither");
-  validate_levels({L});
+  validate_levels(&L, 1);  // in place (a list of it would copy the Jacobian)
   return L;
 }
 
-int validate_levels(const std::vector<Level>& levels) {
-  if (levels.empty()) throw_invalid("levels: expected at least one level, got none");
+int validate_levels(const std::vector<Level>& levels) { return validate_levels(levels.data(), levels.size()); }
+
+int validate_levels(const Level* levels, size_t count) {
+  if (count == 0) throw_invalid("levels: expected at least one level, got none");
   const Eigen::Index n = levels[0].jacobian.cols();
   if (n < 1) throw_shape("levels[0].jacobian: expected at least one column, got 0");
-  for (size_t k = 0; k < levels.size(); ++k) {
+  for (size_t k = 0; k < count; ++k) {
     const Level& L = levels[k];
     const Eigen::Index m = L.jacobian.rows();
     if (L.jacobian.cols() != n) {
@@ -448,49 +450,13 @@ HierarchyResult HierarchySolver::solve(const std::vector<Level>& levels) {
   return res;
 }
 
-// Whether the fast path may reuse the rows it built at the last solve (its `prepared`
-// argument; it rebuilds them anyway unless cache_prepared_ says they are those of these
-// levels): always for the prepared levels (their Jacobians are fixed; prepare() clears the
-// cache), and for levels passed in when their Jacobians are those of the last such solve.
-// Those are kept when they hold at most kKeepJacobians values (else no reuse). Whenever the
-// rows may have been built from other Jacobians, cache_prepared_ is cleared.
-namespace {
-constexpr size_t kKeepJacobians = size_t{1} << 20;
-}
-
-bool HierarchySolver::fast_rows_reusable(const std::vector<Level>& levels) {
-  if (in_prepared_) {
-    if (cache_owner_ != CacheOwner::prepared) cache_prepared_ = false;
-    cache_owner_ = CacheOwner::prepared;
-    return true;
-  }
-  bool same = cache_owner_ == CacheOwner::copy && cache_jacobians_.size() == levels.size();
-  for (size_t k = 0; same && k < levels.size(); ++k) {
-    const Eigen::MatrixXd &a = cache_jacobians_[k], &b = levels[k].jacobian;
-    same = a.rows() == b.rows() && a.cols() == b.cols() && std::equal(a.data(), a.data() + a.size(), b.data());
-  }
-  if (same) return true;
-  cache_prepared_ = false;
-  cache_owner_ = CacheOwner::none;
-  size_t values = 0;
-  for (const Level& L : levels) values += static_cast<size_t>(L.jacobian.size());
-  if (values > kKeepJacobians) {
-    std::vector<Eigen::MatrixXd>().swap(cache_jacobians_);
-    return false;
-  }
-  cache_jacobians_.resize(levels.size());
-  for (size_t k = 0; k < levels.size(); ++k) cache_jacobians_[k] = levels[k].jacobian;  // no allocation when shapes repeat
-  cache_owner_ = CacheOwner::copy;
-  return true;  // the rows are built from these levels now (cache_prepared_ is false)
-}
-
 void HierarchySolver::solve_unchecked(const std::vector<Level>& levels, HierarchyResult& res) {
   res.fast_path = false;
   res.least_violation = false;
   res.fast_path_fallback = false;
   for (const Level& L : levels)
     if (L.bounded()) {
-      if (solve_fast_path(levels, res, fast_rows_reusable(levels))) return;
+      if (solve_fast_path(levels, res)) return;
       solve_lexicographic(levels, res);
       return;
     }

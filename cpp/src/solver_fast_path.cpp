@@ -364,12 +364,56 @@ void HierarchySolver::fast_path_reports(const std::vector<Level>& levels, int ks
   }
 }
 
-bool HierarchySolver::solve_fast_path(const std::vector<Level>& levels, HierarchyResult& res, bool prepared) {
+// Whether the rows of levels 1 … k* (what fa_ and fj_ hold) equal, entry by entry, those
+// fa_ and fj_ were built from (push_dense_row: the nonzeros in column order). Exact, and no
+// copy of the Jacobians is kept; a moving stack differs early (its first changed row).
+bool HierarchySolver::fast_rows_match(const std::vector<Level>& levels, int ks) const {
+  if (fast_ks_ != ks || static_cast<int>(frow0_.size()) != ks + 1) return false;
+  const int n = static_cast<int>(levels[0].jacobian.cols());
+  if (fa_.cols != n || fj_.cols != n) return false;
+  auto same = [n](const SparseRows& S, int r0, const Eigen::MatrixXd& M) {
+    const Eigen::Index ld = M.rows();
+    for (int i = 0; i < static_cast<int>(ld); ++i) {
+      int e = S.start[static_cast<size_t>(r0 + i)];
+      const int e1 = S.start[static_cast<size_t>(r0 + i) + 1];
+      const double* a = M.data() + i;
+      for (int c = 0; c < n; ++c) {
+        const double v = a[static_cast<size_t>(c) * ld];
+        if (v == 0.0) continue;
+        if (e == e1 || S.index[static_cast<size_t>(e)] != c || S.value[static_cast<size_t>(e)] != v) return false;
+        ++e;
+      }
+      if (e != e1) return false;
+    }
+    return true;
+  };
+  for (int k = 0; k < ks; ++k) {
+    const Level& L = levels[static_cast<size_t>(k)];
+    if (frow0_[static_cast<size_t>(k) + 1] - frow0_[static_cast<size_t>(k)] != static_cast<int>(L.jacobian.rows()) ||
+        !same(fa_, frow0_[static_cast<size_t>(k)], L.jacobian))
+      return false;
+  }
+  const Level& E = levels[static_cast<size_t>(ks)];
+  return fj_.rows() == static_cast<int>(E.jacobian.rows()) && same(fj_, 0, E.jacobian);
+}
+
+bool HierarchySolver::solve_fast_path(const std::vector<Level>& levels, HierarchyResult& res) {
   if (!options_.fast_path) return false;
   const int ks = fast_path_level(levels);
   if (ks < 0) return false;
-  const bool reuse = prepared && cache_prepared_ && fast_ks_ == ks;
-  if (!reuse) cache_prepared_ = prepared;
+  // Reuse the rows (and what depends on them: the objective's factor, the QPs' Gram factors)
+  // for the prepared levels (their Jacobians are fixed; prepare() clears the cache), and for
+  // levels passed in whose rows equal those of the last such solve.
+  bool reuse;
+  if (in_prepared_) {
+    if (cache_owner_ != CacheOwner::prepared) cache_prepared_ = false;
+    cache_owner_ = CacheOwner::prepared;
+    reuse = cache_prepared_ && fast_ks_ == ks;
+  } else {
+    reuse = cache_owner_ == CacheOwner::copy && fast_rows_match(levels, ks);
+    cache_owner_ = CacheOwner::copy;
+  }
+  cache_prepared_ = in_prepared_;
   build_fast_rows(levels, ks, reuse);
   if (!fast_objective_) return false;
   load_fast_bounds(levels, ks);

@@ -232,7 +232,7 @@ class HierarchySolver {
 
   // Fast path (solver_fast_path.cpp): true when it gave the answer.
   /// prepared: called from solve_prepared() (what depends on the Jacobians may be reused).
-  bool solve_fast_path(const std::vector<Level>& levels, HierarchyResult& result, bool prepared);
+  bool solve_fast_path(const std::vector<Level>& levels, HierarchyResult& result);
   /// The fast path's steps.
   int fast_path_level(const std::vector<Level>& levels) const;  // k*, or -1: not applicable
   void build_fast_rows(const std::vector<Level>& levels, int ks, bool reuse);
@@ -272,12 +272,11 @@ class HierarchySolver {
   HierarchyResult prepared_result_;
   bool in_prepared_ = false;     // inside solve_prepared()
   bool cache_prepared_ = false;  // fa_, fj_ and qp_'s objective were built from prepared_
-  // Solves of levels passed in (solve(levels)): the Jacobians of the last one, kept when
-  // small, so that a stack whose Jacobians repeat reuses the fast path's rows as prepared
-  // levels do (solver.cpp, fast_rows_reusable).
-  std::vector<Eigen::MatrixXd> cache_jacobians_;
+  // Solves of levels passed in (solve(levels)): fa_ and fj_ were built from such levels, so
+  // a stack whose rows equal them entry by entry reuses them as prepared levels do
+  // (solver_fast_path.cpp, fast_rows_match).
   enum class CacheOwner { none, prepared, copy } cache_owner_ = CacheOwner::none;
-  bool fast_rows_reusable(const std::vector<Level>& levels);
+  bool fast_rows_match(const std::vector<Level>& levels, int ks) const;
 
   // Lexicographic path (some level has bounds), solver_active_set.cpp.
   void solve_lexicographic(const std::vector<Level>& levels, HierarchyResult& result);
@@ -331,5 +330,7 @@ HierarchyResult solve_hierarchy(const std::vector<Level>& levels, const SolverOp
 
 /// Validates a set of levels (same column count, matching rate sizes, finite, λ >= 0); returns n.
 int validate_levels(const std::vector<Level>& levels);
+/// The same for `count` levels from `levels`.
+int validate_levels(const Level* levels, size_t count);
 
 }  // namespace teamstack
