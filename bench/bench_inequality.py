@@ -1,6 +1,7 @@
 """Inequality levels: teamstack's lexicographic solve against DAQP's hierarchical mode.
 
     python bench/bench_inequality.py [--quick] [--batches B] [--sizes 10,30,100,300,1000] [--save] [--out PATH]
+        [--steps 150] [--moving-max 30] [--passes P] [--moving-only]
 
 Problems, built as the controller's limits and barrier rows are (docs/design.md#inequalities):
 
@@ -45,6 +46,20 @@ teamstack plain, which path
 answered (fast / general), the rows per level, the largest difference of
 per-level violation ‖w_k‖ between the two. A fit of log time against log N over
 the sizes >= 30 gives the exponent of each family.
+
+Second table, a moving sequence (what a control loop solves): from "3 robots" and
+"crowd N" (N <= --moving-max), the robots are moved by the answers for --steps steps of
+dt = 0.033 s and the levels rebuilt at each step (the barrier rows that cannot bind are
+left out, so the barrier row count changes from step to step). Every step's problem is
+then solved in order, per pass:
+
+* teamstack: new `Level`s from the step's arrays and the plain `solve_hierarchy(levels)`
+  (its per-thread solver warm from the last step: docs/design.md#fast-path, "Warm start");
+* DAQP: one `daqp.Model` per row-count shape, set up on that shape's first step of the
+  pass, then `update(A=, bupper=, blower=)` + `solve()` (the data of the step).
+
+Columns: the best of the passes (min over passes of µs per step, Python loop included),
+the ratio, how many steps took the least-violation step, the largest |Δq̇| between the two.
 """
 
 from __future__ import annotations
@@ -199,6 +214,81 @@ def daqp_run(levels):
     return call, np.asarray(x), f"exitflag {ef}, {info['iterations']} iterations"
 
 
+def moving_sequence(ts, problem, steps, dt=0.033):
+    """The levels (name, J, lower, upper) of each step of a run moved by teamstack's answers."""
+    p, goals, obst = problem
+    p = p.copy()
+    seq = []
+    for _ in range(steps):
+        lv = [x for x in levels_of(p, goals, obst) if x[1].shape[0]]
+        seq.append(lv)
+        p = p + dt * ts.solve_hierarchy(ts_levels(ts, lv)).qdot.reshape(-1, 2)
+    return seq
+
+
+def ts_levels(ts, lv):
+    return [ts.Level(J, lower=lo, upper=hi) if name != "goal" else ts.Level(J, lo) for name, J, lo, hi in lv]
+
+
+def moving_passes(ts, seq, passes):
+    """Best µs per step of each method over interleaved passes, the answers, the LV steps."""
+    import daqp  # noqa: PLC0415
+    import time  # noqa: PLC0415
+    best = {"teamstack": np.inf, "daqp": np.inf}
+    xs: list = []
+    xd: list = []
+    least = 0
+    for _ in range(passes):
+        t0 = time.perf_counter()
+        xs = [ts.solve_hierarchy(ts_levels(ts, lv)).qdot for lv in seq]
+        best["teamstack"] = min(best["teamstack"], (time.perf_counter() - t0) / len(seq))
+        models: Dict[Any, Any] = {}
+        t0 = time.perf_counter()
+        xd = []
+        for lv in seq:
+            A = np.ascontiguousarray(np.vstack([J for _, J, _, _ in lv]))
+            lo = np.concatenate([low for _, _, low, _ in lv])
+            hi = np.concatenate([h for _, _, _, h in lv])
+            bl = np.where(np.isinf(lo), -1e30, lo)
+            bu = np.where(np.isinf(hi), 1e30, hi)
+            model = models.get(A.shape)
+            if model is None:
+                model = models[A.shape] = daqp.Model()
+                sense = np.ascontiguousarray(np.where(lo == hi, 5, 0).astype(np.intc))
+                ends = np.cumsum([J.shape[0] for _, J, _, _ in lv])
+                bp = np.ascontiguousarray(np.concatenate([[0], ends]).astype(np.intc))
+                model.setup(np.eye(A.shape[1]), np.zeros(A.shape[1]), A, bu, bl, sense, break_points=bp)
+            else:
+                model.update(A=A, bupper=bu, blower=bl)
+            xd.append(np.asarray(model.solve()[0]))
+        best["daqp"] = min(best["daqp"], (time.perf_counter() - t0) / len(seq))
+    for lv in seq:
+        least += ts.HierarchySolver().solve(ts_levels(ts, lv)).least_violation
+    dx = max(float(np.max(np.abs(a - b))) for a, b in zip(xs, xd))
+    return best, dx, least
+
+
+def moving_table(ts, args):
+    sizes = [N for N in [int(v) for v in (args.sizes or "10,30").split(",")] if N <= args.moving_max]
+    problems = [("3 robots", problem_three(args.seed))] + [(f"crowd {N}", problem_crowd(N, args.seed)) for N in sizes]
+    passes = args.passes or (3 if args.quick else 7)
+    lines = ["", f"## Moving sequence: {args.steps} steps (dt = 0.033 s), new Levels each step; "
+             f"best of {passes} passes",
+             "", "| problem | n | barrier rows (min-max) | row-count shapes | least-violation steps "
+             "| teamstack µs/step | DAQP µs/step | DAQP / teamstack | max abs(Δq̇) |",
+             "|---|---:|---|---:|---:|---:|---:|---:|---:|"]
+    for name, problem in problems:
+        seq = moving_sequence(ts, problem, args.steps)
+        best, dx, least = moving_passes(ts, seq, passes)
+        nb = [lv[1][1].shape[0] if len(lv) == 3 else 0 for lv in seq]
+        shapes = len({tuple(J.shape[0] for _, J, _, _ in lv) for lv in seq})
+        lines.append(f"| {name} | {2 * len(problem[0])} | {min(nb)}-{max(nb)} | {shapes} | {least} "
+                     f"| {best['teamstack'] * 1e6:.1f} | {best['daqp'] * 1e6:.1f} "
+                     f"| {best['daqp'] / best['teamstack']:.2f} | {dx:.1e} |")
+        print(lines[-1], flush=True)
+    return lines
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--quick", action="store_true", help="fewer batches, sizes up to 300")
@@ -207,6 +297,10 @@ def main():
     ap.add_argument("--daqp-max", type=int, default=300, help="largest crowd timed with DAQP")
     ap.add_argument("--general-max", type=int, default=100, help="largest crowd timed with the general path / cold")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--steps", type=int, default=150, help="steps of the moving sequence")
+    ap.add_argument("--moving-max", type=int, default=30, help="largest crowd of the moving-sequence table")
+    ap.add_argument("--moving-only", action="store_true", help="only the moving-sequence table")
+    ap.add_argument("--passes", type=int, default=None, help="passes of the moving sequence (default 7, --quick 3)")
     ap.add_argument("--save", action="store_true")
     ap.add_argument("--out", type=Path, default=Path(__file__).resolve().parent / "results" / "inequality.md")
     args = ap.parse_args()
@@ -229,8 +323,8 @@ def main():
               "|---|---:|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|---:|"]
     fam_t: Dict[str, Dict[int, float]] = {"crowd": {}, "packed": {}}
     notes = []
-    problems = [("3 robots", problem_three(args.seed))]
-    for N in sizes:
+    problems = [] if args.moving_only else [("3 robots", problem_three(args.seed))]
+    for N in [] if args.moving_only else sizes:
         problems += [(f"crowd {N}", problem_crowd(N, args.seed)), (f"packed {N}", problem_packed(N, args.seed))]
     for name, (p, goals, obst) in problems:
         levels = levels_of(p, goals, obst)
@@ -292,6 +386,8 @@ def main():
         if len(big) >= 2:
             e = np.polyfit(np.log(big), np.log([tt[N] for N in big]), 1)[0]
             lines.append(f"- fitted exponent of the prepared {fam} solve over N = {big}: {e:.2f}")
+    if have_daqp:
+        lines += moving_table(ts, args)
     lines += ["", "Notes:"] + [f"- {s}" for s in notes]
     report = "\n".join(lines) + "\n"
     print()
