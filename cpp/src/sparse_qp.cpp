@@ -479,8 +479,12 @@ void SparseQP::warm_from_content(const SparseRows& A, const double* lo, const do
     }
     ++left;
   }
+  // The search by pattern: a pass over the rows' column indices, and row comparisons within
+  // a budget of a few per row, so that rows sharing one pattern (dense rows) cost about one
+  // pass over A, not one per held row; past the budget the rows found so far are the start.
   const int mc = options_.match_columns < 0 ? A.cols : options_.match_columns;
-  for (int r = 0; left > 0 && r < m; ++r) {
+  long budget = 4L * (static_cast<long>(m) + cnt);
+  for (int r = 0; left > 0 && budget > 0 && r < m; ++r) {
     if (std::isinf(lo[r]) && std::isinf(hi[r])) continue;
     // the pattern's hash first (cheap); entries only when a remembered row has it
     unsigned long long h = 0;
@@ -496,6 +500,7 @@ void SparseQP::warm_from_content(const SparseRows& A, const double* lo, const do
     match_entries(A, r, h);
     for (; q >= 0; q = ws_next_[static_cast<size_t>(q)]) {
       if (ws_hash_[static_cast<size_t>(q)] != h || match_cos_[static_cast<size_t>(q)] > 1.0) continue;
+      --budget;
       const double cs = held_cosine(q, k);
       const double best = match_cos_[static_cast<size_t>(q)];
       if (cs > best || (cs == best && r == ws_row_[static_cast<size_t>(q)])) {

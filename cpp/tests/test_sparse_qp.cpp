@@ -340,6 +340,36 @@ static void warm_start_by_content() {
       one_iteration += rw.iterations == 1;
     }
   }
+  // Dense rows (one pattern for all): the search by pattern within its budget; a coupled
+  // objective (J not the identity); rows turned, permuted and resized between solves.
+  {
+    const int n = 6;
+    Eigen::MatrixXd Jd = Eigen::MatrixXd::NullaryExpr(n + 2, n, [&]() { return N01(gen); });
+    SparseQP dense;
+    CHECK(dense.set_objective(csr(Jd)), "dense objective accepted");
+    Eigen::MatrixXd A = Eigen::MatrixXd::NullaryExpr(40, n, [&]() { return N01(gen); });
+    for (int step = 0; step < 30; ++step) {
+      A += 0.03 * Eigen::MatrixXd::NullaryExpr(A.rows(), n, [&]() { return N01(gen); });
+      std::vector<int> perm(static_cast<size_t>(A.rows()));
+      for (size_t i = 0; i < perm.size(); ++i) perm[i] = static_cast<int>(i);
+      std::shuffle(perm.begin(), perm.end(), gen);
+      const int m = static_cast<int>(A.rows()) - (step % 3 == 0 ? 3 : 0);
+      Eigen::MatrixXd B(m, n);
+      for (int i = 0; i < m; ++i) B.row(i) = A.row(perm[static_cast<size_t>(i)]);
+      A = B;
+      Eigen::VectorXd lo = Eigen::VectorXd::Constant(m, -inf), hi = Eigen::VectorXd::Constant(m, 0.3);
+      const Eigen::VectorXd t = Eigen::VectorXd::NullaryExpr(n + 2, [&]() { return 3.0 * N01(gen); });
+      SparseQP fresh;
+      CHECK(fresh.set_objective(csr(Jd)), "dense objective accepted (fresh)");
+      Eigen::VectorXd xw(n), xf(n);
+      SparseQPReport rw, rf;
+      const SparseRows R = csr(B);
+      const bool ow = dense.solve(R, lo.data(), hi.data(), t.data(), xw.data(), rw);
+      const bool of = fresh.solve(R, lo.data(), hi.data(), t.data(), xf.data(), rf);
+      CHECK(ow && of && (xw - xf).norm() < 1e-10 * (1.0 + xf.norm()),
+            "dense rows: warm x = fresh x (step " + std::to_string(step) + ")");
+    }
+  }
   CHECK(permutation_steps == 12 && one_iteration == permutation_steps,
         "permuted rows: the warm start finds the held rows (" + std::to_string(one_iteration) + " of " +
             std::to_string(permutation_steps) + " in one iteration)");
