@@ -422,10 +422,11 @@ bool BlockQPSolver::subproblem(const BlockQP& p) {
 
 // ---- the iteration ----------------------------------------------------------------------------
 
-// The rows with λ > 0 form P (less those that make it dependent, and those whose exact
-// multiplier is not positive); λ_P becomes the exact solution of M_PP λ_P = d_P, λ = 0 off P.
-// Returns 1 when that satisfies the KKT conditions (every other row holds), 0 when not (λ, P
-// and x are then a dual-feasible start), −1 at the iteration cap.
+// The rows with λ > 0 form P (less those that make it dependent); λ_P becomes the exact
+// solution of M_PP λ_P = d_P, λ = 0 off P. Returns 1 when that satisfies the KKT conditions
+// (every multiplier positive, every other row holds), 0 when not (solve() then goes on from the
+// warm multipliers on P, psave_/lsave_, whose factorization is the current base), −1 at the
+// iteration cap.
 int BlockQPSolver::polish(const BlockQP& p, double* x) {
   const size_t m = U(p.rows());
   P_.clear();
@@ -461,15 +462,15 @@ int BlockQPSolver::polish(const BlockQP& p, double* x) {
       P_.resize(w);
       continue;
     }
-    size_t w = 0;
-    for (size_t k = 0; k < P_.size(); ++k) {
-      const auto iu = U(P_[k]);
-      if (z_[iu] > 0.0) P_[w++] = P_[k];
-      else inP_[iu] = 0;
-    }
-    const bool done = w == P_.size();
-    P_.resize(w);
-    if (done) break;
+    // A nonpositive multiplier: the warm rows do not solve this step. Dropping those rows and
+    // solving again almost never does either (it leaves many rows violated).
+    for (int i : P_)
+      if (!(z_[U(i)] > 0.0)) {
+        for (size_t r = 0; r < m; ++r)
+          if (!inP_[r]) lam_[r] = 0.0;
+        return 0;
+      }
+    break;
   }
   for (size_t i = 0; i < m; ++i) lam_[i] = inP_[i] ? z_[i] : 0.0;
   primal(p, x);
