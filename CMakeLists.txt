@@ -62,6 +62,7 @@ add_library(teamstack_core STATIC
   cpp/src/controller_fast.cpp
   cpp/src/controller_pairs.cpp
   cpp/src/block_qp.cpp
+  cpp/src/sparse_ldlt.cpp
 )
 add_library(teamstack::core ALIAS teamstack_core)
 target_include_directories(teamstack_core PUBLIC

@@ -28,12 +28,15 @@ namespace detail {
 namespace {
 constexpr int kPool = 32;          // cached update columns per base
 constexpr int kMaxUpdates = 16;    // joined plus left rows on one base
+static_assert(kMaxUpdates <= BlockQPSolver::kSchurMax, "the Schur complement's storage");
 constexpr int kMaxTests = 4;       // violated rows tested per round (joins and exchanges)
 constexpr int kMaxExchanges = kMaxTests, kMaxJoins = kMaxTests;
 constexpr size_t kSorted = 64;     // violated rows put in order per round
 constexpr int kTested = 16;        // K⁻¹ columns of tested rows kept for their update slots
 inline size_t U(int i) { return static_cast<size_t>(i); }
 }  // namespace
+
+BaseObserver base_observer = nullptr;
 
 void BlockQP::clear(int nrobots) {
   robots = nrobots;
@@ -116,8 +119,9 @@ void BlockQPSolver::primal(const BlockQP& p, double* x) const {
 
 // ---- base factorization -------------------------------------------------------------------
 
-// B = P_: K = M_BB factored. False when K is singular (dep_: the rows with a pivot at most
-// 1e-12 of the largest, in elimination order) or the factorization fails.
+// B = P_: K = M_BB factored (sparse_ldlt.hpp: grown once, no allocation when warm). False when
+// K is singular (dep_: the rows with a pivot at most 1e-12 of the largest, in P's order) or
+// the factorization fails.
 bool BlockQPSolver::factor_base(const BlockQP& p) {
   ++factorizations_;
   ++base_id_;
@@ -170,19 +174,21 @@ bool BlockQPSolver::factor_base(const BlockQP& p) {
       }
     }
   }
-  // Ordering: AMD on the first base of this solve, kept as a rank per row; later bases factor
+  // Ordering: minimum degree on the first base of this solve (the pattern of M_BB is the union
+  // of one clique per robot, its rows: the buckets), kept as a rank per row; later bases factor
   // in rank order (rows new since then last), so the ordering is not recomputed.
   ord_.resize(U(np));
+  const bool fresh_order = !rank_valid_;
+  if (!rank_valid_ || base_observer) {
+    bucket_rows_.resize(bucket_.size());
+    for (size_t u = 0; u < bucket_.size(); ++u) bucket_rows_[u] = bucket_[u] / 2;
+  }
   if (!rank_valid_) {
-    M_.resize(np, np);
-    M_.setFromTriplets(trip_.begin(), trip_.end());
-    full_ = M_.selfadjointView<Eigen::Lower>();
-    Eigen::AMDOrdering<int> amd;
-    amd(full_, amd_pinv_);
-    const auto& pinv = amd_pinv_.indices();
+    order_tmp_.resize(U(np));
+    ldl_.minimum_degree(np, nr, bucket_start_.data(), bucket_rows_.data(), order_tmp_.data());
     for (int k = 0; k < np; ++k) {
-      ord_[U(pinv[k])] = k;
-      rank_[U(P_[U(pinv[k])])] = k;
+      ord_[U(order_tmp_[U(k)])] = k;
+      rank_[U(P_[U(order_tmp_[U(k)])])] = k;
     }
     nranked_ = np;
     rank_valid_ = true;
@@ -199,21 +205,18 @@ bool BlockQPSolver::factor_base(const BlockQP& p) {
     for (int u = 0; u < np; ++u)
       if (rank_[U(P_[U(u)])] >= nranked_) ord_[U(u)] = k++;
   }
-  for (auto& t : trip_) {
-    const int a = ord_[U(t.row())], b = ord_[U(t.col())];
-    t = Eigen::Triplet<double>(std::max(a, b), std::min(a, b), t.value());
-  }
-  M_.resize(np, np);
-  M_.setFromTriplets(trip_.begin(), trip_.end());
-  ldlt_.analyzePattern(M_);
-  ldlt_.factorize(M_);
-  if (ldlt_.info() != Eigen::Success) return false;
-  const auto& D = ldlt_.vectorD();
+  // a pivot at round-off level (at most 1e-14 of the largest diagonal entry) is dropped, the
+  // later rows see that row removed; dropped or not, a pivot at most 1e-12 of the largest marks
+  // a dependent row
+  if (base_observer)
+    base_observer(np, trip_.data(), trip_.size(), nr, bucket_start_.data(), bucket_rows_.data(), ord_.data(), P_.data(),
+                  fresh_order);
+  if (!ldl_.factor(np, trip_.data(), trip_.size(), ord_.data())) return false;
   double dmax = 0.0;
-  for (int k = 0; k < np; ++k) dmax = std::max(dmax, std::abs(D[k]));
+  for (int k = 0; k < np; ++k) dmax = std::max(dmax, std::abs(ldl_.pivot(k)));
   if (!(dmax > 0.0)) return false;
   for (int k = 0; k < np; ++k)
-    if (!(D[ord_[U(k)]] > 1e-12 * dmax)) dep_.push_back(P_[U(k)]);
+    if (!(ldl_.pivot(ord_[U(k)]) > 1e-12 * dmax)) dep_.push_back(P_[U(k)]);
   if (!dep_.empty()) return false;
   std::vector<double>& rhs = sys_a_;
   rhs.resize(U(np));
@@ -225,13 +228,7 @@ bool BlockQPSolver::factor_base(const BlockQP& p) {
   return true;
 }
 
-void BlockQPSolver::base_solve(const double* rhs, double* out) {
-  const auto nb = static_cast<Eigen::Index>(nb_);
-  perm_rhs_.resize(nb);
-  for (Eigen::Index k = 0; k < nb; ++k) perm_rhs_[ord_[U(static_cast<int>(k))]] = rhs[k];
-  perm_sol_ = ldlt_.solve(perm_rhs_);
-  for (Eigen::Index k = 0; k < nb; ++k) out[k] = perm_sol_[ord_[U(static_cast<int>(k))]];
-}
+void BlockQPSolver::base_solve(const double* rhs, double* out) { ldl_.solve(rhs, out); }
 
 // ---- the current working set ----------------------------------------------------------------
 

@@ -19,12 +19,21 @@
 
 #include <Eigen/Core>
 #include <Eigen/LU>
-#include <Eigen/OrderingMethods>
-#include <Eigen/SparseCholesky>
 #include <Eigen/SparseCore>
+
+#include "sparse_ldlt.hpp"
 
 namespace teamstack {
 namespace detail {
+
+/// Benchmarks only (bench/ext): when set, called with every base matrix a block QP factors,
+/// before it is factored: order n, its entries (lower triangle, base positions), its pattern
+/// as cliques (one per robot: base positions), the elimination position of each row, the
+/// rows' indices in the problem and whether the order is new (a solve's first base). Set it
+/// only while no controller steps on another thread.
+using BaseObserver = void (*)(int n, const Eigen::Triplet<double>* entries, size_t count, int ncliques,
+                              const int* start, const int* idx, const int* pos, const int* rows, bool fresh);
+extern BaseObserver base_observer;
 
 struct BlockQP {
   int robots = 0;
@@ -41,6 +50,8 @@ struct BlockQP {
 
 class BlockQPSolver {
  public:
+  /// Rows of the Schur complement's storage (block_qp.cpp's kMaxUpdates is at most this).
+  static constexpr int kSchurMax = 16;
   /// x: 2 x robots. True when the KKT conditions hold to round-off (checked on every row).
   bool solve(const BlockQP& p, double* x, int max_iterations);
   void reset_warm_start() { warm_.clear(); }
@@ -89,13 +100,10 @@ class BlockQPSolver {
   // base
   bool have_base_ = false;
   int nb_ = 0;
-  std::vector<int> base_rows_, basepos_, bucket_start_, bucket_, pos_, rank_, ord_, order_tmp_;
+  std::vector<int> base_rows_, basepos_, bucket_start_, bucket_, bucket_rows_, pos_, rank_, ord_, order_tmp_;
   std::vector<double> u0_;
-  std::vector<Eigen::Triplet<double>> trip_;
-  Eigen::SparseMatrix<double> M_, full_;
-  Eigen::PermutationMatrix<Eigen::Dynamic, Eigen::Dynamic, int> amd_pinv_;
-  Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>, Eigen::Lower, Eigen::NaturalOrdering<int>> ldlt_;
-  Eigen::VectorXd perm_rhs_, perm_sol_;
+  std::vector<Eigen::Triplet<double>> trip_;  ///< M_BB's entries (lower triangle, base positions)
+  SparseLDLT ldl_;                            ///< K in the order ord_ (its buffers grow once)
   bool rank_valid_ = false;
   int nranked_ = 0;  ///< rows ranked by the first base's ordering (ranks 0 … nranked_ − 1)
   // updates on the base: joined rows A, left base positions R, cached columns per base
@@ -109,10 +117,13 @@ class BlockQPSolver {
   std::vector<int> tcol_row_;
   int tcol_next_ = 0, tcol_base_ = -1, base_id_ = 0;
   int slots_ = 0;
-  Eigen::MatrixXd S_;
-  Eigen::PartialPivLU<Eigen::MatrixXd> lu_;
+  // the Schur complement, held in place (no heap)
+  using SchurMatrix = Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, 0, kSchurMax, kSchurMax>;
+  using SchurVector = Eigen::Matrix<double, Eigen::Dynamic, 1, 0, kSchurMax, 1>;
+  SchurMatrix S_;
+  Eigen::PartialPivLU<SchurMatrix> lu_;
   int nupd_ = 0;  ///< |A| + |R| of the current system
-  Eigen::VectorXd srhs_, ssol_;
+  SchurVector srhs_, ssol_;
   std::vector<double> sys_a_, sys_b_;
   // exchange rounds
   std::vector<int> eta_pos_, joins_, touch_, loc_;

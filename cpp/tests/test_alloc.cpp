@@ -9,7 +9,9 @@
 
 #include <cmath>
 
+#include "../src/sparse_ldlt.hpp"
 #include "teamstack/controller.hpp"
+#include "teamstack/models.hpp"
 #include "teamstack/solver.hpp"
 #include "teamstack/sparse_qp.hpp"
 #include "teamstack/tasks.hpp"
@@ -162,6 +164,119 @@ int main() {
     std::printf("SparseQP: %ld allocations in 100 solves (last: %d iterations, %zu rows held)\n", a, rep.iterations,
                 rep.rows.size());
     failures += a != 0;
+  }
+  // The crowd path (block QP, docs/design.md#crowds): a PairAvoidanceSet in barrier form, Create
+  // wheel and acceleration limits, a goal per robot (bench/bench_crowd.py's crowd), 36 robots on
+  // a jittered grid each heading for the opposite point, so they jam in the middle. Each step
+  // with active rows refactors the base of the block QP's working set (its first subproblem is
+  // factored, later ones often too). The closed loop's states are recorded, the controller is
+  // run through them once to warm, then through the same states again: nothing allocated.
+  {
+    const int N = 36, steps = 120;
+    const double dt = 0.033;
+    Controller c(N);
+    c.add_level(0.0);
+    c.add_level(0.0);
+    const RobotParams rp = RobotParams::preset("create2");
+    c.set_robot_model(-1, rp);
+    RobotLimits lim;
+    lim.max_acceleration = 1.0;
+    c.set_limits(-1, lim);
+    TaskOptions bo;
+    bo.barrier = true;
+    bo.gamma = 2.0;
+    c.add_task(std::make_shared<PairAvoidanceSetTask>(std::vector<int>{}, 0.05, std::vector<double>{rp.footprint_radius()},
+                                                      "apart"),
+               1, bo);
+    Eigen::VectorXd q(2 * N), th(N);
+    for (int i = 0; i < N; ++i) {
+      q[2 * i] = 0.6 * (i % 6 - 2.5) + 0.05 * std::sin(1.7 * i);
+      q[2 * i + 1] = 0.6 * (i / 6 - 2.5) + 0.05 * std::cos(2.3 * i);
+    }
+    for (int i = 0; i < N; ++i) {
+      TaskOptions go;
+      go.gain = Gain::constant(1.0);
+      c.add_task(std::make_shared<GoalTask>(i, Path::fixed({-q[2 * i], -q[2 * i + 1]}), "g" + std::to_string(i)), 2, go);
+      th[i] = std::atan2(-2.0 * q[2 * i + 1], -2.0 * q[2 * i]);
+    }
+    const Eigen::VectorXd goal = -q;
+    std::vector<Eigen::VectorXd> qs, ths;
+    Eigen::VectorXd u(2 * N);
+    int fast = 0, fallbacks = 0, at_limit = 0, barrier_rows = 0;  // at_limit: commands held back
+    for (int k = 0; k < steps; ++k) {  // the closed loop: the states to replay
+      qs.push_back(q);
+      ths.push_back(th);
+      c.step(dt * k, q.data(), u.data(), th.data());
+      const StepDiagnostics& d = c.diagnostics();
+      fast += d.fast_groups;
+      fallbacks += d.fast_fallbacks;
+      barrier_rows += d.barrier_rows;
+      for (int i = 0; i < N; ++i) {
+        // held back by a limit or barrier row (the goal alone asks for q̇ = goal − q): the block
+        // QP has active rows, so its warm working set is factored
+        if (std::hypot(u[2 * i], u[2 * i + 1]) < 0.5 * std::hypot(goal[2 * i] - q[2 * i], goal[2 * i + 1] - q[2 * i + 1])) ++at_limit;
+        if (std::hypot(u[2 * i], u[2 * i + 1]) > 1e-3) th[i] = std::atan2(u[2 * i + 1], u[2 * i]);
+      }
+      q += dt * u;
+    }
+    auto run = [&] {
+      for (int k = 0; k < steps; ++k) c.step(dt * k, qs[static_cast<size_t>(k)].data(), u.data(), ths[static_cast<size_t>(k)].data());
+    };
+    run();  // warm
+    const long before = g_allocations.load();
+    run();
+    const long a = g_allocations.load() - before;
+    std::printf("crowd of %d robots (block QP: %d fast groups, %d fallbacks, %d barrier rows, %d commands held "
+                "back by active rows in %d steps): %ld allocations replaying the %d steps\n",
+                N, fast, fallbacks, barrier_rows, at_limit, steps, a, steps);
+    failures += a != 0 || fast < steps || at_limit == 0 || barrier_rows == 0;
+  }
+  // The sparse LDLᵀ on its own: 50 random patterns of different sizes ordered, factored and
+  // solved once to grow the buffers, then the same again, largest first: nothing allocated.
+  {
+    detail::SparseLDLT f;
+    std::vector<Eigen::Triplet<double>> t;
+    std::vector<int> start, idx, order, pos;
+    std::vector<double> b, x;
+    t.reserve(4096);
+    start.reserve(1024);
+    idx.reserve(4096);
+    auto run = [&](int n, int seed) {
+      unsigned s = static_cast<unsigned>(seed) * 2654435761u + 1u;
+      auto rnd = [&] { return s = s * 1664525u + 1013904223u; };
+      t.clear();
+      start.assign(1, 0);
+      idx.clear();
+      for (int i = 0; i < n; ++i) {
+        double diag = 1.0;
+        for (int e = 0; e < 3; ++e) {
+          const int j = static_cast<int>(rnd() % static_cast<unsigned>(n));
+          if (j == i) continue;
+          t.emplace_back(i, j, -0.25);
+          diag += 0.25;
+          idx.push_back(i);
+          idx.push_back(j);
+          start.push_back(static_cast<int>(idx.size()));
+        }
+        t.emplace_back(i, i, diag + 1.0);  // diagonally dominant: SPD (the mirror entries add up)
+      }
+      order.resize(static_cast<size_t>(n));
+      pos.resize(static_cast<size_t>(n));
+      b.assign(static_cast<size_t>(n), 1.0);
+      x.resize(static_cast<size_t>(n));
+      f.minimum_degree(n, static_cast<int>(start.size()) - 1, start.data(), idx.data(), order.data());
+      for (int k = 0; k < n; ++k) pos[static_cast<size_t>(order[static_cast<size_t>(k)])] = k;
+      const bool ok = f.factor(n, t.data(), t.size(), pos.data());
+      f.solve(b.data(), x.data());
+      return ok && f.dropped() == 0;
+    };
+    bool ok = true;
+    for (int k = 0; k < 50; ++k) ok = run(100 + 6 * k, k) && ok;  // the buffers grow to the largest
+    const long before = g_allocations.load();
+    for (int k = 49; k >= 0; --k) ok = run(100 + 6 * k, k) && ok;
+    const long a = g_allocations.load() - before;
+    std::printf("SparseLDLT: %ld allocations in 50 orderings, factorizations and solves\n", a);
+    failures += a != 0 || !ok;
   }
   std::printf("%d failures\n", failures);
   return failures == 0 ? 0 : 1;
