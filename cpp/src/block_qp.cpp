@@ -205,12 +205,12 @@ bool BlockQPSolver::factor_base(const BlockQP& p) {
     for (int u = 0; u < np; ++u)
       if (rank_[U(P_[U(u)])] >= nranked_) ord_[U(u)] = k++;
   }
-  // a pivot at round-off level (at most 1e-14 of the largest diagonal entry) is dropped, the
-  // later rows see that row removed; dropped or not, a pivot at most 1e-12 of the largest marks
-  // a dependent row
   if (base_observer)
     base_observer(np, trip_.data(), trip_.size(), nr, bucket_start_.data(), bucket_rows_.data(), ord_.data(), P_.data(),
                   fresh_order);
+  // a pivot at round-off level (at most 1e-14 of the largest diagonal entry) is dropped, the
+  // later rows see that row removed; dropped or not, a pivot at most 1e-12 of the largest marks
+  // a dependent row
   if (!ldl_.factor(np, trip_.data(), trip_.size(), ord_.data())) return false;
   double dmax = 0.0;
   for (int k = 0; k < np; ++k) dmax = std::max(dmax, std::abs(ldl_.pivot(k)));
