@@ -1,9 +1,10 @@
 // The controller's block QP (block_qp.hpp): dual active set, sparse LDLᵀ of a base working
 // set with Schur-complement updates for the rows that join and leave.
 //
-// Notation. Rows i with g_iᵀx ≥ c_i, w_i = H⁻¹g_i (4 numbers: the two robots), M_ij = g_iᵀw_j,
-// d_i = c_i − g_iᵀv. With λ ≥ 0 the primal point is x = v + Σ λ_i w_i and the slack of row i
-// is s_i = g_iᵀx − c_i = (Mλ − d)_i, the gradient of the dual objective ½λᵀMλ − dᵀλ.
+// Notation. Rows i with g_iᵀx + μ_i λ_i ≥ c_i (μ_i = 0: hard), w_i = H⁻¹g_i (4 numbers: the
+// two robots), M_ij = g_iᵀw_j + μ_i [i = j], d_i = c_i − g_iᵀv. With λ ≥ 0 the primal point is
+// x = v + Σ λ_i w_i and the slack of row i is s_i = g_iᵀx + μ_i λ_i − c_i = (Mλ − d)_i, the
+// gradient of the dual objective ½λᵀMλ − dᵀλ.
 // The working set P holds the rows with λ > 0; its subproblem is M_PP z = d_P.
 //
 // Base and updates. K = M_BB is factored (sparse LDLᵀ, ordered by AMD once per solve and in
@@ -46,6 +47,7 @@ void BlockQP::clear(int nrobots) {
   rb.clear();
   g.clear();
   c.clear();
+  mu.clear();
   key.clear();
 }
 
@@ -57,12 +59,13 @@ void BlockQP::add(int a, double ax, double ay, int b, double bx, double by, doub
   g.push_back(b >= 0 ? bx : 0.0);
   g.push_back(b >= 0 ? by : 0.0);
   c.push_back(bound);
+  mu.push_back(0.0);
   key.push_back(k);
 }
 
-// M_ij = g_iᵀ H⁻¹ g_j (nonzero only when rows i and j share a robot).
+// M_ij = g_iᵀ H⁻¹ g_j + μ_i [i = j] (nonzero only when rows i and j share a robot).
 double BlockQPSolver::cross(const BlockQP& p, size_t i, size_t j) const {
-  double m = 0.0;
+  double m = i == j ? p.mu[i] : 0.0;
   const int ri[2] = {p.ra[i], p.rb[i]}, rj[2] = {p.ra[j], p.rb[j]};
   for (int a = 0; a < 2; ++a)
     for (int b = 0; b < 2; ++b)
@@ -92,6 +95,11 @@ double BlockQPSolver::slack_of(const BlockQP& p, const double* x, size_t i, doub
   if (b >= 0) {
     s += gi[2] * x[2 * b] + gi[3] * x[2 * b + 1];
     scale += std::abs(gi[2] * x[2 * b]) + std::abs(gi[3] * x[2 * b + 1]);
+  }
+  if (p.mu[i] > 0.0) {  // a soft row's slack w_i = μ_i λ_i
+    const double wi = p.mu[i] * lam_[i];
+    s += wi;
+    scale += std::abs(wi);
   }
   return s - p.c[i];
 }
@@ -174,6 +182,8 @@ bool BlockQPSolver::factor_base(const BlockQP& p) {
       }
     }
   }
+  for (int k = 0; k < np; ++k)  // soft rows: M + diag(μ)
+    if (p.mu[U(P_[U(k)])] > 0.0) trip_.emplace_back(k, k, p.mu[U(P_[U(k)])]);
   // Ordering: minimum degree on the first base of this solve (the pattern of M_BB is the union
   // of one clique per robot, its rows: the buckets), kept as a rank per row; later bases factor
   // in rank order (rows new since then last), so the ordering is not recomputed.
@@ -245,6 +255,7 @@ void BlockQPSolver::mcol(const BlockQP& p, size_t j, double* rhs) const {
       rhs[k] += gk[0] * wj[0] + gk[1] * wj[1];
     }
   }
+  if (basepos_[j] >= 0) rhs[basepos_[j]] += p.mu[j];  // j a base row that left: M_jj
   for (size_t q = 0; q < A_.size(); ++q) rhs[U(nb_) + q] = cross(p, U(A_[q]), j);
 }
 
@@ -723,7 +734,7 @@ bool BlockQPSolver::solve(const BlockQP& p, double* x, int max_iterations) {
       gw += gi[2 * s] * wi[2 * s] + gi[2 * s + 1] * wi[2 * s + 1];
     }
     d_[i] = p.c[i] - gv;
-    mii_[i] = gw;
+    mii_[i] = gw + p.mu[i];
     if (!warm_.empty()) {  // the previous multiplier of the same row (0 for a new row)
       const auto it = std::lower_bound(warm_.begin(), warm_.end(), std::make_pair(p.key[i], -1.0));
       if (it != warm_.end() && it->first == p.key[i]) lam_[i] = it->second;

@@ -1,6 +1,9 @@
 // A strictly convex QP whose Hessian is block diagonal in 2x2 robot blocks and whose rows
 // each touch at most two robots (internal to the controller's constrained path):
-//   minimize ½ Σ_r (x_r − v_r)ᵀ H_r (x_r − v_r)   subject to   g_iᵀ x ≥ c_i  (one-sided rows).
+//   minimize ½ Σ_r (x_r − v_r)ᵀ H_r (x_r − v_r) + Σ_i w_i² / (2 μ_i)
+//   subject to   g_iᵀ x + w_i ≥ c_i  (one-sided rows; μ_i = 0: a hard row, w_i = 0).
+// A soft row (μ_i > 0) adds μ_i to the dual Hessian's diagonal, M + diag(μ), and its slack
+// at the answer is w_i = μ_i λ_i: it is never dependent and never makes the rows infeasible.
 // Solved on its dual, a bound-constrained QP in the multipliers λ ≥ 0 with the sparse
 // Hessian M = G H⁻¹ Gᵀ (M_ij ≠ 0 only when rows i and j share a robot), by an active set on
 // the bounds (Lawson-Hanson steps: the dual objective never increases) whose subproblems
@@ -42,6 +45,7 @@ struct BlockQP {
   std::vector<int> ra, rb;           ///< robots of each row (rb = −1: one robot)
   std::vector<double> g;             ///< 4 per row: coefficients on ra (2), on rb (2)
   std::vector<double> c;             ///< bound: g_iᵀ x ≥ c_i
+  std::vector<double> mu;            ///< softness μ_i ≥ 0 (0: hard, add() sets 0)
   std::vector<std::uint64_t> key;    ///< identity of the row across steps (warm start)
   void clear(int nrobots);
   void add(int a, double ax, double ay, int b, double bx, double by, double bound, std::uint64_t k);
@@ -65,7 +69,8 @@ class BlockQPSolver {
   const char* failure() const { return failure_; }
   /// Rows at their bound (positive multiplier) in the last solve.
   int active() const { return static_cast<int>(P_.size()); }
-  /// Multiplier of row i after a successful solve (0 when inactive).
+  /// Multiplier of row i after a successful solve (0 when inactive); a soft row's slack
+  /// w_i is μ_i times it.
   double multiplier(int i) const { return lam_[static_cast<size_t>(i)]; }
 
  private:

@@ -5,7 +5,10 @@
 // checked by the KKT conditions computed here from the problem data (λ ≥ 0, every row holds,
 // complementarity, stationarity H(x − v) = Σ λ_i g_i): for a strictly convex QP they hold
 // only at its unique minimizer. Also: a problem whose rows cannot all hold is refused, and a
-// closed-form case (one robot, one binding row).
+// closed-form case (one robot, one binding row). Soft rows (μ_i > 0: the penalty w_i²/(2μ_i)
+// on the row's slack w_i): a closed form, small random problems against every active set
+// solved densely (the KKT system of the penalized QP in x with w = μλ), and jams whose pair
+// rows cannot all hold as hard rows, solved soft and checked by the penalized KKT conditions.
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -48,7 +51,7 @@ Kkt kkt(const BlockQP& p, const BlockQPSolver& s, const std::vector<double>& x) 
       gx += g[2] * x[2 * b] + g[3] * x[2 * b + 1];
       gs += std::abs(g[2] * x[2 * b]) + std::abs(g[3] * x[2 * b + 1]);
     }
-    const double slack = gx - p.c[i];
+    const double slack = gx + p.mu[i] * l - p.c[i];  // a soft row's slack w_i = μ_i λ_i counts
     k.dual = std::max(k.dual, -l);
     k.primal = std::max(k.primal, -slack / gs);
     k.comp = std::max(k.comp, std::abs(l * slack) / gs);
@@ -161,9 +164,202 @@ bool enumerate(const BlockQP& p, std::vector<double>& xbest) {
   return false;
 }
 
+// The penalized QP by enumeration: for every set A of rows held (hard: g_iᵀx = c_i; soft:
+// g_iᵀx + μ_iλ_i = c_i), the dense KKT system H(x − v) = G_Aᵀλ_A, G_A x + diag(μ_A)λ_A = c_A;
+// the answer is the set whose λ_A ≥ 0 and whose other rows hold (g_iᵀx ≥ c_i). Returns false
+// when no set qualifies.
+bool enumerate_soft(const BlockQP& p, std::vector<double>& x, std::vector<double>& lam) {
+  const int n = 2 * p.robots, m = p.rows();
+  auto G = [&](int i) {
+    Eigen::VectorXd g = Eigen::VectorXd::Zero(n);
+    g(2 * p.ra[i]) = p.g[4 * i];
+    g(2 * p.ra[i] + 1) = p.g[4 * i + 1];
+    if (p.rb[i] >= 0) {
+      g(2 * p.rb[i]) = p.g[4 * i + 2];
+      g(2 * p.rb[i] + 1) = p.g[4 * i + 3];
+    }
+    return g;
+  };
+  Eigen::MatrixXd H = Eigen::MatrixXd::Zero(n, n);
+  Eigen::VectorXd v(n);
+  for (int r = 0; r < p.robots; ++r) {
+    H(2 * r, 2 * r) = p.H[3 * r];
+    H(2 * r, 2 * r + 1) = H(2 * r + 1, 2 * r) = p.H[3 * r + 1];
+    H(2 * r + 1, 2 * r + 1) = p.H[3 * r + 2];
+    v(2 * r) = p.v[2 * r];
+    v(2 * r + 1) = p.v[2 * r + 1];
+  }
+  for (unsigned set = 0; set < (1u << m); ++set) {
+    std::vector<int> A;
+    for (int i = 0; i < m; ++i)
+      if (set & (1u << i)) A.push_back(i);
+    const int k = static_cast<int>(A.size());
+    Eigen::MatrixXd K = Eigen::MatrixXd::Zero(n + k, n + k);
+    Eigen::VectorXd r = Eigen::VectorXd::Zero(n + k);
+    K.topLeftCorner(n, n) = H;
+    r.head(n) = H * v;
+    for (int q = 0; q < k; ++q) {
+      const Eigen::VectorXd g = G(A[q]);
+      K.block(0, n + q, n, 1) = -g;
+      K.block(n + q, 0, 1, n) = g.transpose();
+      K(n + q, n + q) = p.mu[A[q]];
+      r(n + q) = p.c[A[q]];
+    }
+    Eigen::FullPivLU<Eigen::MatrixXd> lu(K);
+    if (lu.rank() < n + k) continue;  // dependent hard rows: another set holds the answer
+    const Eigen::VectorXd sol = lu.solve(r);
+    bool ok = true;
+    for (int q = 0; q < k && ok; ++q) ok = sol(n + q) >= -1e-12;
+    for (int i = 0; i < m && ok; ++i)
+      if (!(set & (1u << i))) ok = G(i).dot(sol.head(n)) >= p.c[i] - 1e-12 * (1.0 + std::abs(p.c[i]));
+    if (!ok) continue;
+    x.assign(sol.data(), sol.data() + n);
+    lam.assign(static_cast<size_t>(m), 0.0);
+    for (int q = 0; q < k; ++q) lam[static_cast<size_t>(A[q])] = sol(n + q);
+    return true;
+  }
+  return false;
+}
+
 }  // namespace
 
 int main() {
+  // soft rows, closed form: one robot, H = I, v = (1, 2), −x + w ≥ −0.25 with μ = 0.5:
+  // λ = (c − gᵀv) / (gᵀg + μ) = 0.75 / 1.5 = 0.5, x = v + λg = (0.5, 2), w = μλ = 0.25
+  {
+    BlockQP p;
+    p.clear(1);
+    p.H = {1.0, 0.0, 1.0};
+    p.v = {1.0, 2.0};
+    p.add(0, -1.0, 0.0, -1, 0, 0, -0.25, 1);
+    p.mu[0] = 0.5;
+    BlockQPSolver s;
+    std::vector<double> x(2);
+    CHECK(s.solve(p, x.data(), 100), "soft row: solved");
+    CHECK(std::abs(x[0] - 0.5) < 1e-15 && std::abs(x[1] - 2.0) < 1e-15, "soft row: x = v + λg");
+    CHECK(std::abs(s.multiplier(0) - 0.5) < 1e-15, "soft row: λ = 0.5");
+  }
+  // soft rows against enumeration: 3 robots, 9 rows (single- and two-robot, some duplicated
+  // or parallel, each soft or hard; the hard rows hold at a point x0, the soft ones need not)
+  {
+    std::mt19937 rng(77u);
+    std::uniform_real_distribution<double> U(-1.0, 1.0), P(0.5, 2.0);
+    double worst = 0.0;
+    int cases = 0, active_soft = 0;
+    for (int t = 0; t < 300; ++t) {
+      BlockQP p;
+      p.clear(3);
+      std::vector<double> x0(6);
+      for (int r = 0; r < 3; ++r) {
+        const double a = P(rng), c = P(rng), off = 0.8 * U(rng);
+        p.H[3 * r] = a;
+        p.H[3 * r + 1] = off * std::sqrt(a * c);
+        p.H[3 * r + 2] = c;
+        p.v[2 * r] = 2.0 * U(rng);
+        p.v[2 * r + 1] = 2.0 * U(rng);
+        x0[2 * r] = 0.5 * U(rng);
+        x0[2 * r + 1] = 0.5 * U(rng);
+      }
+      for (int i = 0; i < 9; ++i) {
+        const int a = static_cast<int>(rng() % 3), b = (rng() % 2) ? static_cast<int>((a + 1 + rng() % 2) % 3) : -1;
+        double g[4] = {U(rng), U(rng), U(rng), U(rng)};
+        if (i > 0 && rng() % 5 == 0) {  // a copy (or a multiple) of the previous row
+          const size_t q = static_cast<size_t>(p.rows() - 1);
+          const double f = rng() % 2 ? 1.0 : 2.5;
+          p.add(p.ra[q], f * p.g[4 * q], f * p.g[4 * q + 1], p.rb[q], f * p.g[4 * q + 2], f * p.g[4 * q + 3],
+                f * p.c[q] + 0.1 * U(rng), 100 + static_cast<std::uint64_t>(i));
+        } else {
+          double gx = g[0] * x0[2 * a] + g[1] * x0[2 * a + 1];
+          if (b >= 0) gx += g[2] * x0[2 * b] + g[3] * x0[2 * b + 1];
+          p.add(a, g[0], g[1], b, g[2], g[3], gx + 0.3 * U(rng), 100 + static_cast<std::uint64_t>(i));
+        }
+        if (rng() % 2) p.mu.back() = std::pow(10.0, -3.0 + 3.0 * (U(rng) + 1.0) / 2.0);
+      }
+      // hard rows must hold at x0
+      for (int i = 0; i < p.rows(); ++i) {
+        if (p.mu[static_cast<size_t>(i)] > 0.0) continue;
+        const double* g = p.g.data() + 4 * i;
+        double gx = g[0] * x0[2 * p.ra[i]] + g[1] * x0[2 * p.ra[i] + 1];
+        if (p.rb[i] >= 0) gx += g[2] * x0[2 * p.rb[i]] + g[3] * x0[2 * p.rb[i] + 1];
+        p.c[static_cast<size_t>(i)] = std::min(p.c[static_cast<size_t>(i)], gx);
+      }
+      std::vector<double> xr, lr, x(6);
+      if (!enumerate_soft(p, xr, lr)) continue;
+      BlockQPSolver s;
+      const bool ok = s.solve(p, x.data(), 200);
+      CHECK(ok, std::string("random soft problem solved: ") + s.failure());
+      if (!ok) continue;
+      ++cases;
+      double scale = 1.0;
+      for (double xi : xr) scale = std::max(scale, std::abs(xi));
+      for (int j = 0; j < 6; ++j) worst = std::max(worst, std::abs(x[j] - xr[j]) / scale);
+      for (int i = 0; i < p.rows(); ++i)
+        if (p.mu[static_cast<size_t>(i)] > 0.0 && lr[static_cast<size_t>(i)] > 1e-9) {
+          ++active_soft;
+          // a soft row's multiplier is unique (its slack μλ is determined by x)
+          worst = std::max(worst, std::abs(s.multiplier(i) - lr[static_cast<size_t>(i)]) / (1.0 + lr[static_cast<size_t>(i)]));
+        }
+    }
+    std::printf("soft rows vs enumeration: %d problems, %d active soft rows, worst %.1e\n", cases, active_soft, worst);
+    CHECK(cases >= 250 && active_soft > 100, "enough soft problems compared");
+    CHECK(worst <= 1e-9, "soft rows: the enumerated minimizer");
+  }
+  // jams whose pair rows cannot all hold as hard rows (their bounds raised past what the boxes
+  // allow), solved with the pair rows soft: warm-started sequences, penalized KKT
+  for (int variant = 0; variant < 2; ++variant) {
+    std::mt19937 rng(99u + static_cast<unsigned>(variant));
+    const int side = 6, n = side * side;
+    std::normal_distribution<double> jit(0.0, 0.03);
+    std::vector<double> pos(2 * static_cast<size_t>(n)), u(pos.size(), 0.0), v(pos.size()), x(pos.size());
+    for (int i = 0; i < n; ++i) {
+      pos[2 * i] = i % side + jit(rng);
+      pos[2 * i + 1] = i / side + jit(rng);
+    }
+    BlockQP p;
+    BlockQPSolver s;
+    double worst_primal = 0, worst_comp = 0, worst_stat = 0, worst_dual = 0, wsum = 0;
+    int solved = 0, hard_refused = 0;
+    const int steps = 20;
+    for (int step = 0; step < steps; ++step) {
+      for (int i = 0; i < n; ++i) {
+        v[2 * i] = 0.4 * (2.5 - pos[2 * i]) + 0.2 * std::sin(0.3 * step + i);
+        v[2 * i + 1] = 0.4 * (2.5 - pos[2 * i + 1]) + 0.2 * std::cos(0.2 * step + i);
+      }
+      jam(p, pos, u, v, rng, 0.05, variant ? 5 : 0, variant == 1);
+      for (int i = 0; i < p.rows(); ++i)
+        if (p.rb[i] >= 0) p.c[static_cast<size_t>(i)] += 0.5;  // a separation the boxes cannot give
+      {
+        BlockQPSolver hard;
+        std::vector<double> xh(x.size());
+        if (!hard.solve(p, xh.data(), 50 + 4 * p.rows())) ++hard_refused;
+      }
+      for (int i = 0; i < p.rows(); ++i)
+        if (p.rb[i] >= 0) p.mu[static_cast<size_t>(i)] = variant ? 1e-3 : 0.2;
+      if (!s.solve(p, x.data(), 50 + 4 * p.rows())) {
+        std::printf("soft jam %d step %d: %s\n", variant, step, s.failure());
+        continue;
+      }
+      ++solved;
+      const Kkt k = kkt(p, s, x);
+      worst_dual = std::max(worst_dual, k.dual);
+      worst_primal = std::max(worst_primal, k.primal);
+      worst_comp = std::max(worst_comp, k.comp);
+      worst_stat = std::max(worst_stat, k.stat);
+      for (int i = 0; i < p.rows(); ++i) wsum += p.mu[static_cast<size_t>(i)] * s.multiplier(i);
+      for (size_t j = 0; j < pos.size(); ++j) {
+        u[j] = x[j];
+        pos[j] += 0.1 * x[j];
+      }
+    }
+    std::printf("soft jam %d: hard refused %d of %d, KKT dual %.1e primal %.1e comp %.1e stat %.1e, Σw %.2f\n", variant,
+                hard_refused, steps, worst_dual, worst_primal, worst_comp, worst_stat, wsum);
+    CHECK(2 * hard_refused >= steps, "the jam's rows cannot all hold as hard rows (most steps)");
+    CHECK(solved == steps, "every soft jam step solved");
+    CHECK(wsum > 1.0, "the soft rows do give way");
+    CHECK(worst_dual <= 0.0 && worst_primal <= 1e-10, "soft jam: λ ≥ 0, g x + μλ ≥ c");
+    CHECK(worst_comp <= 1e-9 && worst_stat <= 1e-9, "soft jam: complementarity, stationarity");
+  }
+
   // closed form: one robot, H = I, v = (1, 0), row x ≥ 0.25 binding only in its normal's direction
   {
     BlockQP p;
@@ -316,6 +512,12 @@ int main() {
     CHECK(!s.solve(p, x.data(), 100), "infeasible rows refused");
     CHECK(std::string(s.failure()).find("cannot all hold") != std::string::npos, "infeasibility reported");
     for (double xi : x) CHECK(std::isfinite(xi), "finite x");
+    // the same rows soft: a solution (the enumerated one)
+    p.mu = {0.1, 0.3, 0.0};
+    std::vector<double> xr, lr;
+    CHECK(enumerate_soft(p, xr, lr), "soft: the enumeration finds the minimizer");
+    CHECK(s.solve(p, x.data(), 100), "soft rows never infeasible");
+    for (int j = 0; j < 4; ++j) CHECK(std::abs(x[j] - xr[j]) <= 1e-12, "soft: the enumerated minimizer");
   }
   std::printf("%d checks, %d failures\n", g_checks, g_failures);
   return g_failures == 0 ? 0 : 1;
