@@ -59,6 +59,13 @@ class BlockQPSolver {
   /// x: 2 x robots. True when the KKT conditions hold to round-off (checked on every row).
   bool solve(const BlockQP& p, double* x, int max_iterations);
   void reset_warm_start() { warm_.clear(); }
+  /// Warm start from another solver's last successful solve: its active rows (matched by key)
+  /// with their multipliers × scale.
+  void warm_start_from(const BlockQPSolver& o, double scale = 1.0) {
+    warm_ = o.warm_;
+    for (auto& w : warm_) w.second *= scale;
+  }
+  bool has_warm_start() const { return !warm_.empty(); }
   /// Subproblem solves of the last solve.
   int iterations() const { return iterations_; }
   /// Sparse factorizations of the last solve (the rest of the subproblems were updates).

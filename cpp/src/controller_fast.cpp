@@ -10,8 +10,9 @@
 //
 // When the rows cannot all hold (the block QP finds a dual ray), the least-violation step:
 // level by level (speed and wheel rows, acceleration rows, then each barrier level), the
-// level's optimal slack over the levels above as relaxed so far (LeastViolation on the rows
-// as sparse rows, KKT-certified), then its bounds relaxed to the values at that optimum
+// level's optimal slack over the levels above as relaxed so far (LeastViolation's proximal
+// steps and KKT certificate, each step a block QP: H = I, v = the proximal centre, the level's
+// rows soft with μ = ε, the rows above hard), then its bounds relaxed to the values at that optimum
 // (LeastViolation::relax); the relaxed rows describe the set the lexicographic solver keeps,
 // so the block QP on the relaxed bounds gives the lexicographic answer. A level whose optimum
 // is not certified, or a block QP that still stops, falls back to the lexicographic solver;
@@ -19,6 +20,8 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <memory>
+#include <string>
 
 #include "block_qp.hpp"
 #include "controller_internal.hpp"
@@ -28,6 +31,44 @@
 namespace teamstack {
 
 using controller_detail::grow;
+
+namespace {
+/// The proximal steps of one level group on the block QP: rows [0, last) of the sorted rows
+/// (rows [0, first) hard, the level's rows soft with μ = ε), H = I, v = the centre.
+struct BlockProximal : ProximalQP {
+  detail::BlockQP qp;
+  detail::BlockQPSolver solver[2];  // per phase (warm starts by row key)
+  int first = 0, cap = 0;
+  int last_ph = -1;  // phase of the last step of this least-violation solve (−1: none yet)
+  double last_eps = 0.0;
+  bool step(int ph, double eps, const double* t, double* x, LeastViolationReport& rep) override {
+    const int m = qp.rows();
+    // the polish starts from the working set the first phase ended on (w = ε λ kept)
+    if (ph == 1 && last_ph == 0) solver[1].warm_start_from(solver[0], last_eps / eps);
+    last_ph = ph;
+    last_eps = eps;
+    std::copy(t, t + 2 * qp.robots, qp.v.begin());
+    for (int r = first; r < m; ++r) qp.mu[static_cast<size_t>(r)] = eps;
+    detail::BlockQPSolver& S = solver[ph];
+    const bool ok = S.solve(qp, x, cap);
+    rep.qp_iterations += S.iterations();
+    if (!ok) {
+      rep.infeasible = std::string(S.failure()).find("cannot all hold") != std::string::npos;
+      rep.hit_cap = std::string(S.failure()) == "iteration cap";
+      return false;
+    }
+    hard_rows.clear();
+    hard_nu.clear();
+    for (int r = 0; r < first; ++r) {
+      const double l = S.multiplier(r);
+      if (l == 0.0) continue;
+      hard_rows.push_back(r);
+      hard_nu.push_back(-eps * l);  // a lower bound (side −1)
+    }
+    return true;
+  }
+};
+}  // namespace
 
 struct Controller::FastPath {
   detail::BlockQP qp;
@@ -41,7 +82,9 @@ struct Controller::FastPath {
   std::vector<int> start;        // rows of level group k: [start[k], start[k + 1])
   SparseRows rows;
   std::vector<double> rlo, rhi, rx, rw;
-  std::vector<LeastViolation> lv;  // per level group (warm starts kept)
+  std::vector<double> centre;  // the first proximal centre: the previous command (0 without one)
+  std::vector<LeastViolation> lv;  // per level group
+  std::vector<std::unique_ptr<BlockProximal>> prox;  // per level group: its proximal steps' block QP (warm starts kept)
   LeastViolationReport lrep;
   std::vector<double> clo;  // the block QP's bounds as given
   std::vector<double> olo;  // rows' bounds before relaxing
@@ -96,6 +139,7 @@ const char* Controller::FastPath::least_violation(double* out, int cap) {
     rlo[static_cast<size_t>(r)] = qp.c[i];
   }
   if (lv.size() < static_cast<size_t>(ng)) lv.resize(static_cast<size_t>(ng));
+  while (prox.size() < static_cast<size_t>(ng)) prox.push_back(std::make_unique<BlockProximal>());
   rx.assign(static_cast<size_t>(n), 0.0);  // the first proximal centre; then each level's optimum
   rw.assign(static_cast<size_t>(m), 0.0);
   olo.assign(rlo.begin(), rlo.end());
@@ -104,19 +148,41 @@ const char* Controller::FastPath::least_violation(double* out, int cap) {
   for (int k = 0; k < ng; ++k) {
     const int first = start[static_cast<size_t>(k)], last = start[static_cast<size_t>(k) + 1];
     if (first == last) continue;
-    bool holds = true;  // the point reached so far holds this level too: its slack is 0
-    for (int r = 0; r < last && holds; ++r) {
-      const double v = rows.dot(r, rx.data()), lo = rlo[static_cast<size_t>(r)];
-      holds = v >= lo - 1e-12 * std::max(1.0, std::abs(lo));
+    auto holds = [&](const double* x) {  // rows [0, last) hold at x: this level's slack is 0
+      for (int r = 0; r < last; ++r) {
+        const double v = rows.dot(r, x), lo = rlo[static_cast<size_t>(r)];
+        if (!(v >= lo - 1e-12 * std::max(1.0, std::abs(lo)))) return false;
+      }
+      return true;
+    };
+    if (holds(rx.data())) continue;  // the point reached so far
+    // Before any level is solved, the levels above hold at rx = 0 on their own bounds: the
+    // first level solved starts from the previous command instead (nearer the answer; the
+    // rows above need not hold there), or skips if that holds it too.
+    bool any = false;
+    for (int j = 0; j < k; ++j) any = any || solved[static_cast<size_t>(j)];
+    if (!any) {
+      if (holds(centre.data())) {
+        std::copy(centre.begin(), centre.begin() + n, rx.begin());
+        continue;
+      }
+      std::copy(centre.begin(), centre.begin() + n, rx.begin());
     }
-    if (holds) continue;
-    LeastViolation& S = lv[static_cast<size_t>(k)];
-    if (cap > 0 && S.options().max_iterations != cap) {
-      LeastViolationOptions o = S.options();
-      o.max_iterations = cap;
-      S.set_options(o);
+    BlockProximal& B = *prox[static_cast<size_t>(k)];
+    B.first = first;
+    B.cap = cap;
+    B.last_ph = -1;
+    // a level solved for the first time in a while starts from the working set of the
+    // group's last block QP (the same rows by key)
+    if (!B.solver[0].has_warm_start()) B.solver[0].warm_start_from(solver);
+    B.qp.clear(qp.robots);
+    for (int r = 0; r < qp.robots; ++r) B.qp.H[3 * static_cast<size_t>(r)] = B.qp.H[3 * static_cast<size_t>(r) + 2] = 1.0;
+    for (int r = 0; r < last; ++r) {
+      const size_t i = static_cast<size_t>(row_of[static_cast<size_t>(r)]);
+      const double* gi = qp.g.data() + 4 * i;
+      B.qp.add(qp.ra[i], gi[0], gi[1], qp.rb[i], gi[2], gi[3], rlo[static_cast<size_t>(r)], qp.key[i]);
     }
-    if (!S.solve(rows, first, last, rlo.data(), rhi.data(), rx.data(), rw.data() + first, lrep))
+    if (!lv[static_cast<size_t>(k)].solve(B, rows, first, last, rlo.data(), rhi.data(), rx.data(), rw.data() + first, lrep))
       return lrep.infeasible ? "least violation: the levels above have no common point"
                              : "least violation: a level's optimum was not certified";
     LeastViolation::relax(rows, first, last, rx.data(), rlo.data(), rhi.data());
@@ -263,7 +329,16 @@ bool Controller::solve_fast(Group& g, int gi, double* out) {
   bool least = false;
   if (!F.solver.solve(p, out, cap)) {
     const char* why = F.solver.failure();
-    if (fast_least_violation_ && std::string(why).find("cannot all hold") != std::string::npos) why = F.least_violation(out, cap);
+    if (fast_least_violation_ && std::string(why).find("cannot all hold") != std::string::npos) {
+      F.centre.assign(2 * static_cast<size_t>(nr), 0.0);
+      if (have_prev_)
+        for (int lr = 0; lr < nr; ++lr) {
+          const auto r = static_cast<size_t>(g.robots[static_cast<size_t>(lr)]);
+          F.centre[2 * static_cast<size_t>(lr)] = prev_qdot_[2 * r];
+          F.centre[2 * static_cast<size_t>(lr) + 1] = prev_qdot_[2 * r + 1];
+        }
+      why = F.least_violation(out, cap);
+    }
     if (why) {
       ++diag_.fast_fallbacks;
       diag_.fast_fallback_reason = why;

@@ -11,16 +11,20 @@
 //
 // w* is unique (strictly convex in w) though the minimizing x is not.
 //
-// Method. A proximal-point iteration on the regularized slack QP in z = (x, v), w = s v:
+// Method. A proximal-point iteration on the regularized slack QP in (x, w):
 //
-//   min ½‖x − x_j‖² + ½‖v‖²  s.t.  hard rows on their bounds,  lo_i ≤ a_i x − s v_i ≤ hi_i,
+//   min ½‖x − x_j‖² + ‖w‖²/(2ε)  s.t.  hard rows within their bounds,
+//                                      level row i within its bounds relaxed by w_i,
 //
-// i.e. ½ε‖x − x_j‖² + ½‖w‖² up to the factor ε = s² (ε = regularization × the largest squared
-// row norm), solved by SparseQP (identity objective, rows still sparse: each level row gains one
-// entry), warm-started from its last working set; the next centre is x_{j+1}. Every step is
-// exact for its regularized problem, the iterates converge to a minimizer of the level's
-// violation (the proximal-point method), and once the working set has settled each step shrinks
-// the error in the directions the level's rows see by about ε / (σ² + ε).
+// i.e. ½ε‖x − x_j‖² + ½‖w‖² up to the factor 1/ε (ε = regularization × the largest squared
+// row norm); the next centre is x_{j+1}. Every step is exact for its regularized problem, the
+// iterates converge to a minimizer of the level's violation (the proximal-point method), and
+// once the working set has settled each step shrinks the error in the directions the level's
+// rows see by about ε / (σ² + ε). The steps' QP is the caller's (ProximalQP): solve() on sparse
+// rows takes SparseQP in z = (x, v), w = √ε v (identity objective, rows still sparse: each level
+// row gains the entry −√ε e_{n+i}), warm-started from its last working set; the controller's
+// crowd path takes its block QP with the level's rows soft (μ = ε, controller_fast.cpp). The
+// loop, the certificate and the polish below are the same for both.
 //
 // Certificate. After each step the level's KKT conditions are checked from the iterate itself:
 // with w = w(x) (the violation at x, not the QP's variable) and the hard rows' multipliers
@@ -73,6 +77,22 @@ struct LeastViolationReport {
   double stationarity = 0;  ///< the certificate's relative stationarity at the returned x
 };
 
+/// The QP of one proximal step, for LeastViolation::solve(ProximalQP&, ...): the problem's
+/// rows are those solve() is given (CSR, rows [0, first) hard, [first, last) the level).
+class ProximalQP {
+ public:
+  virtual ~ProximalQP() = default;
+  /// Phase ph (0: until certified, 1: polish), ε = eps, centre t (n): x (n) the minimizer of
+  /// ½‖x − t‖² + ‖w‖²/(2ε) with the hard rows within their bounds and each level row within its
+  /// bounds relaxed by w_i. hard_rows, hard_nu: the hard rows of the QP's working set and
+  /// ν_q = ε λ_q side_q (λ_q ≥ 0 its multiplier, side_q +1 at the upper bound, −1 at the lower).
+  /// rep.qp_iterations grows by the solve's iterations. False when the QP stopped (then
+  /// rep.infeasible: the hard rows have no common point; rep.hit_cap: its iteration cap).
+  virtual bool step(int ph, double eps, const double* t, double* x, LeastViolationReport& rep) = 0;
+  std::vector<int> hard_rows;
+  std::vector<double> hard_nu;
+};
+
 class LeastViolation {
  public:
   explicit LeastViolation(LeastViolationOptions options = {}) : options_(options) {}
@@ -87,6 +107,10 @@ class LeastViolation {
   /// bounds changed), so the QP keeps its factor. Returns report.certified.
   bool solve(const SparseRows& rows, int first, int last, const double* lo, const double* hi, double* x, double* w,
              LeastViolationReport& report, bool same_rows = false);
+  /// The same loop and certificate with the caller's QP for the proximal steps (its rows: rows
+  /// [0, last) with these bounds). options().max_iterations is the caller's to apply.
+  bool solve(ProximalQP& qp, const SparseRows& rows, int first, int last, const double* lo, const double* hi, double* x,
+             double* w, LeastViolationReport& report);
 
   /// Relaxes the level's bounds to the optimum found: for rows [first, last) violated at x,
   /// lo_i ← a_i x − δ_i below, hi_i ← a_i x + δ_i above, δ_i = margin × max(1, |a_i x|). With x
@@ -98,23 +122,33 @@ class LeastViolation {
                     double margin = 0.0);
 
   void reset_warm_start() {
-    qp_[0].reset_warm_start();
-    qp_[1].reset_warm_start();
+    sparse_.qp[0].reset_warm_start();
+    sparse_.qp[1].reset_warm_start();
   }
 
  private:
-  /// One proximal step of phase ph from the centre t_ into z_; w and the certificate's
-  /// stationarity and feasibility at the new point. False when the QP stopped.
-  bool prox_step(int ph, const SparseRows& rows, int first, int last, const double* lo, const double* hi, double* w,
-                 LeastViolationReport& rep, double& stationarity, bool& feasible);
+  /// The certificate at x (the step's point): w and the relative stationarity; feasible: the
+  /// hard rows within their bounds and the rows of qp.hard_rows at theirs.
+  void certificate(const ProximalQP& qp, const SparseRows& rows, int first, int last, const double* lo,
+                   const double* hi, const double* x, double* w, double& stationarity, bool& feasible);
+  /// The proximal steps by SparseQP in z = (x, v) (the first solve()).
+  struct Sparse : ProximalQP {
+    bool step(int ph, double eps, const double* t, double* x, LeastViolationReport& rep) override;
+    const SparseRows* rows = nullptr;
+    const double *lo = nullptr, *hi = nullptr;
+    int first = 0, last = 0;
+    SparseQP qp[2];     // per phase (its own rows: warm starts and factors kept)
+    SparseQPReport qrep;
+    SparseRows aug[2];  // rows [0, last) with −√ε e_{n+i} appended to level row i
+    bool keep[2] = {false, false};  // aug[ph] is what qp[ph] solved last
+    double built_eps[2] = {0.0, 0.0};
+    int max_iterations = 0;
+    std::vector<double> t, z;
+  };
   LeastViolationOptions options_;
-  SparseQP qp_[2];     // per phase (its own rows: warm starts and factors kept)
-  SparseQPReport qrep_;
-  SparseRows aug_[2];  // rows [0, last) with −s e_{n+i} appended to level row i
-  bool keep_[2] = {false, false};  // aug_[ph] is what qp_[ph] solved last
+  Sparse sparse_;
   std::vector<double> t_, z_, r_, anorm_, wbest_;
   int built_n_ = -1, built_first_ = -1, built_last_ = -1;
-  double eps_[2] = {0.0, 0.0};
 };
 
 }  // namespace teamstack
