@@ -283,3 +283,40 @@ def test_block_qp_equals_lexicographic_solver_in_a_dense_jam():
         th = np.where(moving, np.arctan2(u[:, 1], u[:, 0]), th)
     assert fell_back == 0 and solved >= 70
     assert worst <= 1e-9
+
+
+@pytest.mark.parametrize("n, jam", [(16, (82, 83)), (32, (82,))])
+def test_least_violation_step_through_the_antipodal_ring_jam(n, jam):
+    # the bundled antipodal crowd (scripts/make_crowd.py's ring, one pair set, Create wheel and
+    # acceleration limits): the robots meet in the middle where the acceleration rows and the
+    # barriers cannot all hold; the least-violation step (its proximal steps on the block QP with
+    # soft rows) against the lexicographic solver (fast path off) in every step up to the jam and
+    # through it, commands and per-level slacks
+    radius = max(1.5, round(0.9 * n / (2 * np.pi), 3))
+    q0 = ring_closing(n, radius)
+    goals = -q0
+    th = np.arctan2(goals[:, 1] - q0[:, 1], goals[:, 0] - q0[:, 0])
+    lim = _core.RobotLimits(max_acceleration=1.0)
+    fast = pair_set_controller(q0, goals, lim, fast=True)
+    lex = pair_set_controller(q0, goals, lim, fast=False)
+    q = q0.copy()
+    worst, least, fell_back, slack = 0.0, [], 0, 0.0
+    for k in range(max(jam) + 4):
+        u = fast.step(0.033 * k, q, headings=th)
+        d = fast.diagnostics
+        if d.least_violation:
+            least.append(k)
+            slack = max(slack, d.levels[0].slack_norm, d.limit_levels[1].slack_norm)
+        fell_back += d.fast_fallbacks
+        r = lex.step(0.033 * k, q, headings=th)
+        assert lex.diagnostics.fast_groups == 0
+        assert np.all(np.isfinite(u))
+        worst = max(worst, float(np.abs(u - r).max()))
+        same_slacks(fast, lex)
+        u = r.reshape(-1, 2)
+        q = q + 0.033 * u
+        moving = np.linalg.norm(u, axis=1) > 1e-3
+        th = np.where(moving, np.arctan2(u[:, 1], u[:, 0]), th)
+    assert tuple(least) == jam and fell_back == 0, (least, fell_back)
+    assert slack > 1e-5                              # the jam's least violation is not zero
+    assert worst <= 1e-9
