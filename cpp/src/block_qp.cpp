@@ -109,6 +109,7 @@ inline double BlockQPSolver::slack(const BlockQP& p, const double* x, size_t i) 
   const int a = p.ra[i], b = p.rb[i];
   double s = gi[0] * x[2 * a] + gi[1] * x[2 * a + 1];
   if (b >= 0) s += gi[2] * x[2 * b] + gi[3] * x[2 * b + 1];
+  if (p.mu[i] > 0.0) s += p.mu[i] * lam_[i];  // a soft row's slack w_i = μ_i λ_i
   return s - p.c[i];
 }
 
