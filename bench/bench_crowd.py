@@ -151,45 +151,77 @@ def _disc(n, rng, gap=0.9):
     return pts
 
 
+def _ring(n):
+    """The bundled crowd's start: n points on the ring, each bound for its antipode."""
+    R = ring_radius(n)
+    a = 2 * np.pi * np.arange(n) / n
+    ring = np.column_stack([R * np.cos(a), R * np.sin(a)])
+    return ring, -ring
+
+
+def _closed_loop(n, q0, goals, steps, desc=None):
+    """The crowd controller stepped over `steps` periods (points integrated, headings along the
+    motion): per step (wall time, CPU time, diagnostics)."""
+    c = _crowd_controller(n, q0, goals)
+    q = q0.copy()
+    th = np.arctan2(goals[:, 1] - q[:, 1], goals[:, 0] - q[:, 0])
+    for k in tqdm(range(steps), desc=desc, disable=desc is None):
+        t0, c0 = time.perf_counter(), time.thread_time()
+        u = c.step(0.033 * k, q, headings=th)
+        per, cpu = time.perf_counter() - t0, time.thread_time() - c0
+        yield per, cpu, c.diagnostics
+        u = u.reshape(-1, 2)
+        q = q + 0.033 * u
+        moving = np.linalg.norm(u, axis=1) > 1e-3
+        th = np.where(moving, np.arctan2(u[:, 1], u[:, 0]), th)
+
+
 def step_timing(n, steps):
     """Controller step of the crowd (one PairAvoidanceSet, goals, Create limits) over a closed
     loop of `steps` periods (points integrated, headings along the motion), from the ring and
     from a dense disc: median and max step time (CPU: median, 99th percentile, max), kept/dropped
     rows, groups, fallbacks."""
-    R = ring_radius(n)
-    a = 2 * np.pi * np.arange(n) / n
-    ring = np.column_stack([R * np.cos(a), R * np.sin(a)])
+    ring, _ = _ring(n)
     disc = _disc(n, np.random.default_rng(n))
     out = {}
     for label, q0, goals in (("ring start", ring, -ring), ("dense disc", disc, -disc)):
-        c = _crowd_controller(n, q0, goals)
-        q = q0.copy()
-        th = np.arctan2(goals[:, 1] - q[:, 1], goals[:, 0] - q[:, 0])
-        per, cpu, kept, dropped, groups, fallbacks, reasons = [], [], [], [], [], 0, set()
-        iters = []
-        for k in range(steps):
-            t0, c0 = time.perf_counter(), time.thread_time()
-            u = c.step(0.033 * k, q, headings=th)
-            per.append(time.perf_counter() - t0)
-            cpu.append(time.thread_time() - c0)
-            d = c.diagnostics
+        per, cpu, kept, dropped, groups, iters, fallbacks, reasons = [], [], [], [], [], [], 0, set()
+        for wall, thread, d in _closed_loop(n, q0, goals, steps):
+            per.append(wall)
+            cpu.append(thread)
             kept.append(d.barrier_rows)
-            iters.append(d.limit_levels[0].iterations)
             dropped.append(d.dropped_barrier_rows)
             groups.append(d.groups)
+            iters.append(d.limit_levels[0].iterations)
             fallbacks += d.fast_fallbacks
             if d.fast_fallbacks:
                 reasons.add(d.fast_fallback_reason)
-            u = u.reshape(-1, 2)
-            q = q + 0.033 * u
-            moving = np.linalg.norm(u, axis=1) > 1e-3
-            th = np.where(moving, np.arctan2(u[:, 1], u[:, 0]), th)
         out[label] = dict(median=float(np.median(per)), max=float(np.max(per)), cpu_median=float(np.median(cpu)),
                           cpu_p99=float(np.percentile(cpu, 99)),
                           cpu_max=float(np.max(cpu)), kept=float(np.mean(kept)), dropped=float(np.mean(dropped)),
                           groups=float(np.mean(groups)), fallbacks=fallbacks, reasons=", ".join(sorted(reasons)),
                           iters_median=float(np.median(iters)), iters_slowest=int(iters[int(np.argmax(cpu))]))
     return out
+
+
+def jam_table(n, steps=None, slowest=10):
+    """The bundled crowd's ring run through its jam in the middle (by default about 22 R
+    periods, R the ring radius): the step-time summary and the slowest steps, each with its
+    least-violation flag and any fallback with its reason."""
+    ring, goals = _ring(n)
+    steps = steps or int(math.ceil(22 * ring_radius(n))) + 30
+    rows = []
+    for k, (_, cpu, d) in enumerate(_closed_loop(n, ring, goals, steps, desc=f"ring N={n}")):
+        rows.append((cpu, k, d.least_violation, d.fast_fallbacks, d.fast_fallback_reason if d.fast_fallbacks else ""))
+    cpu = np.array([r[0] for r in rows])
+    lines = [f"## The N = {n} ring through its jam ({steps} steps, CPU per step)", "",
+             f"median {np.median(cpu) * 1e3:.3f} ms, p99 {np.percentile(cpu, 99) * 1e3:.3f} ms, "
+             f"max {cpu.max() * 1e3:.3f} ms; least-violation steps {sum(r[2] for r in rows)}, "
+             f"fallbacks {sum(r[3] for r in rows)}", "",
+             "| step | CPU [ms] | least violation | fallback (why) |", "|---|---|---|---|"]
+    for c, k, lv, fb, why in sorted(rows, reverse=True)[:slowest]:
+        lines.append(f"| {k} | {c * 1e3:.3f} | {'yes' if lv else ''} | {f'{fb} ({why})' if fb else ''} |")
+    return lines
 
 
 def rps_step_timing(n, steps):
@@ -433,10 +465,17 @@ def main() -> None:
                     help="only the controller step-timing table (N = 100 and 1000, ring and dense disc)")
     ap.add_argument("--only-least-violation", action="store_true",
                     help="only the N = 100 ring start with the least-violation step off and on")
+    ap.add_argument("--jam", type=int, metavar="N",
+                    help="only the N-robot ring run through its jam: the slowest steps with their reasons")
+    ap.add_argument("--jam-steps", type=int, help="steps of the --jam run (default about 22 ring radii)")
     args = ap.parse_args()
     if args.only_least_violation:
         print("\n".join(machine_info() + [f"load average at start: {os.getloadavg()[0]:.1f}", ""]
                         + least_violation_table() + ["", f"load average at end: {os.getloadavg()[0]:.1f}"]))
+        return
+    if args.jam:
+        print("\n".join(machine_info() + [f"load average at start: {os.getloadavg()[0]:.1f}", ""]
+                        + jam_table(args.jam, args.jam_steps)))
         return
     if args.steps_only:
         print("\n".join(machine_info() + [f"load average at start: {os.getloadavg()[0]:.1f}", ""] + step_table()))
