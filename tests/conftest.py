@@ -54,3 +54,25 @@ def hierarchy_reference(levels: Sequence[ReferenceLevel], n: int | None = None, 
 def hierarchy_ref(levels: Sequence[ReferenceLevel], n: int | None = None, **tol) -> np.ndarray:
     """q̇ of :func:`hierarchy_reference`."""
     return hierarchy_reference(levels, n, **tol).qdot
+
+
+def crowd_rows(p: np.ndarray, vmax: float, gamma: float, ds: float, sides: int):
+    """Rows of the antipodal crowd at positions p (N x 2): a regular `sides`-gon speed limit per
+    robot (Js q̇ <= us) and a unit-norm barrier row per pair that can bind within the speed
+    limit (Jb q̇ >= lows; pairs with gamma (d - ds) > 2 vmax left out)."""
+    N = len(p)
+    a = 2 * np.pi * np.arange(sides) / sides
+    Js = np.kron(np.eye(N), np.c_[np.cos(a), np.sin(a)])
+    us = np.full(N * sides, vmax * np.cos(np.pi / sides))
+    rows, lows = [], []
+    for i in range(N):
+        for j in range(i + 1, N):
+            d = np.linalg.norm(p[i] - p[j])
+            if gamma * (d - ds) > 2 * vmax:
+                continue
+            u = (p[i] - p[j]) / d
+            r = np.zeros(2 * N)
+            r[2 * i:2 * i + 2], r[2 * j:2 * j + 2] = u / np.sqrt(2), -u / np.sqrt(2)
+            rows.append(r)
+            lows.append(-gamma * (d - ds) / np.sqrt(2))
+    return Js, us, np.array(rows).reshape(-1, 2 * N), np.array(lows)

@@ -25,6 +25,7 @@ import pytest
 from scipy.optimize import lsq_linear
 
 import teamstack as ts
+from conftest import crowd_rows  # the shared crowd rows (speed polygons, pair barriers)
 
 clarabel = pytest.importorskip("clarabel")
 import scipy.sparse as sp  # noqa: E402
@@ -528,23 +529,9 @@ def crowd_levels(N, seed=0, frac=0.45, vmax=0.5, gamma=2.0, ds=0.35, sides=8):
     th = 2 * np.pi * np.arange(N) / N
     start = R * np.c_[np.cos(th), np.sin(th)]
     p = start + frac * (-2 * start) + 0.05 * R / N * rng.normal(size=(N, 2))
-    a = 2 * np.pi * np.arange(sides) / sides
-    Js = np.kron(np.eye(N), np.c_[np.cos(a), np.sin(a)])
-    us = np.full(N * sides, vmax * np.cos(np.pi / sides))
-    rows, lows = [], []
-    for i in range(N):
-        for j in range(i + 1, N):
-            d = np.linalg.norm(p[i] - p[j])
-            if gamma * (d - ds) > 2 * vmax:
-                continue
-            u = (p[i] - p[j]) / d
-            r = np.zeros(2 * N)
-            r[2 * i:2 * i + 2], r[2 * j:2 * j + 2] = u / np.sqrt(2), -u / np.sqrt(2)
-            rows.append(r)
-            lows.append(-gamma * (d - ds) / np.sqrt(2))
-    Jb = np.array(rows)
+    Js, us, Jb, lows = crowd_rows(p, vmax, gamma, ds, sides)
     goal = (-start - p).ravel()
-    return [(Js, np.full(len(us), -INF), us, 0.0), (Jb, np.array(lows), np.full(len(lows), INF), 0.0),
+    return [(Js, np.full(len(us), -INF), us, 0.0), (Jb, lows, np.full(len(lows), INF), 0.0),
             (np.eye(2 * N), goal, goal.copy(), 0.0)]
 
 

@@ -20,30 +20,14 @@ from __future__ import annotations
 import numpy as np
 
 import teamstack as ts
+from conftest import crowd_rows  # the shared crowd rows (speed polygons, pair barriers)
 
 VMAX, GAMMA, DS, SIDES = 0.5, 2.0, 0.35, 8
 
 
 def crowd_levels(p, goals, rng, extra=False):
     N = len(p)
-    th = 2 * np.pi * np.arange(SIDES) / SIDES
-    Js = np.zeros((N * SIDES, 2 * N))
-    for i in range(N):
-        Js[i * SIDES:(i + 1) * SIDES, 2 * i] = np.cos(th)
-        Js[i * SIDES:(i + 1) * SIDES, 2 * i + 1] = np.sin(th)
-    us = np.full(N * SIDES, VMAX * np.cos(np.pi / SIDES))
-    rows, lows = [], []
-    for i in range(N):
-        for j in range(i + 1, N):
-            d = np.linalg.norm(p[i] - p[j])
-            if GAMMA * (d - DS) > 2 * VMAX:
-                continue  # cannot bind within the speed limit: left out
-            u = (p[i] - p[j]) / d
-            r = np.zeros(2 * N)
-            r[2 * i:2 * i + 2], r[2 * j:2 * j + 2] = u / np.sqrt(2), -u / np.sqrt(2)
-            rows.append(r)
-            lows.append(-GAMMA * (d - DS) / np.sqrt(2))
-    Jb, lb = np.array(rows).reshape(-1, 2 * N), np.array(lows)
+    Js, us, Jb, lb = crowd_rows(p, VMAX, GAMMA, DS, SIDES)
     ub = np.full(len(lb), np.inf)
     if extra and len(lb):
         # a held-looking row that is not one: a barrier row written negated (−a q̇ <= −lo),
