@@ -55,6 +55,22 @@ def run(c, q, th, steps, dt=0.033):
     return out
 
 
+def lockstep(fast, lex, q0, goals, steps, dt=0.033):
+    """Both controllers stepped at the same states, which follow the reference's (lex's)
+    commands, headings along the motion: per step (k, fast's command, lex's command); the
+    diagnostics of both are those of step k while the caller holds it."""
+    q = q0.copy()
+    th = np.arctan2(goals[:, 1] - q0[:, 1], goals[:, 0] - q0[:, 0])
+    for k in range(steps):
+        u = fast.step(dt * k, q, headings=th)
+        r = lex.step(dt * k, q, headings=th)
+        yield k, u, r
+        v = r.reshape(-1, 2)
+        q = q + dt * v
+        moving = np.linalg.norm(v, axis=1) > 1e-3
+        th = np.where(moving, np.arctan2(v[:, 1], v[:, 0]), th)
+
+
 LIMITS = {
     "wheels+accel": lambda: _core.RobotLimits(max_acceleration=1.0),
     "speed polygon": lambda: _core.RobotLimits(max_speed=0.35),
@@ -135,25 +151,17 @@ def test_least_violation_step_equals_lexicographic_solver(case):
     else:
         q0 = np.vstack([[0.0, 0.0], ring_closing(4, 2 * FR - 0.35)])
         goals = np.vstack([[1.0, 0.5], np.zeros((4, 2))])
-    th = np.arctan2(goals[:, 1] - q0[:, 1], goals[:, 0] - q0[:, 0])
     lim = _core.RobotLimits(max_acceleration=0.5)
     fast = crowd_controller(q0, goals, lim, True, goal_gain=5.0)
     lex = crowd_controller(q0, goals, lim, False, goal_gain=5.0)
-    q = q0.copy()
     worst, least, fell_back, slack = 0.0, 0, 0, 0.0
-    for k in range(38):
-        u = fast.step(0.033 * k, q, headings=th)
+    for _, u, r in lockstep(fast, lex, q0, goals, 38):
         least += fast.diagnostics.least_violation
         fell_back += fast.diagnostics.fast_fallbacks
-        r = lex.step(0.033 * k, q, headings=th)
         assert np.all(np.isfinite(u))
         worst = max(worst, float(np.abs(u - r).max()))
         same_slacks(fast, lex)
         slack = max(slack, fast.diagnostics.levels[0].slack_norm, fast.diagnostics.limit_levels[1].slack_norm)
-        u = r.reshape(-1, 2)
-        q = q + 0.033 * u
-        moving = np.linalg.norm(u, axis=1) > 1e-3
-        th = np.where(moving, np.arctan2(u[:, 1], u[:, 0]), th)
     assert least >= 1 and fell_back == 0, (least, fell_back)
     assert slack > 1e-3
     assert worst <= 1e-9
@@ -265,22 +273,14 @@ def test_block_qp_equals_lexicographic_solver_in_a_dense_jam():
     n = 24
     q0 = dense_disc(rng, n)
     goals = -q0
-    th = np.arctan2(goals[:, 1] - q0[:, 1], goals[:, 0] - q0[:, 0])
     lim = _core.RobotLimits(max_acceleration=1.0)
     fast = pair_set_controller(q0, goals, lim, fast=True)
     lex = pair_set_controller(q0, goals, lim, fast=False)
-    q = q0.copy()
     worst, solved, fell_back = 0.0, 0, 0
-    for k in range(70):
-        u = fast.step(0.033 * k, q, headings=th)
+    for _, u, r in lockstep(fast, lex, q0, goals, 70):  # both follow the reference's trajectory
         solved += fast.diagnostics.fast_groups
         fell_back += fast.diagnostics.fast_fallbacks
-        r = lex.step(0.033 * k, q, headings=th)
         worst = max(worst, float(np.abs(u - r).max()))
-        u = r.reshape(-1, 2)                         # both follow the reference's trajectory
-        q = q + 0.033 * u
-        moving = np.linalg.norm(u, axis=1) > 1e-3
-        th = np.where(moving, np.arctan2(u[:, 1], u[:, 0]), th)
     assert fell_back == 0 and solved >= 70
     assert worst <= 1e-9
 
@@ -295,28 +295,20 @@ def test_least_violation_step_through_the_antipodal_ring_jam(n, jam):
     radius = max(1.5, round(0.9 * n / (2 * np.pi), 3))
     q0 = ring_closing(n, radius)
     goals = -q0
-    th = np.arctan2(goals[:, 1] - q0[:, 1], goals[:, 0] - q0[:, 0])
     lim = _core.RobotLimits(max_acceleration=1.0)
     fast = pair_set_controller(q0, goals, lim, fast=True)
     lex = pair_set_controller(q0, goals, lim, fast=False)
-    q = q0.copy()
     worst, least, fell_back, slack = 0.0, [], 0, 0.0
-    for k in range(max(jam) + 4):
-        u = fast.step(0.033 * k, q, headings=th)
+    for k, u, r in lockstep(fast, lex, q0, goals, max(jam) + 4):
         d = fast.diagnostics
         if d.least_violation:
             least.append(k)
             slack = max(slack, d.levels[0].slack_norm, d.limit_levels[1].slack_norm)
         fell_back += d.fast_fallbacks
-        r = lex.step(0.033 * k, q, headings=th)
         assert lex.diagnostics.fast_groups == 0
         assert np.all(np.isfinite(u))
         worst = max(worst, float(np.abs(u - r).max()))
         same_slacks(fast, lex)
-        u = r.reshape(-1, 2)
-        q = q + 0.033 * u
-        moving = np.linalg.norm(u, axis=1) > 1e-3
-        th = np.where(moving, np.arctan2(u[:, 1], u[:, 0]), th)
     assert tuple(least) == jam and fell_back == 0, (least, fell_back)
     assert slack > 1e-5                              # the jam's least violation is not zero
     assert worst <= 1e-9
