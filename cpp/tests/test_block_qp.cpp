@@ -28,6 +28,12 @@ namespace {
 
 struct Kkt {
   double dual = 0, primal = 0, comp = 0, stat = 0;
+  void take_worst(const Kkt& o) {  // each measure's worst over a sequence
+    dual = std::max(dual, o.dual);
+    primal = std::max(primal, o.primal);
+    comp = std::max(comp, o.comp);
+    stat = std::max(stat, o.stat);
+  }
 };
 
 Kkt kkt(const BlockQP& p, const BlockQPSolver& s, const std::vector<double>& x) {
@@ -317,7 +323,8 @@ int main() {
     }
     BlockQP p;
     BlockQPSolver s;
-    double worst_primal = 0, worst_comp = 0, worst_stat = 0, worst_dual = 0, wsum = 0;
+    Kkt worst;
+    double wsum = 0;
     int solved = 0, hard_refused = 0;
     const int steps = 20;
     for (int step = 0; step < steps; ++step) {
@@ -341,10 +348,7 @@ int main() {
       }
       ++solved;
       const Kkt k = kkt(p, s, x);
-      worst_dual = std::max(worst_dual, k.dual);
-      worst_primal = std::max(worst_primal, k.primal);
-      worst_comp = std::max(worst_comp, k.comp);
-      worst_stat = std::max(worst_stat, k.stat);
+      worst.take_worst(k);
       for (int i = 0; i < p.rows(); ++i) wsum += p.mu[static_cast<size_t>(i)] * s.multiplier(i);
       for (size_t j = 0; j < pos.size(); ++j) {
         u[j] = x[j];
@@ -352,12 +356,12 @@ int main() {
       }
     }
     std::printf("soft jam %d: hard refused %d of %d, KKT dual %.1e primal %.1e comp %.1e stat %.1e, Σw %.2f\n", variant,
-                hard_refused, steps, worst_dual, worst_primal, worst_comp, worst_stat, wsum);
+                hard_refused, steps, worst.dual, worst.primal, worst.comp, worst.stat, wsum);
     CHECK(2 * hard_refused >= steps, "the jam's rows cannot all hold as hard rows (most steps)");
     CHECK(solved == steps, "every soft jam step solved");
     CHECK(wsum > 1.0, "the soft rows do give way");
-    CHECK(worst_dual <= 0.0 && worst_primal <= 1e-10, "soft jam: λ ≥ 0, g x + μλ ≥ c");
-    CHECK(worst_comp <= 1e-9 && worst_stat <= 1e-9, "soft jam: complementarity, stationarity");
+    CHECK(worst.dual <= 0.0 && worst.primal <= 1e-10, "soft jam: λ ≥ 0, g x + μλ ≥ c");
+    CHECK(worst.comp <= 1e-9 && worst.stat <= 1e-9, "soft jam: complementarity, stationarity");
   }
 
   // closed form: one robot, H = I, v = (1, 0), row x ≥ 0.25 binding only in its normal's direction
@@ -391,7 +395,7 @@ int main() {
     std::vector<double> x(pos.size());
     const int dup = variant % 3 == 1 ? 5 : 0;
     const bool vertex = variant % 3 == 2;
-    double worst_dual = 0, worst_primal = 0, worst_comp = 0, worst_stat = 0;
+    Kkt worst;
     int solved = 0;
     const int steps = 40;
     for (int step = 0; step < steps; ++step) {
@@ -406,10 +410,7 @@ int main() {
       }
       ++solved;
       const Kkt k = kkt(p, s, x);
-      worst_dual = std::max(worst_dual, k.dual);
-      worst_primal = std::max(worst_primal, k.primal);
-      worst_comp = std::max(worst_comp, k.comp);
-      worst_stat = std::max(worst_stat, k.stat);
+      worst.take_worst(k);
       factorizations += s.factorizations();
       iterations += s.iterations();
       exchanges += s.exchanges();
@@ -420,12 +421,12 @@ int main() {
     }
     worst_steps = std::max(worst_steps, steps - solved);
     std::printf("jam variant %d (%d robots, dup %d, vertex %d): KKT dual %.1e primal %.1e comp %.1e stat %.1e\n",
-                variant, n, dup, static_cast<int>(vertex), worst_dual, worst_primal, worst_comp, worst_stat);
+                variant, n, dup, static_cast<int>(vertex), worst.dual, worst.primal, worst.comp, worst.stat);
     CHECK(solved == steps, "every jam step solved");
-    CHECK(worst_dual <= 0.0, "λ ≥ 0");
-    CHECK(worst_primal <= 1e-10, "every row holds");
-    CHECK(worst_comp <= 1e-9, "complementarity");
-    CHECK(worst_stat <= 1e-9, "stationarity H(x − v) = Σ λ_i g_i");
+    CHECK(worst.dual <= 0.0, "λ ≥ 0");
+    CHECK(worst.primal <= 1e-10, "every row holds");
+    CHECK(worst.comp <= 1e-9, "complementarity");
+    CHECK(worst.stat <= 1e-9, "stationarity H(x − v) = Σ λ_i g_i");
   }
   std::printf("subproblems %ld, factorizations %ld, exchanges %ld\n", iterations, factorizations, exchanges);
   CHECK(factorizations < iterations, "working-set changes are mostly updates, not refactorizations");
