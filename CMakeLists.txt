@@ -99,7 +99,7 @@ if(TEAMSTACK_BUILD_PYTHON)
   execute_process(COMMAND "${Python_EXECUTABLE}" -m nanobind --cmake_dir
     OUTPUT_VARIABLE nanobind_ROOT OUTPUT_STRIP_TRAILING_WHITESPACE)
   find_package(nanobind CONFIG REQUIRED)
-  nanobind_add_module(_core NB_STATIC bindings/module.cpp bindings/bind_tasks.cpp bindings/bind_gains.cpp
+  nanobind_add_module(_core NB_STATIC NOMINSIZE bindings/module.cpp bindings/bind_tasks.cpp bindings/bind_gains.cpp
                     bindings/bind_solver.cpp bindings/bind_controller.cpp bindings/bind_sim.cpp)
   target_link_libraries(_core PRIVATE teamstack_core)
   target_compile_options(_core PRIVATE ${TEAMSTACK_WARNINGS})
