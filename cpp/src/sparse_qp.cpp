@@ -306,6 +306,7 @@ bool SparseQP::try_add(const SparseRows& A, int row, signed char side, const dou
     dvec_[static_cast<size_t>(k)] = bound - A.dot(row, x0_.data());
     in_w_[static_cast<size_t>(row)] = 1;
     nw_ = k + 1;
+    ws_changed_ = true;
     return true;
   }
   free_slots_.push_back(slot);
@@ -336,6 +337,7 @@ void SparseQP::remove_at(int q) {
     dvec_[static_cast<size_t>(i) - 1] = dvec_[static_cast<size_t>(i)];
   }
   nw_ = k - 1;
+  ws_changed_ = true;
   ++epoch_;  // the rows set aside as implied by the working set are reconsidered
   for (int j = q; j < nw_; ++j) {
     double* Rj = R_.data() + j * ld;
@@ -542,12 +544,17 @@ bool SparseQP::solve(const SparseRows& A, const double* lo, const double* hi, co
   std::fill(in_w_.begin(), in_w_.begin() + m, 0);
   grow(rnorm_, static_cast<size_t>(m));
   grow(touched_, static_cast<size_t>(std::max(nblocks_, 1)));
-  for (int r = 0; r < m; ++r) {
-    double s2 = 0.0;
-    for (int e = A.start[static_cast<size_t>(r)]; e < A.start[static_cast<size_t>(r) + 1]; ++e)
-      s2 += A.value[static_cast<size_t>(e)] * A.value[static_cast<size_t>(e)];
-    rnorm_[static_cast<size_t>(r)] = s2 > 0.0 ? 1.0 / std::sqrt(s2) : 0.0;
-  }
+  // the previous working set is kept (with its factor) when the rows are the last solve's
+  const bool keep = same_rows_ && factor_valid_ && last_m_ == m;
+  same_rows_ = false;
+  ws_changed_ = false;
+  if (!keep)  // the same rows keep their norms
+    for (int r = 0; r < m; ++r) {
+      double s2 = 0.0;
+      for (int e = A.start[static_cast<size_t>(r)]; e < A.start[static_cast<size_t>(r) + 1]; ++e)
+        s2 += A.value[static_cast<size_t>(e)] * A.value[static_cast<size_t>(e)];
+      rnorm_[static_cast<size_t>(r)] = s2 > 0.0 ? 1.0 / std::sqrt(s2) : 0.0;
+    }
   // x₀ = H⁻¹ Jᵀ t
   double* x0 = x0_.data();
   if (identity_) {
@@ -563,8 +570,6 @@ bool SparseQP::solve(const SparseRows& A, const double* lo, const double* hi, co
     solve_h(x0);
   }
   // the previous working set (its rows that still make sense), multipliers 0
-  const bool keep = same_rows_ && factor_valid_ && last_m_ == m;
-  same_rows_ = false;
   if (keep) {  // the same rows: keep the factor, new targets; rows whose side lost its bound leave
     for (int q = nw_ - 1; q >= 0; --q) {
       const int r = w_row_[static_cast<size_t>(q)];
@@ -694,7 +699,9 @@ bool SparseQP::solve(const SparseRows& A, const double* lo, const double* hi, co
   rep.rows.assign(w_row_.begin(), w_row_.begin() + nw_);
   rep.sides.assign(w_side_.begin(), w_side_.begin() + nw_);
   rep.multipliers.assign(lam_.begin(), lam_.begin() + nw_);
-  remember_working_set(A);
+  // by content, for a later solve on other rows; unchanged when the rows and the working set
+  // are those it was taken from
+  if (!keep || ws_changed_) remember_working_set(A);
   return optimal;
 }
 

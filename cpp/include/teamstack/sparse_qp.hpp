@@ -33,6 +33,7 @@
 // largest working set).
 #pragma once
 
+#include <algorithm>
 #include <vector>
 
 #include <Eigen/Core>
@@ -76,6 +77,35 @@ struct SparseRows {
       }
     }
     start.push_back(static_cast<int>(index.size()));
+  }
+  /// Appends every row of the dense column-major matrix M (M.cols() must be cols), each row's
+  /// nonzeros in column order as push_dense_row gives them, reading M column by column
+  /// (contiguously, not with the row stride): a count pass, then a fill pass. `fill` is
+  /// scratch (M.rows() + 1 counters).
+  void append_dense(const Eigen::MatrixXd& M, std::vector<int>& fill) {
+    const int m = static_cast<int>(M.rows());
+    const size_t r0 = start.size() - 1;
+    const int base = start.back();
+    if (fill.size() < static_cast<size_t>(m) + 1) fill.resize(static_cast<size_t>(m) + 1);
+    std::fill(fill.begin(), fill.begin() + m + 1, 0);
+    const double* a = M.data();
+    for (int c = 0; c < cols; ++c, a += m)
+      for (int i = 0; i < m; ++i) fill[static_cast<size_t>(i) + 1] += a[i] != 0.0;
+    fill[0] = base;
+    for (int i = 0; i < m; ++i) fill[static_cast<size_t>(i) + 1] += fill[static_cast<size_t>(i)];
+    start.resize(r0 + 1 + static_cast<size_t>(m));
+    for (int i = 0; i < m; ++i) start[r0 + 1 + static_cast<size_t>(i)] = fill[static_cast<size_t>(i) + 1];
+    const size_t end = static_cast<size_t>(fill[static_cast<size_t>(m)]);
+    index.resize(end);
+    value.resize(end);
+    a = M.data();
+    for (int c = 0; c < cols; ++c, a += m)
+      for (int i = 0; i < m; ++i)
+        if (a[i] != 0.0) {
+          const size_t at = static_cast<size_t>(fill[static_cast<size_t>(i)]++);
+          index[at] = c;
+          value[at] = a[i];
+        }
   }
   /// Row r dotted with the dense vector x.
   double dot(int r, const double* x) const {
@@ -191,6 +221,7 @@ class SparseQP {
   SparseRows J_;
   int nblocks_ = 0, stamp_ = 0;
   bool same_rows_ = false, factor_valid_ = false;
+  bool ws_changed_ = false;  // the working set changed in this solve (rows joined or left)
   int last_m_ = -1;
   std::vector<int> bmark_;
   std::vector<double> rnorm_;
