@@ -167,8 +167,19 @@ void bind_solver(nb::module_& m) {
            },
            "jacobian"_a.none(), "rate"_a.none() = nb::none(), "damping"_a = 0.0, nb::kw_only(),
            "lower"_a.none() = nb::none(), "upper"_a.none() = nb::none())
-      .def_ro("jacobian", &Level::jacobian, "The level's Jacobian, shape (m, n).")
-      .def_ro("rate", &Level::rate, "Equality targets (empty for a level given by bounds).")
+      // read-only views: a Level is validated once, when it is made (the solves then check only
+      // that the levels' column counts agree)
+      .def_prop_ro("jacobian", [](nb::handle self) {
+        const Level& L = *nb::inst_ptr<Level>(self);
+        const size_t m = static_cast<size_t>(L.jacobian.rows()), n = static_cast<size_t>(L.jacobian.cols());
+        return nb::ndarray<nb::numpy, const double, nb::ndim<2>>(L.jacobian.data(), {m, n}, self,
+                                                                  {1, static_cast<int64_t>(m)});
+      }, "The level's Jacobian, shape (m, n) (read-only).")
+      .def_prop_ro("rate", [](nb::handle self) {
+        const Level& L = *nb::inst_ptr<Level>(self);
+        return nb::ndarray<nb::numpy, const double, nb::ndim<1>>(L.rate.data(), {static_cast<size_t>(L.rate.size())},
+                                                                  self);
+      }, "Equality targets (empty for a level given by bounds; read-only).")
       .def_ro("damping", &Level::damping, "Damping λ >= 0.")
       .def_prop_ro("lower", [](const Level& L) {
         Eigen::VectorXd v(L.jacobian.rows());
@@ -213,7 +224,13 @@ void bind_solver(nb::module_& m) {
               "on the sparse rows, KKT-certified, and its bounds relaxed by it (docs/design.md#fast-path).")
       .def_ro("fast_path_fallback", &HierarchyResult::fast_path_fallback,
               "The fast path applied but could not answer (its QP hit its cap, or a level's least violation\n"
-              "was not certified): the general lexicographic path gave the answer.");
+              "was not certified): the general lexicographic path gave the answer.")
+      .def_prop_ro("fallback_reason",
+                   [](const HierarchyResult& r) -> std::optional<std::string> {
+                     if (!r.fallback_reason) return std::nullopt;
+                     return std::string(r.fallback_reason);
+                   },
+                   "With fast_path_fallback: why the fast path gave way (None otherwise).");
   auto make_options = [](double rank_tolerance, double absolute_tolerance, int max_iterations, double slack_tolerance,
                          bool fast_path) {
     SolverOptions o;
@@ -231,7 +248,7 @@ void bind_solver(nb::module_& m) {
           const SolverOptions o =
               make_options(rank_tolerance, absolute_tolerance, max_iterations, slack_tolerance, fast_path);
           LevelList list(levels);
-          return solve_hierarchy(list.levels, o);
+          return solve_hierarchy(list.levels, o, /*values_checked=*/true);
         },
         "levels"_a, "rank_tolerance"_a = defaults::rank_tolerance, "absolute_tolerance"_a = defaults::absolute_tolerance,
         "max_iterations"_a = 0, "slack_tolerance"_a = SolverOptions{}.slack_tolerance, "fast_path"_a = true,
@@ -255,7 +272,7 @@ void bind_solver(nb::module_& m) {
            [](HierarchySolver& s, nb::handle levels) {
              if (levels.is_none()) return HierarchyResult(s.solve_prepared());
              LevelList list(levels);
-             return s.solve(list.levels);
+             return s.solve(list.levels, /*values_checked=*/true);
            },
            "levels"_a = nb::none(),
            nb::sig("def solve(self, levels: collections.abc.Sequence[Level] | None = None) -> HierarchyResult"),

@@ -172,3 +172,83 @@ def test_repeated_jacobians_reuse_rows_and_stay_right():
         assert np.allclose(got.qdot, ref.qdot, rtol=0, atol=1e-9), (step, who)
         for a, b in zip(got.levels, ref.levels):
             assert abs(a.slack_norm - b.slack_norm) <= 1e-9 * max(1.0, b.slack_norm), (step, who)
+
+
+def test_levels_changing_one_at_a_time_stay_right():
+    """solve(levels) carries over the fast path's rows of every level whose Jacobian equals the
+    last call's and gathers the others (the objective's factor is kept while level k*'s
+    Jacobian is unchanged): a sequence where, step by step, the speed level, the barrier level,
+    the objective (a full-rank non-identity Jacobian) or nothing changes — including a change
+    of only the sign of zeros — must give each problem the Clarabel lexicographic reference's
+    answer, the general path's, and its KKT conditions."""
+    from test_inequality import ReferenceFailed, kkt_residuals, reference
+
+    rng = np.random.default_rng(8)
+    N = 3
+    n = 2 * N
+    th = 2 * np.pi * np.arange(8) / 8
+    speeds = [np.kron(np.eye(N), np.c_[np.cos(th + a), np.sin(th + a)]) for a in (0.0, 0.2)]
+    barriers = [rng.normal(size=(4, n)) for _ in range(2)]
+    objectives = [np.eye(n) + 0.3 * rng.normal(size=(n, n)) for _ in range(2)]
+    s = ts.HierarchySolver()
+    pick = [0, 0, 0]
+    compared = least = 0
+    for step in range(40):
+        what = step % 5  # 0: speed, 1: barrier, 2: objective, 3: nothing, 4: zeros' signs
+        if what < 3:
+            pick[what] = 1 - pick[what]
+        Js, Jb, Je = speeds[pick[0]].copy(), barriers[pick[1]].copy(), objectives[pick[2]].copy()
+        if what == 4:
+            Js[Js == 0.0] = -0.0
+        lb = -0.3 + 0.1 * rng.normal(size=4) + (1.5 if step % 6 == 2 else 0.0)  # some steps infeasible
+        g = rng.normal(size=n)
+        levels = [(Js, np.full(8 * N, -INF), np.full(8 * N, 0.5), 0.0), (Jb, lb, np.full(4, INF), 0.0),
+                  (Je, g, g.copy(), 0.0)]
+        L = [ts.Level(J, lower=lo, upper=hi) if k < 2 else ts.Level(J, lo) for k, (J, lo, hi, _) in enumerate(levels)]
+        got = s.solve(L) if step % 2 else ts.solve_hierarchy(L)
+        assert got.fast_path and not got.fast_path_fallback and got.fallback_reason is None, step
+        least += got.least_violation
+        general = ts.HierarchySolver(fast_path=False).solve(L)
+        assert np.allclose(got.qdot, general.qdot, rtol=0, atol=1e-9), step
+        kkt, feas = kkt_residuals(levels, got.qdot)
+        assert max(kkt) <= 1e-8 and feas <= 1e-9, (step, kkt, feas)
+        try:
+            ref_x, ref_w = reference(levels)
+        except ReferenceFailed:
+            continue
+        compared += 1
+        assert np.linalg.norm(got.qdot - ref_x) <= 1e-6 * (1 + np.linalg.norm(ref_x)), step
+        for a, w in zip(got.levels, ref_w):
+            assert abs(a.slack_norm - np.linalg.norm(w)) <= 1e-6 * (1 + np.linalg.norm(w)), step
+    assert compared >= 30 and least >= 5, (compared, least)
+
+
+def test_level_arrays_are_read_only_views_of_the_checked_values():
+    """A Level's values are validated when it is made (the solves then check only the column
+    counts), so its jacobian and rate are read-only: writing NaN into them is refused."""
+    J = np.array([[1.0, 2.0], [0.0, 1.0]])
+    L = ts.Level(J, [1.0, 2.0])
+    assert np.array_equal(L.jacobian, J) and np.array_equal(L.rate, [1.0, 2.0])
+    for arr in (L.jacobian, L.rate):
+        assert not arr.flags.writeable
+        with pytest.raises(ValueError):
+            arr[0] = np.nan
+    B = ts.Level(J, lower=[-1.0, -INF], upper=[1.0, 2.0])
+    with pytest.raises(ValueError):
+        B.jacobian[1, 1] = np.inf
+    np.testing.assert_allclose(ts.solve_hierarchy([L]).qdot, np.linalg.solve(J, [1.0, 2.0]), atol=1e-12)
+
+
+def test_fallback_reason_names_why_the_fast_path_gave_way():
+    """A solver whose iteration cap is one iteration cannot finish the least-violation step of
+    an overlapping crowd: the general path answers and the result says why; answered by the
+    fast path, the reason is None."""
+    from test_inequality import crowd_levels
+
+    levels = crowd_levels(10)
+    L = [ts.Level(J, lower=lo, upper=hi) for J, lo, hi, _ in levels]
+    ok = ts.HierarchySolver().solve(L)
+    assert ok.fast_path and ok.least_violation and ok.fallback_reason is None
+    capped = ts.HierarchySolver(max_iterations=1).solve(L)
+    assert capped.fast_path_fallback and not capped.fast_path
+    assert isinstance(capped.fallback_reason, str) and "cap" in capped.fallback_reason, capped.fallback_reason

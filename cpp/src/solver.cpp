@@ -441,8 +441,22 @@ LevelFactor& HierarchySolver::factor(size_t k) {
   return factors_[k];
 }
 
-HierarchyResult HierarchySolver::solve(const std::vector<Level>& levels) {
-  const int n = validate_levels(levels);
+int validate_level_columns(const std::vector<Level>& levels) {
+  if (levels.empty()) throw_invalid("levels: expected at least one level, got none");
+  const Eigen::Index n = levels[0].jacobian.cols();
+  if (n < 1) throw_shape("levels[0].jacobian: expected at least one column, got 0");
+  for (size_t k = 1; k < levels.size(); ++k)
+    if (levels[k].jacobian.cols() != n) {
+      std::ostringstream s;
+      s << "levels[" << k << "].jacobian: expected " << n << " columns (as levels[0]), got "
+        << levels[k].jacobian.cols();
+      throw_shape(s.str());
+    }
+  return static_cast<int>(n);
+}
+
+HierarchyResult HierarchySolver::solve(const std::vector<Level>& levels, bool values_checked) {
+  const int n = values_checked ? validate_level_columns(levels) : validate_levels(levels);
   HierarchyResult res;
   res.qdot.resize(n);
   res.levels.resize(levels.size());
@@ -454,6 +468,7 @@ void HierarchySolver::solve_unchecked(const std::vector<Level>& levels, Hierarch
   res.fast_path = false;
   res.least_violation = false;
   res.fast_path_fallback = false;
+  res.fallback_reason = nullptr;
   for (const Level& L : levels)
     if (L.bounded()) {
       if (solve_fast_path(levels, res)) return;
@@ -509,10 +524,10 @@ void HierarchySolver::solve_unchecked(const std::vector<Level>& levels, Hierarch
   }
 }
 
-HierarchyResult solve_hierarchy(const std::vector<Level>& levels, const SolverOptions& options) {
+HierarchyResult solve_hierarchy(const std::vector<Level>& levels, const SolverOptions& options, bool values_checked) {
   thread_local HierarchySolver solver;
   solver.set_options(options);
-  return solver.solve(levels);
+  return solver.solve(levels, values_checked);
 }
 
 }  // namespace teamstack

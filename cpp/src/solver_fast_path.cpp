@@ -18,6 +18,7 @@
 // the general path runs.
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <sstream>
 
@@ -57,27 +58,35 @@ int HierarchySolver::fast_path_level(const std::vector<Level>& levels) const {
   return ks;
 }
 
-void HierarchySolver::build_fast_rows(const std::vector<Level>& levels, int ks, bool reuse) {
-  if (reuse) return;
+// The sparse rows of levels 1 … k*−1 into A (row0: each level's first row) and of level k*
+// into E, from the column-major Jacobians read column by column (SparseRows::append_dense).
+void HierarchySolver::gather_fast_rows(const std::vector<Level>& levels, int ks, SparseRows& A, SparseRows& E,
+                                       std::vector<int>& row0) {
   const int n = static_cast<int>(levels[0].jacobian.cols());
-  fast_ks_ = -1;
-  ++rows_version_;
-  fa_.clear(n);
-  frow0_.assign(static_cast<size_t>(ks) + 1, 0);
+  A.clear(n);
+  row0.assign(static_cast<size_t>(ks) + 1, 0);
   for (int k = 0; k < ks; ++k) {
-    const Level& L = levels[static_cast<size_t>(k)];
-    for (int i = 0; i < static_cast<int>(L.jacobian.rows()); ++i) fa_.push_dense_row(L.jacobian, i);
-    frow0_[static_cast<size_t>(k) + 1] = fa_.rows();
+    A.append_dense(levels[static_cast<size_t>(k)].jacobian, fill_);
+    row0[static_cast<size_t>(k) + 1] = A.rows();
   }
-  const Level& E = levels[static_cast<size_t>(ks)];
-  const int me = static_cast<int>(E.jacobian.rows());
-  fj_.clear(n);
+  E.clear(n);
+  E.append_dense(levels[static_cast<size_t>(ks)].jacobian, fill_);
+}
+
+// fa_, frow0_ and fj_ hold the rows (gathered): a new version of the rows, and, when level
+// k*'s rows changed, the objective.
+void HierarchySolver::install_fast_rows(int ks, bool objective_changed) {
+  ++rows_version_;
+  fast_ks_ = ks;
+  if (!objective_changed) return;
+  ++objective_version_;
+  const int n = fa_.cols;
+  const int me = fj_.rows();
   bool identity = me == n;
-  for (int i = 0; i < me; ++i) {
-    fj_.push_dense_row(E.jacobian, i);
+  for (int i = 0; identity && i < me; ++i) {
     const int e0 = fj_.start[static_cast<size_t>(i)];
-    identity = identity && fj_.start[static_cast<size_t>(i) + 1] - e0 == 1 &&
-               fj_.index[static_cast<size_t>(e0)] == i && fj_.value[static_cast<size_t>(e0)] == 1.0;
+    identity = fj_.start[static_cast<size_t>(i) + 1] - e0 == 1 && fj_.index[static_cast<size_t>(e0)] == i &&
+               fj_.value[static_cast<size_t>(e0)] == 1.0;
   }
   identity_objective_ = identity;
   if (identity) {
@@ -86,7 +95,69 @@ void HierarchySolver::build_fast_rows(const std::vector<Level>& levels, int ks, 
   } else {
     fast_objective_ = qp_.set_objective(fj_);
   }
-  fast_ks_ = ks;
+}
+
+void HierarchySolver::build_fast_rows(const std::vector<Level>& levels, int ks, bool reuse) {
+  if (reuse) return;
+  fast_ks_ = -1;
+  gather_fast_rows(levels, ks, fa_, fj_, frow0_);
+  install_fast_rows(ks, true);
+}
+
+namespace {
+// The same shape and the same bits (exact; a −0.0 against a 0.0 counts as a change).
+bool same_dense(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b) {
+  return a.rows() == b.rows() && a.cols() == b.cols() &&
+         (a.size() == 0 || std::memcmp(a.data(), b.data(), sizeof(double) * static_cast<size_t>(a.size())) == 0);
+}
+}  // namespace
+
+// Levels passed in: each level's Jacobian is compared with the copy kept from the last such
+// solve (a contiguous comparison of its values); the sparse rows of an unchanged level are
+// carried over, a changed level's are gathered from its Jacobian. When nothing changed, the
+// rows are reused as prepared levels' are (the objective's factor, the QPs' Gram factors);
+// when only levels above k* changed, the objective's factor is kept.
+bool HierarchySolver::gather_and_compare(const std::vector<Level>& levels, int ks) {
+  const int n = static_cast<int>(levels[0].jacobian.cols());
+  const bool cached = cache_owner_ == CacheOwner::copy && fast_ks_ == ks && fa_.cols == n &&
+                      fdense_.size() >= static_cast<size_t>(ks) + 1;
+  if (fdense_.size() < static_cast<size_t>(ks) + 1) fdense_.resize(static_cast<size_t>(ks) + 1);
+  bool rows_same = cached;
+  for (int k = 0; k < ks && rows_same; ++k)
+    rows_same = same_dense(fdense_[static_cast<size_t>(k)], levels[static_cast<size_t>(k)].jacobian);
+  const bool objective_same = cached && same_dense(fdense_[static_cast<size_t>(ks)], levels[static_cast<size_t>(ks)].jacobian);
+  if (rows_same && objective_same) return true;
+  if (!rows_same) {
+    fb_.clear(n);
+    frow0b_.assign(static_cast<size_t>(ks) + 1, 0);
+    for (int k = 0; k < ks; ++k) {
+      const Eigen::MatrixXd& J = levels[static_cast<size_t>(k)].jacobian;
+      Eigen::MatrixXd& kept = fdense_[static_cast<size_t>(k)];
+      if (cached && same_dense(kept, J)) {  // carried over from fa_
+        const int r0 = frow0_[static_cast<size_t>(k)], r1 = frow0_[static_cast<size_t>(k) + 1];
+        const int e0 = fa_.start[static_cast<size_t>(r0)], e1 = fa_.start[static_cast<size_t>(r1)];
+        const int shift = fb_.nonzeros() - e0;
+        fb_.index.insert(fb_.index.end(), fa_.index.begin() + e0, fa_.index.begin() + e1);
+        fb_.value.insert(fb_.value.end(), fa_.value.begin() + e0, fa_.value.begin() + e1);
+        for (int r = r0 + 1; r <= r1; ++r) fb_.start.push_back(fa_.start[static_cast<size_t>(r)] + shift);
+      } else {
+        fb_.append_dense(J, fill_);
+        kept = J;
+      }
+      frow0b_[static_cast<size_t>(k) + 1] = fb_.rows();
+    }
+    std::swap(fa_, fb_);
+    std::swap(frow0_, frow0b_);
+  }
+  if (!objective_same) {
+    const Eigen::MatrixXd& E = levels[static_cast<size_t>(ks)].jacobian;
+    fj_.clear(n);
+    fj_.append_dense(E, fill_);
+    fdense_[static_cast<size_t>(ks)] = E;
+  }
+  fast_ks_ = -1;
+  install_fast_rows(ks, !objective_same);
+  return false;
 }
 
 void HierarchySolver::load_fast_bounds(const std::vector<Level>& levels, int ks) {
@@ -364,39 +435,6 @@ void HierarchySolver::fast_path_reports(const std::vector<Level>& levels, int ks
   }
 }
 
-// Whether the rows of levels 1 … k* (what fa_ and fj_ hold) equal, entry by entry, those
-// fa_ and fj_ were built from (push_dense_row: the nonzeros in column order). Exact, and no
-// copy of the Jacobians is kept; a moving stack differs early (its first changed row).
-bool HierarchySolver::fast_rows_match(const std::vector<Level>& levels, int ks) const {
-  if (fast_ks_ != ks || static_cast<int>(frow0_.size()) != ks + 1) return false;
-  const int n = static_cast<int>(levels[0].jacobian.cols());
-  if (fa_.cols != n || fj_.cols != n) return false;
-  auto same = [n](const SparseRows& S, int r0, const Eigen::MatrixXd& M) {
-    const Eigen::Index ld = M.rows();
-    for (int i = 0; i < static_cast<int>(ld); ++i) {
-      int e = S.start[static_cast<size_t>(r0 + i)];
-      const int e1 = S.start[static_cast<size_t>(r0 + i) + 1];
-      const double* a = M.data() + i;
-      for (int c = 0; c < n; ++c) {
-        const double v = a[static_cast<size_t>(c) * ld];
-        if (v == 0.0) continue;
-        if (e == e1 || S.index[static_cast<size_t>(e)] != c || S.value[static_cast<size_t>(e)] != v) return false;
-        ++e;
-      }
-      if (e != e1) return false;
-    }
-    return true;
-  };
-  for (int k = 0; k < ks; ++k) {
-    const Level& L = levels[static_cast<size_t>(k)];
-    if (frow0_[static_cast<size_t>(k) + 1] - frow0_[static_cast<size_t>(k)] != static_cast<int>(L.jacobian.rows()) ||
-        !same(fa_, frow0_[static_cast<size_t>(k)], L.jacobian))
-      return false;
-  }
-  const Level& E = levels[static_cast<size_t>(ks)];
-  return fj_.rows() == static_cast<int>(E.jacobian.rows()) && same(fj_, 0, E.jacobian);
-}
-
 bool HierarchySolver::solve_fast_path(const std::vector<Level>& levels, HierarchyResult& res) {
   if (!options_.fast_path) return false;
   const int ks = fast_path_level(levels);
@@ -409,12 +447,12 @@ bool HierarchySolver::solve_fast_path(const std::vector<Level>& levels, Hierarch
     if (cache_owner_ != CacheOwner::prepared) cache_prepared_ = false;
     cache_owner_ = CacheOwner::prepared;
     reuse = cache_prepared_ && fast_ks_ == ks;
+    build_fast_rows(levels, ks, reuse);
   } else {
-    reuse = cache_owner_ == CacheOwner::copy && fast_rows_match(levels, ks);
+    reuse = gather_and_compare(levels, ks);
     cache_owner_ = CacheOwner::copy;
   }
   cache_prepared_ = in_prepared_;
-  build_fast_rows(levels, ks, reuse);
   if (!fast_objective_) return false;
   load_fast_bounds(levels, ks);
   double* x = res.qdot.data();
@@ -449,29 +487,40 @@ bool HierarchySolver::solve_fast_path(const std::vector<Level>& levels, Hierarch
   // path answers instead.
   last_least_ = false;
   bool solved = false;
+  const char* why = "the QP on the relaxed rows found their face empty at every margin";
   const double tol = lqp_.options().feasibility_tolerance;
   for (const double margin : {0.0, tol, 10.0 * tol}) {
     if (margin > 0.0) load_fast_bounds(levels, ks);  // the levels' own bounds, relaxed again
     if (!relax_infeasible_levels(ks, reuse || margin > 0.0, margin)) {
-      if (slack_report_.infeasible) continue;  // a relaxed level above looked empty
-      break;                                   // not certified (or its cap): the general path
+      if (slack_report_.infeasible) {  // a relaxed level above looked empty
+        why = "a level's least-violation QP found the relaxed levels above empty at every margin";
+        continue;
+      }
+      why = slack_report_.hit_cap ? "a level's least-violation QP stopped at its iteration cap"
+                                  : "a level's least violation was not certified within its proximal steps";
+      break;  // not certified (or its cap): the general path
     }
-    if (lqp_objective_ != rows_version_) {
+    if (lqp_objective_ != objective_version_) {
       if (identity_objective_) {
         lqp_.set_identity_objective(fa_.cols);
-        lqp_objective_ = rows_version_;
+        lqp_objective_ = objective_version_;
       } else if (lqp_.set_objective(fj_)) {
-        lqp_objective_ = rows_version_;
+        lqp_objective_ = objective_version_;
       }
     }
-    if (lqp_objective_ != rows_version_) break;
+    if (lqp_objective_ != objective_version_) {
+      why = "the objective was not accepted";
+      break;
+    }
     if (reuse && margin == 0.0 && lqp_version_ == rows_version_) lqp_.assume_same_rows();
     lqp_version_ = rows_version_;
     solved = lqp_.solve(fa_, flo_.data(), fhi_.data(), ft_.data(), x, qp_report_);
+    if (!solved && !qp_report_.infeasible) why = "the QP on the relaxed rows stopped at its iteration cap";
     if (solved || !qp_report_.infeasible) break;
   }
   if (!solved) {
     res.fast_path_fallback = true;
+    res.fallback_reason = why;
     return false;
   }
   fixed_row_ranks(ks);

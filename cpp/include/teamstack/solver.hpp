@@ -125,6 +125,8 @@ struct HierarchyResult {
   /// The fast path applied but could not answer (its QP stopped at its cap, or a level's least
   /// violation was not certified): the general path gave the answer.
   bool fast_path_fallback = false;
+  /// With fast_path_fallback: why (a static string), else nullptr.
+  const char* fallback_reason = nullptr;
 };
 
 /// Factorization of one level given the null-space basis of the levels above; reusable
@@ -192,8 +194,10 @@ class HierarchySolver {
     options_ = o;
   }
 
-  /// Validates shapes and values, then solves.
-  HierarchyResult solve(const std::vector<Level>& levels);
+  /// Validates shapes and values, then solves. values_checked: the levels' values were
+  /// validated when they were made and cannot have changed since (the Python Levels, whose
+  /// arrays are read-only): only the column counts are checked.
+  HierarchyResult solve(const std::vector<Level>& levels, bool values_checked = false);
   /// No validation; result.qdot and result.levels must be sized (n, p). Allocation-free
   /// once the workspace has grown to the problem's shape.
   void solve_unchecked(const std::vector<Level>& levels, HierarchyResult& result);
@@ -236,6 +240,9 @@ class HierarchySolver {
   /// The fast path's steps.
   int fast_path_level(const std::vector<Level>& levels) const;  // k*, or -1: not applicable
   void build_fast_rows(const std::vector<Level>& levels, int ks, bool reuse);
+  void gather_fast_rows(const std::vector<Level>& levels, int ks, SparseRows& A, SparseRows& E, std::vector<int>& row0);
+  void install_fast_rows(int ks, bool objective_changed);
+  bool gather_and_compare(const std::vector<Level>& levels, int ks);  // true: the rows of the last solve
   void load_fast_bounds(const std::vector<Level>& levels, int ks);
   /// Least-violation step: the optimal slack of each level above k*, in order, on the sparse
   /// rows; relaxes flo_/fhi_ by it (margin: relative room added, see LeastViolation::relax).
@@ -252,6 +259,10 @@ class HierarchySolver {
   std::vector<long> slack_version_;
   bool last_least_ = false;  // the last fast-path answer needed the least-violation step
   SparseRows fa_, fj_;
+  SparseRows fb_, fjb_;           // the spare rows (gather_and_compare)
+  std::vector<int> frow0b_, fill_;
+  std::vector<Eigen::MatrixXd> fdense_;  // levels 1 … k*: the Jacobians fa_ and fj_ were gathered from
+  long objective_version_ = 0;           // advanced when fj_ changes
   std::vector<double> flo_, fhi_, ft_;
   std::vector<int> frow0_;                      // first row in fa_ of each level above k*
   std::vector<LeastViolation> slack_solvers_;   // one per level above k* (warm starts)
@@ -274,9 +285,8 @@ class HierarchySolver {
   bool cache_prepared_ = false;  // fa_, fj_ and qp_'s objective were built from prepared_
   // Solves of levels passed in (solve(levels)): fa_ and fj_ were built from such levels, so
   // a stack whose rows equal them entry by entry reuses them as prepared levels do
-  // (solver_fast_path.cpp, fast_rows_match).
+  // (solver_fast_path.cpp, gather_and_compare).
   enum class CacheOwner { none, prepared, copy } cache_owner_ = CacheOwner::none;
-  bool fast_rows_match(const std::vector<Level>& levels, int ks) const;
 
   // Lexicographic path (some level has bounds), solver_active_set.cpp.
   void solve_lexicographic(const std::vector<Level>& levels, HierarchyResult& result);
@@ -326,11 +336,14 @@ class HierarchySolver {
 };
 
 /// One-shot convenience around HierarchySolver::solve.
-HierarchyResult solve_hierarchy(const std::vector<Level>& levels, const SolverOptions& options = {});
+HierarchyResult solve_hierarchy(const std::vector<Level>& levels, const SolverOptions& options = {},
+                                bool values_checked = false);
 
 /// Validates a set of levels (same column count, matching rate sizes, finite, λ >= 0); returns n.
 int validate_levels(const std::vector<Level>& levels);
 /// The same for `count` levels from `levels`.
 int validate_levels(const Level* levels, size_t count);
+/// Only the column counts (levels whose shapes and values were validated one by one).
+int validate_level_columns(const std::vector<Level>& levels);
 
 }  // namespace teamstack
