@@ -3,6 +3,9 @@
 
 #include <nanobind/stl/pair.h>
 
+#include <cstdint>
+#include <cstring>
+
 namespace teamstack_py {
 
 namespace {
@@ -55,9 +58,12 @@ class Values {
 };
 
 // A Jacobian from Python: a C-contiguous 2-D float64 buffer (a numpy array) is read in place
-// and copied into the column-major matrix in blocks of rows (each block's cache lines are
-// reused across the columns); anything else goes through as_matrix's conversion.
-Eigen::MatrixXd jacobian_of(nb::handle h) {
+// and copied into the column-major matrix by 2 x 2 tiles (two rows read contiguously, each
+// pair of their entries written as one column's two entries), checking on the way that every
+// value is finite (`checked`: then the caller need not check again); anything else goes
+// through as_matrix's conversion (`checked` false).
+Eigen::MatrixXd jacobian_of(nb::handle h, bool& checked) {
+  checked = false;
   PyObject* o = h.ptr();
   if (PyObject_CheckBuffer(o)) {
     Py_buffer view{};
@@ -69,13 +75,32 @@ Eigen::MatrixXd jacobian_of(nb::handle h) {
         const double* a = static_cast<const double*>(view.buf);
         Eigen::MatrixXd M(m, n);
         double* d = M.data();
-        constexpr Eigen::Index B = 8;
-        for (Eigen::Index i0 = 0; i0 < m; i0 += B) {
-          const Eigen::Index i1 = std::min(m, i0 + B);
-          for (Eigen::Index c = 0; c < n; ++c)
-            for (Eigen::Index i = i0; i < i1; ++i) d[i + c * m] = a[i * n + c];
+        // finite: an exponent field below all ones (integer tests, no dependency chain)
+        std::uint64_t bad = 0;
+        auto nonfinite = [](double x) {
+          std::uint64_t b;
+          std::memcpy(&b, &x, sizeof b);
+          return static_cast<std::uint64_t>((b & 0x7FF0000000000000ULL) == 0x7FF0000000000000ULL);
+        };
+        Eigen::Index i = 0;
+        for (; i + 2 <= m; i += 2) {
+          const double* r0 = a + i * n;
+          const double* r1 = r0 + n;
+          for (Eigen::Index c = 0; c < n; ++c) {
+            const double x = r0[c], y = r1[c];
+            d[i + c * m] = x;
+            d[i + 1 + c * m] = y;
+            bad |= nonfinite(x) | nonfinite(y);
+          }
         }
+        for (; i < m; ++i)
+          for (Eigen::Index c = 0; c < n; ++c) {
+            const double x = a[i * n + c];
+            d[i + c * m] = x;
+            bad |= nonfinite(x);
+          }
         PyBuffer_Release(&view);
+        checked = bad == 0;  // else the validation finds and names the entry
         return M;
       }
       PyBuffer_Release(&view);
@@ -146,7 +171,8 @@ void bind_solver(nb::module_& m) {
                     "damping λ >= 0 adds λ²‖q̇ − q̇_above‖² to the level's problem.")
       .def("__init__",
            [](Level* self, nb::handle J, nb::handle rate, double damping, nb::handle lower, nb::handle upper) {
-             Eigen::MatrixXd Jm = jacobian_of(J);
+             bool checked = false;
+             Eigen::MatrixXd Jm = jacobian_of(J, checked);
              const bool bounded = !lower.is_none() || !upper.is_none();
              if (bounded && !rate.is_none())
                throw_invalid("Level: expected either rate (equality rows) or lower/upper (bounds), got both; "
@@ -154,7 +180,19 @@ void bind_solver(nb::module_& m) {
              if (!bounded) {
                if (rate.is_none())
                  throw_invalid("Level: expected rate (equality rows) or lower/upper (bounds), got neither");
-               new (self) Level(std::move(Jm), vector_of(rate, "rate"), damping);
+               Level L;
+               L.jacobian = std::move(Jm);
+               L.rate = vector_of(rate, "rate");
+               L.damping = damping;
+               if (L.rate.size() != L.jacobian.rows()) {
+                 std::ostringstream s;
+                 s << "rate: expected " << L.jacobian.rows() << " values (one per Jacobian row), got " << L.rate.size();
+                 throw_shape(s.str());
+               }
+               if (!checked) require_finite(L.jacobian, "jacobian");
+               require_finite(L.rate, "rate");
+               require_nonnegative(L.damping, "damping");
+               new (self) Level(std::move(L));
                return;
              }
              Eigen::VectorXd lo, hi;
@@ -163,7 +201,15 @@ void bind_solver(nb::module_& m) {
              if (lo.size() == 0 && hi.size() == 0 && Jm.rows() > 0)
                throw_shape("Level: lower/upper: expected one value per Jacobian row, got empty arrays");
              if (lo.size() == 0 && hi.size() == 0) hi = Eigen::VectorXd::Constant(0, 0.0);
-             new (self) Level(Level::bounds(std::move(Jm), std::move(lo), std::move(hi), damping));
+             Level L;
+             L.jacobian = std::move(Jm);
+             L.lower = std::move(lo);
+             L.upper = std::move(hi);
+             L.damping = damping;
+             if (!L.bounded())
+               throw_invalid("bounds: expected lower or upper bounds (one value per Jacobian row), got neither");
+             validate_levels(&L, 1, /*check_jacobian=*/!checked);
+             new (self) Level(std::move(L));
            },
            "jacobian"_a.none(), "rate"_a.none() = nb::none(), "damping"_a = 0.0, nb::kw_only(),
            "lower"_a.none() = nb::none(), "upper"_a.none() = nb::none())

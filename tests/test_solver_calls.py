@@ -252,3 +252,24 @@ def test_fallback_reason_names_why_the_fast_path_gave_way():
     capped = ts.HierarchySolver(max_iterations=1).solve(L)
     assert capped.fast_path_fallback and not capped.fast_path
     assert isinstance(capped.fallback_reason, str) and "cap" in capped.fallback_reason, capped.fallback_reason
+
+
+def test_level_refuses_a_nonfinite_jacobian_entry_anywhere():
+    """The Jacobian's finiteness is checked while it is copied (two rows at a time, then an
+    odd last row): a NaN or ±inf at any position of a float64 C-contiguous array, of an even
+    or odd row count, is refused and named; so it is for a Fortran-ordered copy (the
+    converting path)."""
+    for m, n in [(1, 3), (2, 3), (5, 4), (6, 1)]:
+        for bad in (np.nan, np.inf, -np.inf):
+            for i in range(m):
+                for j in range(n):
+                    J = np.ones((m, n))
+                    J[i, j] = bad
+                    for arr in (J, np.asfortranarray(J)):
+                        with pytest.raises(TeamstackError, match=r"jacobian: expected finite values"):
+                            ts.Level(arr, np.zeros(m))
+                        with pytest.raises(TeamstackError, match=r"jacobian: expected finite values"):
+                            ts.Level(arr, upper=np.ones(m))
+        J = np.arange(1.0, m * n + 1).reshape(m, n)
+        assert np.array_equal(ts.Level(J, np.zeros(m)).jacobian, J)
+        assert np.array_equal(ts.Level(J, lower=-np.ones(m)).jacobian, J)

@@ -72,7 +72,30 @@ Level Level::bounds(Eigen::MatrixXd J, Eigen::VectorXd lower, Eigen::VectorXd up
 
 int validate_levels(const std::vector<Level>& levels) { return validate_levels(levels.data(), levels.size()); }
 
-int validate_levels(const Level* levels, size_t count) {
+namespace {
+// Whether a bounded level's bounds are all admissible (no NaN, lower <= upper, lower < +inf,
+// upper > −inf): one pass without an early exit (the messages come from the loops below).
+bool bounds_admissible(const Level& L) {
+  constexpr double inf = std::numeric_limits<double>::infinity();
+  const Eigen::Index m = L.jacobian.rows();
+  const double* lo = L.lower.size() ? L.lower.data() : nullptr;
+  const double* hi = L.upper.size() ? L.upper.data() : nullptr;
+  if ((lo && L.lower.size() != m) || (hi && L.upper.size() != m)) return false;
+  bool ok = true;
+  if (lo && hi) {
+    for (Eigen::Index i = 0; i < m; ++i) ok &= lo[i] <= hi[i] && lo[i] < inf && hi[i] > -inf;  // false for NaN
+  } else if (lo) {
+    for (Eigen::Index i = 0; i < m; ++i) ok &= lo[i] < inf;
+  } else if (hi) {
+    for (Eigen::Index i = 0; i < m; ++i) ok &= hi[i] > -inf;
+  }
+  return ok;
+}
+}  // namespace
+
+int validate_levels(const Level* levels, size_t count) { return validate_levels(levels, count, true); }
+
+int validate_levels(const Level* levels, size_t count, bool check_jacobian) {
   if (count == 0) throw_invalid("levels: expected at least one level, got none");
   const Eigen::Index n = levels[0].jacobian.cols();
   if (n < 1) throw_shape("levels[0].jacobian: expected at least one column, got 0");
@@ -85,7 +108,9 @@ int validate_levels(const Level* levels, size_t count) {
         << L.jacobian.cols();
       throw_shape(s.str());
     }
-    if (L.bounded()) {
+    if (L.bounded() && L.rate.size() == 0 && bounds_admissible(L)) {
+      // admissible: nothing to report
+    } else if (L.bounded()) {
       if (L.rate.size() != 0) {
         std::ostringstream s;
         s << "levels[" << k << "]: expected either a rate (equality rows) or lower/upper bounds, got both "
@@ -127,7 +152,7 @@ int validate_levels(const Level* levels, size_t count) {
       s << "levels[" << k << "].damping: expected a finite value >= 0, got " << L.damping;
       throw_invalid(s.str());
     }
-    require_finite(L.jacobian, "jacobian");
+    if (check_jacobian) require_finite(L.jacobian, "jacobian");
     require_finite(L.rate, "rate");
   }
   return static_cast<int>(n);

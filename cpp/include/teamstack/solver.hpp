@@ -343,6 +343,8 @@ HierarchyResult solve_hierarchy(const std::vector<Level>& levels, const SolverOp
 int validate_levels(const std::vector<Level>& levels);
 /// The same for `count` levels from `levels`.
 int validate_levels(const Level* levels, size_t count);
+/// The same; check_jacobian = false skips the Jacobians' finiteness (checked by the caller).
+int validate_levels(const Level* levels, size_t count, bool check_jacobian);
 /// Only the column counts (levels whose shapes and values were validated one by one).
 int validate_level_columns(const std::vector<Level>& levels);
 
