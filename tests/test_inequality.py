@@ -515,10 +515,12 @@ def test_least_violation_step_against_reference(kind):
         assert feas <= 1e-9, (kind, feas)
     assert drawn == 120, (kind, drawn, tries)
     # the step must keep answering; the general path takes the rest (measured, of 120 draws:
-    # 4 infeasible, 3 degenerate, 11 rank-deficient, mostly levels whose least violation is
-    # not certified within its step cap; before the round-off rules of SparseQP's Farkas test
-    # and the relaxation margin, 20, 10 and 19: the relaxed rows' face looked empty)
-    assert answered >= 0.9 * drawn, (kind, answered, fell_back)
+    # 3 infeasible, 2 degenerate, 4 rank-deficient, HierarchyResult.fallback_reason naming
+    # why; before the feasibility probe and the further rounds of proximal steps of an
+    # uncertified level, 3, 3 and 12, mostly levels whose least violation was not certified
+    # within one round of steps; before the round-off rules of SparseQP's Farkas test and the
+    # relaxation margin, 20, 10 and 19: the relaxed rows' face looked empty)
+    assert answered >= 0.95 * drawn, (kind, answered, fell_back)
 
 
 def crowd_levels(N, seed=0, frac=0.45, vmax=0.5, gamma=2.0, ds=0.35, sides=8):

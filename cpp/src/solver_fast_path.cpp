@@ -225,16 +225,65 @@ bool HierarchySolver::relax_infeasible_levels(int ks, bool same_rows, double mar
       o.max_iterations = options_.max_iterations;
       S.set_options(o);
     }
-    const bool ok = S.solve(fa_, first, last, flo_.data(), fhi_.data(), fx_.data(), fw_.data() + first, slack_report_,
-                            same_rows && slack_version_[static_cast<size_t>(k)] == rows_version_);
+    bool ok = S.solve(fa_, first, last, flo_.data(), fhi_.data(), fx_.data(), fw_.data() + first, slack_report_,
+                      same_rows && slack_version_[static_cast<size_t>(k)] == rows_version_);
     slack_version_[static_cast<size_t>(k)] = rows_version_;
-    fiter_[static_cast<size_t>(k)] = slack_report_.qp_iterations;
+    int iterations = slack_report_.qp_iterations;
+    if (!ok && !slack_report_.infeasible && !slack_report_.hit_cap) {
+      // Not certified within its proximal steps. The level may have a common point with the
+      // (relaxed) rows above (w* = 0; the proximal iteration approaches it slowly when the
+      // level's rows and those above meet at a small angle): one QP on rows [0, last), the
+      // point nearest the last iterate that holds them all, answers that directly.
+      if (feasible_point(last, fx_.data(), iterations) && holds(probe_x_.data())) {
+        std::copy(probe_x_.begin(), probe_x_.begin() + n, fx_.begin());
+        fiter_[static_cast<size_t>(k)] = iterations;
+        for (int i = first; i < last; ++i)
+          fw_[static_cast<size_t>(i)] = solver_detail::violation(fa_.dot(i, fx_.data()), flo_[static_cast<size_t>(i)],
+                                                                  fhi_[static_cast<size_t>(i)]);
+        fslack_[static_cast<size_t>(k)] = 0.0;
+        prev.assign(fx_.begin(), fx_.begin() + n);
+        LeastViolation::relax(fa_, first, last, fx_.data(), flo_.data(), fhi_.data(), margin);
+        continue;
+      }
+      // Otherwise its proximal iteration goes on from where it stopped (x: its last iterate), a
+      // few more rounds of its steps: slow, not stuck, in the rank-deficient stacks of
+      // tests/test_inequality.py (about 240 steps where one round is 200).
+      for (int round = 1; !ok && round < kLeastViolationRounds && !slack_report_.infeasible && !slack_report_.hit_cap;
+           ++round) {
+        ok = S.solve(fa_, first, last, flo_.data(), fhi_.data(), fx_.data(), fw_.data() + first, slack_report_, true);
+        iterations += slack_report_.qp_iterations;
+      }
+    }
+    fiter_[static_cast<size_t>(k)] = iterations;
     if (!ok) return false;
     fslack_[static_cast<size_t>(k)] = scaled_norm(fw_.data() + first, last - first);
     prev.assign(fx_.begin(), fx_.begin() + n);
     LeastViolation::relax(fa_, first, last, fx_.data(), flo_.data(), fhi_.data(), margin);
   }
   return true;
+}
+
+// The point nearest x that holds rows [0, last) of fa_ within their bounds, into probe_x_, by
+// SparseQP (identity objective; the rows beyond last unbounded). False when it finds none.
+bool HierarchySolver::feasible_point(int last, const double* x, int& iterations) {
+  const int n = fa_.cols, ma = fa_.rows();
+  if (probe_lo_.size() < static_cast<size_t>(ma)) probe_lo_.resize(static_cast<size_t>(ma));
+  if (probe_hi_.size() < static_cast<size_t>(ma)) probe_hi_.resize(static_cast<size_t>(ma));
+  if (probe_x_.size() < static_cast<size_t>(n)) probe_x_.resize(static_cast<size_t>(n));
+  constexpr double inf = std::numeric_limits<double>::infinity();
+  std::copy(flo_.begin(), flo_.begin() + last, probe_lo_.begin());
+  std::copy(fhi_.begin(), fhi_.begin() + last, probe_hi_.begin());
+  std::fill(probe_lo_.begin() + last, probe_lo_.begin() + ma, -inf);
+  std::fill(probe_hi_.begin() + last, probe_hi_.begin() + ma, inf);
+  if (probe_qp_.cols() != n || !probe_qp_.has_objective()) probe_qp_.set_identity_objective(n);
+  if (probe_qp_.options().max_iterations != options_.max_iterations) {
+    SparseQPOptions o = probe_qp_.options();
+    o.max_iterations = options_.max_iterations;
+    probe_qp_.set_options(o);
+  }
+  const bool ok = probe_qp_.solve(fa_, probe_lo_.data(), probe_hi_.data(), x, probe_x_.data(), probe_report_);
+  iterations += probe_report_.iterations;
+  return ok;
 }
 
 int HierarchySolver::append_rank(double* rows, int mf, int c, int& nq) {

@@ -224,6 +224,7 @@ class HierarchySolver {
     warm_key_.clear();
     qp_.reset_warm_start();
     lqp_.reset_warm_start();
+    probe_qp_.reset_warm_start();
     last_least_ = false;
     fxlast_.clear();
     for (LeastViolation& s : slack_solvers_) s.reset_warm_start();
@@ -248,6 +249,14 @@ class HierarchySolver {
   /// rows; relaxes flo_/fhi_ by it (margin: relative room added, see LeastViolation::relax).
   /// False when a level's optimum was not certified.
   bool relax_infeasible_levels(int ks, bool same_rows, double margin);
+  /// The point nearest x holding rows [0, last) of fa_ (SparseQP), into probe_x_; false if none.
+  bool feasible_point(int last, const double* x, int& iterations);
+  SparseQP probe_qp_;
+  SparseQPReport probe_report_;
+  std::vector<double> probe_lo_, probe_hi_, probe_x_;
+  /// Rounds of a level's proximal steps (LeastViolationOptions::max_refinements each) before
+  /// the fast path gives way.
+  static constexpr int kLeastViolationRounds = 4;
   /// Per level above k*: the rank of its rows with nonzero slack on the null space of those
   /// of the levels above (by components of the columns they couple), into fast_rank_.
   void fixed_row_ranks(int ks);
