@@ -21,6 +21,37 @@ namespace teamstack {
 using detail::find_root;
 using detail::grow;
 
+namespace {
+
+// Σ a_j b_j over j < n in four partial sums: independent chains (no loop-carried dependency
+// on one accumulator), which the compiler keeps in vector registers.
+inline double dot4(const double* a, const double* b, int n) {
+  double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
+  int j = 0;
+  for (; j + 4 <= n; j += 4) {
+    s0 += a[j] * b[j];
+    s1 += a[j + 1] * b[j + 1];
+    s2 += a[j + 2] * b[j + 2];
+    s3 += a[j + 3] * b[j + 3];
+  }
+  for (; j < n; ++j) s0 += a[j] * b[j];
+  return (s0 + s1) + (s2 + s3);
+}
+
+// Rᵀ y = c in place (y holds c on entry), R lower triangular, row-major with stride ld:
+// backward substitution by rows of R (each solved entry's contribution leaves the entries
+// before it as one contiguous axpy, not a strided column walk).
+inline void solve_rt(const double* R, size_t ld, int k, double* y) {
+  for (int i = k - 1; i >= 0; --i) {
+    const double* Ri = R + static_cast<size_t>(i) * ld;
+    const double yi = y[i] / Ri[i];
+    y[i] = yi;
+    for (int j = 0; j < i; ++j) y[j] -= Ri[j] * yi;
+  }
+}
+
+}  // namespace
+
 void SparseQP::set_identity_objective(int n) {
   factor_valid_ = false;
   n_ = n;
@@ -221,16 +252,10 @@ void SparseQP::solve_gram(const double* rhs, double* out) const {
   const int k = nw_;
   const size_t ld = static_cast<size_t>(cap_);
   for (int i = 0; i < k; ++i) {
-    double v = rhs[i];
     const double* Ri = R_.data() + i * ld;
-    for (int j = 0; j < i; ++j) v -= Ri[j] * out[j];
-    out[i] = v / Ri[i];
+    out[i] = (rhs[i] - dot4(Ri, out, i)) / Ri[i];
   }
-  for (int i = k - 1; i >= 0; --i) {
-    double v = out[i];
-    for (int j = i + 1; j < k; ++j) v -= R_[j * ld + i] * out[j];
-    out[i] = v / R_[i * ld + i];
-  }
+  solve_rt(R_.data(), ld, k, out);
 }
 
 // x = x₀ + L⁻ᵀ Σ μ_q m_q with μ_q = −s_q λ_q.
@@ -289,10 +314,8 @@ bool SparseQP::try_add(const SparseRows& A, int row, signed char side, const dou
   double* l = R_.data() + static_cast<size_t>(k) * ld;
   double l2 = 0.0;
   for (int i = 0; i < k; ++i) {
-    double v = g[i];
     const double* Ri = R_.data() + i * ld;
-    for (int j = 0; j < i; ++j) v -= Ri[j] * l[j];
-    l[i] = v / Ri[i];
+    l[i] = (g[i] - dot4(Ri, l, i)) / Ri[i];
     l2 += l[i] * l[i];
   }
   const double d2 = gii - l2;
@@ -313,11 +336,8 @@ bool SparseQP::try_add(const SparseRows& A, int row, signed char side, const dou
   dependent = true;
   // p = R⁻ᵀ l
   double* p = pvec_.data();
-  for (int i = k - 1; i >= 0; --i) {
-    double v = l[i];
-    for (int j = i + 1; j < k; ++j) v -= R_[j * ld + i] * p[j];
-    p[i] = v / R_[i * ld + i];
-  }
+  std::copy(l, l + k, p);
+  solve_rt(R_.data(), ld, k, p);
   return false;
 }
 
