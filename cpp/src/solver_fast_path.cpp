@@ -296,10 +296,17 @@ int HierarchySolver::append_rank(double* rows, int mf, int c, int& nq) {
   double* Q = comp_q_.data();
   double* thr2 = comp_r_.data();  // per row: threshold² (< 0 once taken)
   double* res2 = comp_r_.data() + mf;  // per row: remaining norm² (downdated)
-  auto dot = [c](const double* a, const double* b) {
-    double d = 0.0;
-    for (int l = 0; l < c; ++l) d += a[l] * b[l];
-    return d;
+  auto dot = [c](const double* a, const double* b) {  // four partial sums (independent chains)
+    double d0 = 0.0, d1 = 0.0, d2 = 0.0, d3 = 0.0;
+    int l = 0;
+    for (; l + 4 <= c; l += 4) {
+      d0 += a[l] * b[l];
+      d1 += a[l + 1] * b[l + 1];
+      d2 += a[l + 2] * b[l + 2];
+      d3 += a[l + 3] * b[l + 3];
+    }
+    for (; l < c; ++l) d0 += a[l] * b[l];
+    return (d0 + d1) + (d2 + d3);
   };
   auto project_off = [&](double* v) {
     for (int pass = 0; pass < 2; ++pass)
@@ -466,6 +473,12 @@ void HierarchySolver::fast_path_reports(const std::vector<Level>& levels, int ks
       rep.iterations = least ? fiter_[static_cast<size_t>(k)] : 0;
       rep.slack_norm = least ? fslack_[static_cast<size_t>(k)] : rep.residual;
       above += rep.rank;
+    } else if (k == ks && fj_.rows() == static_cast<int>(L.jacobian.rows())) {
+      // level k*: its sparse rows (the objective's), not the dense Jacobian
+      solver_detail::report_at_solution(L, options_.slack_tolerance, [&](int i) { return fj_.dot(i, x); }, rep);
+      rep.rank = n - above;
+      rep.iterations = qp_report_.iterations;
+      rep.slack_norm = rep.residual;
     } else {
       const int m = static_cast<int>(L.jacobian.rows());
       solver_detail::report_at_solution(
