@@ -3,6 +3,7 @@
 
 #include <nanobind/stl/pair.h>
 
+#include <algorithm>
 #include <cstdint>
 #include <cstring>
 
@@ -117,10 +118,13 @@ Eigen::VectorXd vector_of(nb::handle h, const char* what) {
   return Eigen::Map<const Eigen::VectorXd>(v.data(), v.size());
 }
 
-// The levels of a Python sequence as the solver takes them. They are copied into `scratch`,
-// kept from call to call: the copies are assignments into the Levels of the last call (no
-// allocation when the shapes repeat). Scratch over kKeepValues values is released at the end
-// of the call (a large problem's copy is not kept alive between calls).
+// The levels of a Python sequence as the solver takes them, without copying their arrays:
+// each Level's arrays are swapped (pointers only) into `scratch`, a vector kept from call to
+// call, for the duration of the call, and swapped back when it ends (also when it throws).
+// The solve holds the GIL and calls no Python code, so no Python code sees a Level while its
+// arrays are lent out; their memory is never freed or moved meanwhile (views of them stay
+// valid). A Level listed twice is copied the second time. Scratch copies over kKeepValues
+// values are released at the end of the call.
 constexpr size_t kKeepValues = size_t{1} << 16;
 
 struct LevelList {
@@ -131,33 +135,64 @@ struct LevelList {
     const Py_ssize_t p = PySequence_Fast_GET_SIZE(fast);
     PyObject** items = PySequence_Fast_ITEMS(fast);
     levels.resize(static_cast<size_t>(p));
+    lent_.clear();
     size_t values = 0;
     for (Py_ssize_t k = 0; k < p; ++k) {
       nb::handle item(items[k]);
       if (!nb::isinstance<Level>(item)) {
+        restore();
         release();
         throw nb::type_error(("levels[" + std::to_string(k) + "]: expected a teamstack.Level, got " +
                               nb::cast<std::string>(nb::str(nb::handle(item.type()).attr("__name__"))))
                                  .c_str());
       }
-      const Level& L = *nb::inst_ptr<Level>(item);
-      levels[static_cast<size_t>(k)] = L;
-      values += static_cast<size_t>(L.jacobian.size() + L.rate.size() + L.lower.size() + L.upper.size());
+      Level* L = nb::inst_ptr<Level>(item);
+      Level& dst = levels[static_cast<size_t>(k)];
+      bool twice = false;
+      for (const auto& e : lent_) twice = twice || e.second == L;
+      if (twice) {  // its arrays are lent out already: a copy of them
+        dst = levels[static_cast<size_t>(std::find_if(lent_.begin(), lent_.end(), [L](const auto& e) {
+                                            return e.second == L;
+                                          })->first)];
+        values += static_cast<size_t>(dst.jacobian.size() + dst.rate.size() + dst.lower.size() + dst.upper.size());
+        continue;
+      }
+      swap_arrays(dst, *L);
+      dst.damping = L->damping;
+      lent_.emplace_back(static_cast<size_t>(k), L);
     }
     keep = values <= kKeepValues;
   }
   ~LevelList() {
+    restore();
     if (!keep) release();
+  }
+  void restore() {
+    for (const auto& e : lent_) swap_arrays(levels[e.first], *e.second);
+    lent_.clear();
   }
   void release() { std::vector<Level>().swap(levels); }
   LevelList(const LevelList&) = delete;
   LevelList& operator=(const LevelList&) = delete;
+  static void swap_arrays(Level& a, Level& b) {
+    a.jacobian.swap(b.jacobian);
+    a.rate.swap(b.rate);
+    a.lower.swap(b.lower);
+    a.upper.swap(b.upper);
+  }
   static std::vector<Level>& scratch() {
     thread_local std::vector<Level> s;
     return s;
   }
   std::vector<Level>& levels;
   bool keep = true;
+
+ private:
+  std::vector<std::pair<size_t, Level*>>& lent_ = lent_list();
+  static std::vector<std::pair<size_t, Level*>>& lent_list() {
+    thread_local std::vector<std::pair<size_t, Level*>> s;
+    return s;
+  }
 };
 
 }  // namespace

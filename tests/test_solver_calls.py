@@ -273,3 +273,27 @@ def test_level_refuses_a_nonfinite_jacobian_entry_anywhere():
         J = np.arange(1.0, m * n + 1).reshape(m, n)
         assert np.array_equal(ts.Level(J, np.zeros(m)).jacobian, J)
         assert np.array_equal(ts.Level(J, lower=-np.ones(m)).jacobian, J)
+
+
+def test_levels_lent_to_a_solve_come_back_intact():
+    """solve(levels) borrows each Level's arrays for the call instead of copying them: after a
+    solve, after one refused for a non-Level entry, and with one Level listed twice, every
+    Level (and a view of its Jacobian taken before) still holds its values, and the answers
+    are the closed forms (a box over a goal: clip)."""
+    rng = np.random.default_rng(5)
+    n = 4
+    lo, hi, g = -np.ones(n), np.ones(n), 3 * rng.normal(size=n)
+    J = np.eye(n)
+    box, goal = ts.Level(J, lower=lo, upper=hi), ts.Level(J, g)
+    view = box.jacobian
+    for _ in range(3):
+        np.testing.assert_allclose(ts.solve_hierarchy([box, goal]).qdot, np.clip(g, lo, hi), atol=1e-12)
+        with pytest.raises(TypeError, match=r"levels\[2\]"):
+            ts.solve_hierarchy([box, goal, "not a level"])
+        # the box twice (the second one is a copy of the lent arrays), then the goal twice
+        np.testing.assert_allclose(ts.HierarchySolver().solve([box, box, goal, goal]).qdot, np.clip(g, lo, hi),
+                                   atol=1e-12)
+        for L, want in ((box, J), (goal, J)):
+            assert np.array_equal(L.jacobian, want)
+        assert np.array_equal(view, J) and np.array_equal(goal.rate, g)
+        assert np.array_equal(box.lower, lo) and np.array_equal(box.upper, hi)
