@@ -59,12 +59,14 @@ then solved in order, per pass:
   pass, then `update(A=, bupper=, blower=)` + `solve()` (the data of the step).
 
 Columns: the best of the passes (min over passes of µs per step, Python loop included),
-the ratio, how many steps took the least-violation step, the largest |Δq̇| between the two.
+the ratio, how many steps took the least-violation step, the largest |Δq̇| between the two,
+the machine's 1-minute load average when the row was done.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from pathlib import Path
 from typing import Any, Dict
@@ -275,8 +277,8 @@ def moving_table(ts, args):
     lines = ["", f"## Moving sequence: {args.steps} steps (dt = 0.033 s), new Levels each step; "
              f"best of {passes} passes",
              "", "| problem | n | barrier rows (min-max) | row-count shapes | least-violation steps "
-             "| teamstack µs/step | DAQP µs/step | DAQP / teamstack | max abs(Δq̇) |",
-             "|---|---:|---|---:|---:|---:|---:|---:|---:|"]
+             "| teamstack µs/step | DAQP µs/step | DAQP / teamstack | max abs(Δq̇) | load average (1 min) |",
+             "|---|---:|---|---:|---:|---:|---:|---:|---:|---:|"]
     for name, problem in problems:
         seq = moving_sequence(ts, problem, args.steps)
         best, dx, least = moving_passes(ts, seq, passes)
@@ -284,7 +286,7 @@ def moving_table(ts, args):
         shapes = len({tuple(J.shape[0] for _, J, _, _ in lv) for lv in seq})
         lines.append(f"| {name} | {2 * len(problem[0])} | {min(nb)}-{max(nb)} | {shapes} | {least} "
                      f"| {best['teamstack'] * 1e6:.1f} | {best['daqp'] * 1e6:.1f} "
-                     f"| {best['daqp'] / best['teamstack']:.2f} | {dx:.1e} |")
+                     f"| {best['daqp'] / best['teamstack']:.2f} | {dx:.1e} | {os.getloadavg()[0]:.2f} |")
         print(lines[-1], flush=True)
     return lines
 
