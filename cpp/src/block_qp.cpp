@@ -232,14 +232,16 @@ bool BlockQPSolver::factor_base(const BlockQP& p) {
   std::vector<double>& rhs = sys_a_;
   rhs.resize(U(np));
   for (int k = 0; k < np; ++k) rhs[U(k)] = d_[U(P_[U(k)])];
-  base_solve(rhs.data(), u0_.data());
+  ldl_.solve(rhs.data(), u0_.data());  // d_B: every component
   psys_.resize(U(np));
   for (int k = 0; k < np; ++k) psys_[U(k)] = k;
   have_base_ = true;
   return true;
 }
 
-void BlockQPSolver::base_solve(const double* rhs, double* out) { ldl_.solve(rhs, out); }
+// The right-hand sides here are a row's column M_{B,j} (the base rows sharing one of its two
+// robots) or a unit vector: K⁻¹ of it lives on the components of K those rows belong to.
+void BlockQPSolver::base_solve(const double* rhs, double* out) { ldl_.solve_local(rhs, out); }
 
 // ---- the current working set ----------------------------------------------------------------
 

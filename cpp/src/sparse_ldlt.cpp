@@ -293,7 +293,65 @@ bool SparseLDLT::factor(int n, const Eigen::Triplet<double>* entries, std::size_
   }
   Lp_[nu] = w;
   n_ = n;
+  // the elimination forest's trees (parent_[k] > k, so a root is known before its nodes)
+  grow(root_, nu);
+  grow(tstart_, nu + 1);
+  grow(tnode_, nu);
+  grow(iperm_, nu);
+  grow(troot_, nu);
+  if (tmark_.size() < nu) tmark_.assign(nu, 0), tstamp_ = 0;
+  for (int k = n - 1; k >= 0; --k) root_[U(k)] = parent_[U(k)] < 0 ? k : root_[U(parent_[U(k)])];
+  std::fill(tstart_.begin(), tstart_.begin() + n + 1, 0);
+  for (int k = 0; k < n; ++k) ++tstart_[U(root_[U(k)]) + 1];
+  for (std::size_t k = 0; k < nu; ++k) tstart_[k + 1] += tstart_[k];
+  std::copy(tstart_.begin(), tstart_.begin() + n, cnt_.begin());
+  for (int k = 0; k < n; ++k) tnode_[U(cnt_[U(root_[U(k)])]++)] = k;
+  for (int i = 0; i < n; ++i) iperm_[U(pos_[U(i)])] = i;
   return true;
+}
+
+void SparseLDLT::solve_local(const double* rhs, double* out) const {
+  const int n = n_;
+  if (++tstamp_ == 0) {  // the stamp wrapped: clear the marks
+    std::fill(tmark_.begin(), tmark_.end(), 0);
+    tstamp_ = 1;
+  }
+  int trees = 0, nodes = 0;
+  for (int i = 0; i < n; ++i)
+    if (rhs[i] != 0.0) {
+      const int r = root_[U(pos_[U(i)])];
+      if (tmark_[U(r)] == tstamp_) continue;
+      tmark_[U(r)] = tstamp_;
+      troot_[U(trees++)] = r;
+      nodes += tstart_[U(r) + 1] - tstart_[U(r)];
+    }
+  if (2 * nodes > n) {
+    solve(rhs, out);
+    return;
+  }
+  double* x = x_.data();
+  for (int t = 0; t < trees; ++t) {  // the trees are independent: each solved on its own
+    const int* b = tnode_.data() + tstart_[U(troot_[U(t)])];
+    const int* e = tnode_.data() + tstart_[U(troot_[U(t)]) + 1];
+    for (const int* k = b; k < e; ++k) x[*k] = rhs[iperm_[U(*k)]];
+    for (const int* k = b; k < e; ++k) {
+      const double xj = x[*k];
+      if (xj != 0.0)
+        for (int p = Lp_[U(*k)]; p < Lp_[U(*k) + 1]; ++p) x[Li_[U(p)]] -= Lx_[U(p)] * xj;
+    }
+    for (const int* k = b; k < e; ++k) x[*k] = D_[U(*k)] != 0.0 ? x[*k] / D_[U(*k)] : 0.0;
+    for (const int* k = e; k-- > b;) {
+      double s = x[*k];
+      for (int p = Lp_[U(*k)]; p < Lp_[U(*k) + 1]; ++p) s -= Lx_[U(p)] * x[Li_[U(p)]];
+      x[*k] = s;
+    }
+  }
+  if (out != rhs) std::fill(out, out + n, 0.0);  // in place, rhs is 0 outside the trees already
+  for (int t = 0; t < trees; ++t)
+    for (int q = tstart_[U(troot_[U(t)])]; q < tstart_[U(troot_[U(t)]) + 1]; ++q) {
+      const int k = tnode_[U(q)];
+      out[iperm_[U(k)]] = x[k];
+    }
 }
 
 void SparseLDLT::solve(const double* rhs, double* out) const {

@@ -47,6 +47,13 @@ class SparseLDLT {
   /// rhs and out may be the same array.
   void solve(const double* rhs, double* out) const;
 
+  /// The same answer as solve, bit for bit, for a sparse rhs: the elimination forest has one
+  /// tree per connected component of A's pattern, and A⁻¹ rhs is zero outside the trees that
+  /// hold rhs's nonzeros, so only those trees' nodes are solved (both triangular solves in the
+  /// same order as solve's); out is 0 elsewhere. When those trees hold more than half of the
+  /// rows, it is solve. rhs and out may be the same array.
+  void solve_local(const double* rhs, double* out) const;
+
   int size() const { return n_; }
   /// D_kk of the k-th eliminated index (0 for a dropped pivot).
   double pivot(int k) const { return D_[static_cast<std::size_t>(k)]; }
@@ -63,6 +70,12 @@ class SparseLDLT {
   std::vector<int> Lp_, Li_, parent_, cnt_, flag_, stack_, pos_;
   std::vector<double> Lx_, D_, y_;
   mutable std::vector<double> x_;
+  // the elimination forest: per elimination position its tree's root; per root its nodes in
+  // elimination order (tnode_[tstart_[root] …]); position → original index; the trees a
+  // solve_local touches (troot_, marked in tmark_ with the stamp tstamp_)
+  std::vector<int> root_, tstart_, tnode_, iperm_;
+  mutable std::vector<int> troot_, tmark_;
+  mutable int tstamp_ = 0;
   // minimum degree: element lists in an arena, the variables' element lists, degree buckets
   std::vector<int> el_start_, el_len_, arena_, ve_start_, ve_len_, ve_, deg_, head_, next_, prev_, mark_;
   std::vector<int> group_, outside_, outside_tag_;  // per element: the degree update's counts

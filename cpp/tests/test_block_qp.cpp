@@ -431,6 +431,79 @@ int main() {
   std::printf("subproblems %ld, factorizations %ld, exchanges %ld\n", iterations, factorizations, exchanges);
   CHECK(factorizations < iterations, "working-set changes are mostly updates, not refactorizations");
   CHECK(exchanges > 0, "dependent rows exchanged");
+  // separate jams in one problem: clusters far apart (no row couples two of them), so the base
+  // factor is a forest with a tree per cluster and a tested or joining row's solve touches its
+  // own cluster's tree only (SparseLDLT::solve_local); warm-started sequences checked by the KKT
+  // conditions, and each cluster against the same cluster solved as a problem of its own
+  {
+    std::mt19937 rng(4321);
+    std::normal_distribution<double> jit(0.0, 0.03);
+    const int clusters = 5, side = 4, per = side * side, n = clusters * per;
+    std::vector<double> pos(2 * static_cast<size_t>(n)), u(pos.size(), 0.0), v(pos.size()), x(pos.size());
+    for (int c = 0; c < clusters; ++c)
+      for (int k = 0; k < per; ++k) {
+        const int i = c * per + k;
+        pos[2 * i] = 100.0 * c + k % side + jit(rng);
+        pos[2 * i + 1] = k / side + jit(rng);
+      }
+    std::vector<std::vector<double>> cu(clusters, std::vector<double>(2 * per, 0.0));
+    std::vector<BlockQPSolver> alone(clusters);
+    BlockQP p, q;
+    BlockQPSolver s;
+    Kkt worst;
+    double diff = 0.0;
+    int solved = 0, agree = 0;
+    const int steps = 30;
+    for (int step = 0; step < steps; ++step) {
+      const unsigned seed = rng();
+      for (int i = 0; i < n; ++i) {  // each cluster pulled through its own middle
+        const double cx = 100.0 * (i / per) + 0.5 * (side - 1), cy = 0.5 * (side - 1);
+        v[2 * i] = 0.5 * (cx - pos[2 * i]) + 0.2 * std::sin(0.3 * step + i);
+        v[2 * i + 1] = 0.5 * (cy - pos[2 * i + 1]) + 0.2 * std::cos(0.2 * step + i);
+      }
+      std::mt19937 r1(seed);
+      jam(p, pos, u, v, r1, 0.05, step % 2 ? 5 : 0, step % 3 == 2);
+      if (!s.solve(p, x.data(), 50 + 4 * p.rows())) {
+        std::printf("separate jams, step %d: %s\n", step, s.failure());
+        continue;
+      }
+      ++solved;
+      worst.take_worst(kkt(p, s, x));
+      // the same rows, cluster by cluster (the problem separates: its minimizer is theirs)
+      std::vector<int> of(static_cast<size_t>(n));
+      for (int c = 0; c < clusters; ++c) {
+        q.clear(per);
+        for (int k = 0; k < per; ++k) {
+          const int i = c * per + k;
+          of[static_cast<size_t>(i)] = k;
+          for (int h = 0; h < 3; ++h) q.H[3 * k + h] = p.H[3 * static_cast<size_t>(i) + h];
+          q.v[2 * k] = p.v[2 * i];
+          q.v[2 * k + 1] = p.v[2 * i + 1];
+        }
+        for (int r = 0; r < p.rows(); ++r) {
+          if (p.ra[r] / per != c) continue;
+          const double* g = p.g.data() + 4 * r;
+          q.add(of[static_cast<size_t>(p.ra[r])], g[0], g[1], p.rb[r] >= 0 ? of[static_cast<size_t>(p.rb[r])] : -1, g[2], g[3],
+                p.c[r], p.key[r]);
+        }
+        std::vector<double>& xc = cu[static_cast<size_t>(c)];
+        if (!alone[static_cast<size_t>(c)].solve(q, xc.data(), 50 + 4 * q.rows())) continue;
+        ++agree;
+        for (int k = 0; k < 2 * per; ++k) diff = std::max(diff, std::abs(xc[static_cast<size_t>(k)] - x[2 * static_cast<size_t>(c * per) + static_cast<size_t>(k)]));
+      }
+      for (size_t j = 0; j < pos.size(); ++j) {
+        u[j] = x[j];
+        pos[j] += 0.1 * x[j];
+      }
+    }
+    std::printf("separate jams (%d clusters of %d robots): KKT dual %.1e primal %.1e comp %.1e stat %.1e, "
+                "against each cluster alone %.1e\n", clusters, per, worst.dual, worst.primal, worst.comp, worst.stat, diff);
+    CHECK(solved == steps, "separate jams: every step solved");
+    CHECK(agree == steps * clusters, "separate jams: every cluster solved alone");
+    CHECK(worst.dual <= 0.0 && worst.primal <= 1e-10, "separate jams: λ ≥ 0, every row holds");
+    CHECK(worst.comp <= 1e-9 && worst.stat <= 1e-9, "separate jams: complementarity, stationarity");
+    CHECK(diff <= 1e-9, "separate jams: each cluster's answer is its own problem's");
+  }
   // small problems against enumeration, warm-started in sequences (rows keep their keys while
   // their bounds and the targets move): 2-3 robots, 6-9 rows on one or two robots, duplicated
   // rows and rows through a common point, every problem feasible (the rows hold at a point x0)

@@ -11,7 +11,9 @@
 //   pivot is dropped are exactly those dependent on the rows eliminated before them (a rank
 //   test of G), the other pivots are those of the matrix without the dependent rows, and the
 //   solve solves the kept rows' system;
-// - a refactorization into buffers already grown gives the same answer as a fresh factor.
+// - a refactorization into buffers already grown gives the same answer as a fresh factor;
+// - block-diagonal matrices: solve_local (only the elimination trees a sparse right-hand side
+//   touches) against the dense Cholesky, exactly 0 elsewhere, bit for bit solve's answer.
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -372,6 +374,76 @@ int main() {
     for (int k = 0; k < 25; ++k) same = same && fresh.pivot(k) == f.pivot(k);
     CHECK(same, "refactor: the same pivots and fill as a fresh factorization");
     CHECK(f.factor(0, t.data(), 0, pos.data()) && f.size() == 0, "an empty matrix");
+  }
+  // ---- block-diagonal matrices (several connected components, their indices interleaved):
+  // solve_local on a right-hand side inside one or two components against the dense Cholesky,
+  // exactly 0 on the other components, bit for bit solve's answer, in place too
+  {
+    int local_cases = 0;
+    for (int trial = 0; trial < 40; ++trial) {
+      const int nblocks = 2 + static_cast<int>(rng() % 6);
+      std::vector<int> block;  // the component of each index, before the shuffle
+      for (int b = 0; b < nblocks; ++b)
+        for (int k = 1 + static_cast<int>(rng() % 12); k > 0; --k) block.push_back(b);
+      const int n = static_cast<int>(block.size());
+      std::vector<int> perm(static_cast<size_t>(n));
+      std::iota(perm.begin(), perm.end(), 0);
+      std::shuffle(perm.begin(), perm.end(), rng);  // index perm[k] holds the k-th of `block`
+      std::vector<int> comp(static_cast<size_t>(n));
+      for (int k = 0; k < n; ++k) comp[static_cast<size_t>(perm[static_cast<size_t>(k)])] = block[static_cast<size_t>(k)];
+      const Eigen::MatrixXd R = random_spd(n, 0.5, rng);
+      Eigen::MatrixXd A = Eigen::MatrixXd::Zero(n, n);
+      for (int i = 0; i < n; ++i)
+        for (int j = 0; j < n; ++j)
+          if (comp[static_cast<size_t>(i)] == comp[static_cast<size_t>(j)]) A(i, j) = R(i, j);
+      for (int i = 0; i < n; ++i) A(i, i) = 1.0 + A.row(i).cwiseAbs().sum();  // diagonally dominant
+      std::vector<int> order(static_cast<size_t>(n)), pos(static_cast<size_t>(n));
+      if (trial % 2 == 0) {
+        std::vector<int> start, idx;
+        entry_cliques(A, start, idx);
+        f.minimum_degree(n, static_cast<int>(start.size()) - 1, start.data(), idx.data(), order.data());
+      } else {
+        std::iota(order.begin(), order.end(), 0);
+        std::shuffle(order.begin(), order.end(), rng);
+      }
+      for (int k = 0; k < n; ++k) pos[static_cast<size_t>(order[static_cast<size_t>(k)])] = k;
+      const auto t = scatter(A, rng);
+      CHECK(f.factor(n, t.data(), t.size(), pos.data()), "components: factor");
+      const Eigen::LLT<Eigen::MatrixXd> llt(A);
+      for (int rep = 0; rep < 6; ++rep) {
+        // rep 0-3: entries in one or two components; rep 4: one entry; rep 5: every entry
+        const int c1 = static_cast<int>(rng() % static_cast<unsigned>(nblocks));
+        const int c2 = rep % 2 ? static_cast<int>(rng() % static_cast<unsigned>(nblocks)) : c1;
+        Eigen::VectorXd b = Eigen::VectorXd::Zero(n);
+        std::uniform_real_distribution<double> u(-1.0, 1.0);
+        int first = -1;
+        for (int i = 0; i < n; ++i) {
+          const int c = comp[static_cast<size_t>(i)];
+          if (rep == 5 || ((c == c1 || c == c2) && (rep == 4 ? first < 0 : rng() % 3 != 0))) {
+            b[i] = u(rng);
+            if (first < 0) first = i;
+          }
+        }
+        Eigen::VectorXd x(n), xs(n);
+        f.solve_local(b.data(), x.data());
+        f.solve(b.data(), xs.data());
+        const Eigen::VectorXd xr = llt.solve(b);
+        CHECK((x - xr).norm() <= 1e-11 * (1.0 + xr.norm()), "components: solve_local against the dense Cholesky");
+        CHECK((x - xs).cwiseAbs().maxCoeff() == 0.0, "components: solve_local is solve, bit for bit");
+        bool zero = true;  // the components rhs does not touch
+        for (int i = 0; i < n; ++i) {
+          bool touched = false;
+          for (int j = 0; j < n; ++j) touched = touched || (b[j] != 0.0 && comp[static_cast<size_t>(j)] == comp[static_cast<size_t>(i)]);
+          if (!touched) zero = zero && x[i] == 0.0;
+        }
+        CHECK(zero, "components: exactly 0 on the components without right-hand side");
+        Eigen::VectorXd y = b;
+        f.solve_local(y.data(), y.data());
+        CHECK((y - x).cwiseAbs().maxCoeff() == 0.0, "components: solve_local in place");
+        ++local_cases;
+      }
+    }
+    CHECK(local_cases == 240, "components: every case ran");
   }
   std::printf("%d checks, %d failures\n", g_checks, g_failures);
   return g_failures == 0 ? 0 : 1;
