@@ -279,6 +279,8 @@ bool BlockQPSolver::prepare(const BlockQP& p) {
   if (k > kmax) return factor_base(p);
   const auto nb = U(nb_);
   ucol_.resize(nb * kPool);
+  ucnz_.resize(nb * kPool);
+  ucnz_len_.resize(U(kPool));
   if (bscratch_.size() < nb) bscratch_.assign(nb, 0.0);  // zero between uses
   bnz_start_.resize(U(kPool) + 1);
   sfac_.resize(U(kPool) * kPool);  // slot matrix: S entries between slots (row-major)
@@ -322,6 +324,13 @@ bool BlockQPSolver::prepare(const BlockQP& p) {
       bc[pos] = 0.0;  // E_R's column is handled through the position
     }
     bnz_start_[U(s) + 1] = static_cast<int>(bnz_idx_.size());
+    {  // the column's support (the base components its right-hand side touches), or dense
+      int* sp = ucnz_.data() + U(s) * nb;
+      int cnt = 0;
+      for (size_t t = 0; t < nb; ++t)
+        if (uc[t] != 0.0) sp[cnt++] = static_cast<int>(t);
+      ucnz_len_[U(s)] = 2 * U(cnt) > nb ? -1 : cnt;
+    }
     slot_row_[U(s)] = row >= 0 ? row : -1 - pos;
     // S entries against every slot so far (and itself)
     for (int t = 0; t <= s; ++t) {
@@ -412,9 +421,15 @@ void BlockQPSolver::sys_finish(const double* rhs, double* out) {
   }
   ssol_ = lu_.solve(srhs_);
   for (int q = 0; q < k; ++q) {
-    const double* uc = ucol_.data() + U(upd_slot_[U(q)]) * nb;
+    const auto sl = U(upd_slot_[U(q)]);
+    const double* uc = ucol_.data() + sl * nb;
     const double tq = ssol_[q];
-    for (size_t t = 0; t < nb; ++t) out[t] -= uc[t] * tq;
+    if (ucnz_len_[sl] < 0) {
+      for (size_t t = 0; t < nb; ++t) out[t] -= uc[t] * tq;
+    } else {  // zero off its support
+      const int* sp = ucnz_.data() + sl * nb;
+      for (int e = 0; e < ucnz_len_[sl]; ++e) out[sp[e]] -= uc[sp[e]] * tq;
+    }
   }
   for (int q = 0; q < nA; ++q) out[nb + U(q)] = ssol_[q];
 }

@@ -122,6 +122,7 @@ class BlockQPSolver {
   std::vector<int> A_, R_, psys_, slot_join_, slot_left_, slot_row_, upd_slot_;
   std::vector<char> left_;
   std::vector<double> ucol_;       ///< per slot: K⁻¹ column (dense)
+  std::vector<int> ucnz_, ucnz_len_;  ///< per slot: the column's nonzero positions (length −1: dense)
   std::vector<int> bnz_start_, bnz_idx_;  ///< per slot: M_{B,a} of a joined row, sparse (base positions)
   std::vector<double> bnz_val_, bscratch_;
   // K⁻¹ M_{B,j} of the rows tested against this base (a row that then joins reuses it as its slot)
