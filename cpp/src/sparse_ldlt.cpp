@@ -293,7 +293,14 @@ bool SparseLDLT::factor(int n, const Eigen::Triplet<double>* entries, std::size_
   }
   Lp_[nu] = w;
   n_ = n;
-  // the elimination forest's trees (parent_[k] > k, so a root is known before its nodes)
+  forest_ = false;  // built by the first solve_local
+  return true;
+}
+
+// The elimination forest's trees (parent_[k] > k, so a root is known before its nodes).
+void SparseLDLT::build_forest() {
+  const int n = n_;
+  const auto nu = U(n);
   grow(root_, nu);
   grow(tstart_, nu + 1);
   grow(tnode_, nu);
@@ -307,11 +314,12 @@ bool SparseLDLT::factor(int n, const Eigen::Triplet<double>* entries, std::size_
   std::copy(tstart_.begin(), tstart_.begin() + n, cnt_.begin());
   for (int k = 0; k < n; ++k) tnode_[U(cnt_[U(root_[U(k)])]++)] = k;
   for (int i = 0; i < n; ++i) iperm_[U(pos_[U(i)])] = i;
-  return true;
+  forest_ = true;
 }
 
-void SparseLDLT::solve_local(const double* rhs, double* out) const {
+void SparseLDLT::solve_local(const double* rhs, double* out) {
   const int n = n_;
+  if (!forest_) build_forest();
   if (++tstamp_ == 0) {  // the stamp wrapped: clear the marks
     std::fill(tmark_.begin(), tmark_.end(), 0);
     tstamp_ = 1;
@@ -324,6 +332,7 @@ void SparseLDLT::solve_local(const double* rhs, double* out) const {
       tmark_[U(r)] = tstamp_;
       troot_[U(trees++)] = r;
       nodes += tstart_[U(r) + 1] - tstart_[U(r)];
+      if (2 * nodes > n) break;  // the full solve
     }
   if (2 * nodes > n) {
     solve(rhs, out);

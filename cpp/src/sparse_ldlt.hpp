@@ -52,7 +52,7 @@ class SparseLDLT {
   /// hold rhs's nonzeros, so only those trees' nodes are solved (both triangular solves in the
   /// same order as solve's); out is 0 elsewhere. When those trees hold more than half of the
   /// rows, it is solve. rhs and out may be the same array.
-  void solve_local(const double* rhs, double* out) const;
+  void solve_local(const double* rhs, double* out);
 
   int size() const { return n_; }
   /// D_kk of the k-th eliminated index (0 for a dropped pivot).
@@ -72,10 +72,12 @@ class SparseLDLT {
   mutable std::vector<double> x_;
   // the elimination forest: per elimination position its tree's root; per root its nodes in
   // elimination order (tnode_[tstart_[root] …]); position → original index; the trees a
-  // solve_local touches (troot_, marked in tmark_ with the stamp tstamp_)
-  std::vector<int> root_, tstart_, tnode_, iperm_;
-  mutable std::vector<int> troot_, tmark_;
-  mutable int tstamp_ = 0;
+  // solve_local touches (troot_, marked in tmark_ with the stamp tstamp_); built on the first
+  // solve_local after a factorization
+  std::vector<int> root_, tstart_, tnode_, iperm_, troot_, tmark_;
+  int tstamp_ = 0;
+  bool forest_ = false;  // the forest of the current factor is built (on the first solve_local)
+  void build_forest();
   // minimum degree: element lists in an arena, the variables' element lists, degree buckets
   std::vector<int> el_start_, el_len_, arena_, ve_start_, ve_len_, ve_, deg_, head_, next_, prev_, mark_;
   std::vector<int> group_, outside_, outside_tag_;  // per element: the degree update's counts
