@@ -696,12 +696,72 @@ bool BlockQPSolver::dependent_exchange(const BlockQP& p, int jrow) {
 }
 
 void BlockQPSolver::store_warm(const BlockQP& p) {
+  // every success ends here with the system (base, updates) prepared for the final P_
+  reuse_ready_ = true;
+  reuse_rows_ = p.rows();
+  reuse_robots_ = p.robots;
   warm_.clear();
   for (int i : P_) warm_.emplace_back(p.key[U(i)], lam_[U(i)]);
   std::sort(warm_.begin(), warm_.end());
 }
 
+// ---- factor reuse: only v and c changed since the last successful solve ---------------------
+
+// The last solve's working set P and its system (the base factor K = M_BB with the Schur
+// complement of the rows that joined and left), unchanged because the rows, H and μ are: with
+// d = c − Gv recomputed, u0 = K⁻¹d_B and the bordered solve give z_P = M_PP⁻¹d_P. If z_P > 0,
+// P's rows are at their bound to 1e-11 and no other row is violated (the tests of solve()),
+// that is the KKT point; else false and solve() goes on as usual.
+bool BlockQPSolver::reuse_solve(const BlockQP& p, double* x) {
+  if (!reuse_ready_ || p.rows() != reuse_rows_ || p.robots != reuse_robots_) return false;
+  const size_t m = U(p.rows());
+  if (m == 0 || (!P_.empty() && !have_base_)) return false;
+  for (size_t i = 0; i < m; ++i) {  // d = c − Gv (w_, mii_ depend on the rows and H only)
+    const double* gi = p.g.data() + 4 * i;
+    const auto a = U(p.ra[i]);
+    double gv = gi[0] * p.v[2 * a] + gi[1] * p.v[2 * a + 1];
+    if (p.rb[i] >= 0) {
+      const auto b = U(p.rb[i]);
+      gv += gi[2] * p.v[2 * b] + gi[3] * p.v[2 * b + 1];
+    }
+    d_[i] = p.c[i] - gv;
+  }
+  iterations_ = 1;
+  factorizations_ = 0;
+  exchanges_ = 0;
+  tcol_base_ = -1;
+  failure_ = "";
+  if (!P_.empty()) {
+    sys_a_.resize(U(nb_));
+    for (int k = 0; k < nb_; ++k) sys_a_[U(k)] = d_[U(base_rows_[U(k)])];
+    ldl_.solve(sys_a_.data(), u0_.data());  // d_B: every component
+    if (!subproblem(p)) return false;  // (prepare() keeps the base: P and its updates are the same)
+    for (int i : P_)
+      if (!(z_[U(i)] > 0.0)) return false;
+    for (int i : P_) lam_[U(i)] = z_[U(i)];
+  }
+  primal(p, x);
+  double pres = 0.0;
+  for (int i : P_) {
+    double scale = 0.0;
+    pres = std::max(pres, std::abs(slack_of(p, x, U(i), scale)) / (1.0 + scale));
+  }
+  if (pres > 1e-11) return false;
+  const double vtol = std::max(1e-12, 10.0 * pres);  // as in solve()
+  double s = 0.0;
+  for (size_t i = 0; i < m; ++i)
+    if (!inP_[i] && violated(p, x, i, vtol, s)) return false;
+  store_warm(p);
+  return true;
+}
+
 bool BlockQPSolver::solve(const BlockQP& p, double* x, int max_iterations) {
+  reused_ = false;
+  if (same_rows_) {
+    same_rows_ = false;
+    if (reuse_solve(p, x)) return reused_ = true;
+  }
+  reuse_ready_ = false;
   const int nr = p.robots, m = p.rows();
   const auto mu = U(m);
   iterations_ = 0;

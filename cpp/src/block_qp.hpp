@@ -58,7 +58,10 @@ class BlockQPSolver {
   static constexpr int kSchurMax = 16;
   /// x: 2 x robots. True when the KKT conditions hold to round-off (checked on every row).
   bool solve(const BlockQP& p, double* x, int max_iterations);
-  void reset_warm_start() { warm_.clear(); }
+  void reset_warm_start() {
+    warm_.clear();
+    reuse_ready_ = false;
+  }
   /// Warm start from another solver's last successful solve: its active rows (matched by key)
   /// with their multipliers × scale.
   void warm_start_from(const BlockQPSolver& o, double scale = 1.0) {
@@ -66,6 +69,15 @@ class BlockQPSolver {
     for (auto& w : warm_) w.second *= scale;
   }
   bool has_warm_start() const { return !warm_.empty(); }
+  /// Factor reuse: the next solve's rows (ra, rb, g), H and μ are those of the last solve, only
+  /// v and c differ (the proximal steps of a least-violation level: a new centre v). If the last
+  /// solve succeeded, its factorization and working set answer first (the subproblem on them
+  /// with the new d = c − Gv: a triangular solve pair and the Schur update); when that gives a
+  /// multiplier ≤ 0 or leaves a row violated, the solve goes on as usual (warm-started). Applies
+  /// to the next solve only; the caller vouches for the rows (the solver checks their number).
+  void assume_same_rows() { same_rows_ = true; }
+  /// The last solve was answered from the kept factorization (then factorizations() = 0).
+  bool reused() const { return reused_; }
   /// Subproblem solves of the last solve.
   int iterations() const { return iterations_; }
   /// Sparse factorizations of the last solve (the rest of the subproblems were updates).
@@ -102,6 +114,11 @@ class BlockQPSolver {
   int exchange_round(const BlockQP& p);
   bool dependent_exchange(const BlockQP& p, int j);
   void store_warm(const BlockQP& p);
+  bool reuse_solve(const BlockQP& p, double* x);  // assume_same_rows(): the kept factor's answer
+
+  // factor reuse: the last solve's factorization and working set (valid after a success)
+  bool same_rows_ = false, reuse_ready_ = false, reused_ = false;
+  int reuse_rows_ = -1, reuse_robots_ = -1;
 
   std::vector<std::pair<std::uint64_t, double>> warm_;  ///< (key, multiplier) of the last active rows
   std::vector<double> Hinv_, w_, d_, mii_, lam_, z_;

@@ -45,6 +45,9 @@ struct BlockProximal : ProximalQP {
     const int m = qp.rows();
     // the polish starts from the working set the first phase ended on (w = ε λ kept)
     if (ph == 1 && last_ph == 0) solver[1].warm_start_from(solver[0], last_eps / eps);
+    // the phase's previous step had the same rows, H and μ (only the centre v moved): its
+    // factorization and working set answer first
+    if (last_ph == ph) solver[ph].assume_same_rows();
     last_ph = ph;
     last_eps = eps;
     std::copy(t, t + 2 * qp.robots, qp.v.begin());

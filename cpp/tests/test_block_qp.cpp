@@ -9,6 +9,8 @@
 // on the row's slack w_i): a closed form, small random problems against every active set
 // solved densely (the KKT system of the penalized QP in x with w = μλ), and jams whose pair
 // rows cannot all hold as hard rows, solved soft and checked by the penalized KKT conditions.
+// Factor reuse (assume_same_rows): sequences where only v or c moves, answered from the kept
+// factorization (counted), against a fresh solver and the KKT conditions.
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -592,6 +594,78 @@ int main() {
     CHECK(enumerate_soft(p, xr, lr), "soft: the enumeration finds the minimizer");
     CHECK(s.solve(p, x.data(), 100), "soft rows never infeasible");
     for (int j = 0; j < 4; ++j) CHECK(std::abs(x[j] - xr[j]) <= 1e-12, "soft: the enumerated minimizer");
+  }
+  // factor reuse (assume_same_rows: only v or c changed since the last solve): sequences on one
+  // jam's rows, each solve against a fresh solver and the KKT conditions. (a) v moved a little
+  // (b) c moved a little on the rows held at the first answer (c) proximal steps on the soft jam, H = I, each centre the last answer,
+  // as the controller's least-violation loop takes them (d) v moved far: the kept working set
+  // does not answer, the solve goes on as usual and still gives the minimizer.
+  for (int mode = 0; mode < 4; ++mode) {
+    std::mt19937 rng(4242u + static_cast<unsigned>(mode));
+    const int side = 6, n = side * side;
+    std::normal_distribution<double> jit(0.0, 0.03);
+    std::vector<double> pos(2 * static_cast<size_t>(n)), u(pos.size(), 0.0), v(pos.size()), x(pos.size()),
+        xf(pos.size());
+    for (int i = 0; i < n; ++i) {
+      pos[2 * i] = i % side + jit(rng);
+      pos[2 * i + 1] = i / side + jit(rng);
+      v[2 * i] = 0.4 * (2.5 - pos[2 * i]);
+      v[2 * i + 1] = 0.4 * (2.5 - pos[2 * i + 1]);
+    }
+    BlockQP p;
+    jam(p, pos, u, v, rng, 0.05, 0, false);
+    if (mode == 2) {  // the soft jam of the least-violation step: pair rows soft, H = I
+      for (int i = 0; i < p.rows(); ++i)
+        if (p.rb[i] >= 0) p.c[static_cast<size_t>(i)] += 0.5, p.mu[static_cast<size_t>(i)] = 1e-3;
+      for (int r = 0; r < n; ++r) p.H[3 * r] = 1.0, p.H[3 * r + 1] = 0.0, p.H[3 * r + 2] = 1.0;
+    }
+    const std::vector<double> c0 = p.c;
+    BlockQPSolver s;
+    CHECK(s.solve(p, x.data(), 50 + 4 * p.rows()), std::string("reuse: the first solve: ") + s.failure());
+    std::vector<char> held(c0.size());
+    for (size_t i = 0; i < c0.size(); ++i) held[i] = s.multiplier(static_cast<int>(i)) > 0.0;
+    const int steps = 30;
+    int reused = 0, fresh_factorizations = 0, kept_factorizations = 0;
+    double worst = 0.0;
+    Kkt wk;
+    std::uniform_real_distribution<double> Ud(-1.0, 1.0);
+    for (int step = 0; step < steps; ++step) {
+      if (mode == 0 || mode == 3) {
+        const double amp = mode == 0 ? 1e-4 : 0.3;
+        for (size_t j = 0; j < v.size(); ++j) p.v[j] = v[j] + amp * Ud(rng);
+      } else if (mode == 1) {
+        // the rows held at the first answer moved by up to 1e-6, the others loosened by 0.01 (a
+        // row at its bound with λ = 0 would be violated by any move of the answer)
+        for (size_t i = 0; i < c0.size(); ++i) p.c[i] = held[i] ? c0[i] + 1e-6 * Ud(rng) : c0[i] - 0.01;
+      } else {
+        std::copy(x.begin(), x.end(), p.v.begin());  // the next proximal centre
+      }
+      s.assume_same_rows();
+      const bool ok = s.solve(p, x.data(), 50 + 4 * p.rows());
+      CHECK(ok, std::string("reuse: solved: ") + s.failure());
+      if (!ok) continue;
+      CHECK(!s.reused() || s.factorizations() == 0, "reuse: an answer from the kept factor refactors nothing");
+      reused += s.reused() ? 1 : 0;
+      kept_factorizations += s.factorizations();
+      wk.take_worst(kkt(p, s, x));
+      BlockQPSolver f;
+      CHECK(f.solve(p, xf.data(), 50 + 4 * p.rows()), "reuse: the fresh solver solves it too");
+      fresh_factorizations += f.factorizations();
+      double scale = 1.0;
+      for (double xi : xf) scale = std::max(scale, std::abs(xi));
+      for (size_t j = 0; j < x.size(); ++j) worst = std::max(worst, std::abs(x[j] - xf[j]) / scale);
+    }
+    std::printf("reuse mode %d: %d of %d solves from the kept factor, factorizations %d (fresh solver %d), "
+                "|x - fresh| %.1e, KKT dual %.1e primal %.1e comp %.1e stat %.1e\n",
+                mode, reused, steps, kept_factorizations, fresh_factorizations, worst, wk.dual, wk.primal, wk.comp,
+                wk.stat);
+    if (mode < 3) {
+      CHECK(reused >= steps - 2, "reuse: small changes of v or c answered from the kept factor");
+    } else {
+      CHECK(reused <= steps / 2, "reuse: a far v is not answered by the old working set (the test's premise)");
+    }
+    CHECK(worst <= 1e-9, "reuse: the fresh solver's answer");
+    CHECK(wk.dual <= 0.0 && wk.primal <= 1e-10 && wk.comp <= 1e-9 && wk.stat <= 1e-9, "reuse: KKT to round-off");
   }
   std::printf("%d checks, %d failures\n", g_checks, g_failures);
   return g_failures == 0 ? 0 : 1;
