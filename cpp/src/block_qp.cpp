@@ -755,6 +755,13 @@ bool BlockQPSolver::reuse_solve(const BlockQP& p, double* x) {
   return true;
 }
 
+void BlockQPSolver::warm_start_from_stop(const BlockQP& p) {
+  warm_.clear();
+  for (int i : P_)
+    if (U(i) < lam_.size() && lam_[U(i)] > 0.0) warm_.emplace_back(p.key[U(i)], lam_[U(i)]);
+  std::sort(warm_.begin(), warm_.end());
+}
+
 bool BlockQPSolver::solve(const BlockQP& p, double* x, int max_iterations) {
   reused_ = false;
   if (same_rows_) {

@@ -69,6 +69,10 @@ class BlockQPSolver {
     for (auto& w : warm_) w.second *= scale;
   }
   bool has_warm_start() const { return !warm_.empty(); }
+  /// After a solve of p that returned false: its working set and multipliers where it stopped
+  /// (λ ≥ 0 on the rows of P) become the warm start of the next solve, so that a solve of nearly
+  /// the same rows (the least-violation step's relaxed bounds) goes on from there.
+  void warm_start_from_stop(const BlockQP& p);
   /// Factor reuse: the next solve's rows (ra, rb, g), H and μ are those of the last solve, only
   /// v and c differ (the proximal steps of a least-violation level: a new centre v). If the last
   /// solve succeeded, its factorization and working set answer first (the subproblem on them

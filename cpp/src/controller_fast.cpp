@@ -192,6 +192,11 @@ const char* Controller::FastPath::least_violation(double* out, int cap) {
     xs[static_cast<size_t>(k)].assign(rx.begin(), rx.end());
     solved[static_cast<size_t>(k)] = 1;
   }
+  // The block QP on the relaxed bounds starts from where the step's first solve found the rows
+  // unable to hold (qp's rows, bounds relaxed since), and each retry with a margin from where
+  // the previous attempt stopped, not from the previous control step's answer (N = 100 ring,
+  // step 286: 53 + 52 subproblems -> 12 + 1).
+  solver.warm_start_from_stop(qp);
   clo.assign(qp.c.begin(), qp.c.end());
   // The relaxed rows with nonzero slack hold the set on a face of theirs; when round-off
   // makes it look empty to the block QP, the bounds are relaxed again with a margin of
@@ -208,6 +213,7 @@ const char* Controller::FastPath::least_violation(double* out, int cap) {
     for (int i = 0; i < m; ++i) qp.c[static_cast<size_t>(i)] = rlo[static_cast<size_t>(pos[static_cast<size_t>(i)])];
     ok = solver.solve(qp, out, cap);
     if (ok || std::string(solver.failure()).find("cannot all hold") == std::string::npos) break;
+    solver.warm_start_from_stop(qp);
   }
   std::copy(clo.begin(), clo.end(), qp.c.begin());
   if (ok) {  // each row's violation at the answer, on its own bound
