@@ -5,6 +5,12 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
+#include <limits>
+
+#include <Eigen/OrderingMethods>
+#include <Eigen/SparseCholesky>
+#include <Eigen/SparseCore>
 
 #include "workspace.hpp"
 
@@ -23,6 +29,15 @@ inline double violation(double v, double lo, double hi) {
 }
 
 }  // namespace
+
+struct LeastViolation::Face {
+  std::vector<int> vrows;
+  std::vector<double> vb, wb;
+  std::vector<Eigen::Triplet<double>> trip;
+  Eigen::SparseMatrix<double> K;
+  Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>, Eigen::Lower, Eigen::AMDOrdering<int>> ldlt;
+  Eigen::VectorXd rhs, sol, res;
+};
 
 void LeastViolation::relax(const SparseRows& rows, int first, int last, const double* x, double* lo, double* hi,
                            double margin) {
@@ -134,6 +149,11 @@ bool LeastViolation::solve(ProximalQP& qp, const SparseRows& rows, int first, in
   // Phase 0 (ε small: fast convergence) until the certificate passes; phase 1 (ε larger: its
   // solves carry less cancellation) polishes while each step halves the stationarity.
   int ph = 0, polish = 0;
+  // The face's limit: once a step's working set is that of the step before and the
+  // certificate does not pass, the point the proximal steps would converge to on that working
+  // set (face_step) is tried once per working set; a wrong face costs that solve only.
+  std::uint64_t last_sig = 0, tried_sig = 0;
+  int faces = 0;
   for (int step = 0; step < options_.max_refinements + options_.max_polish; ++step) {
     if (ph == 0 && step >= options_.max_refinements) break;
     ++rep.refinements;
@@ -143,28 +163,169 @@ bool LeastViolation::solve(ProximalQP& qp, const SparseRows& rows, int first, in
     }
     double stationarity;
     bool feasible;
-    certificate(qp, rows, first, last, lo, hi, z_.data(), w, stationarity, feasible);
+    std::uint64_t sig;
+    certificate(qp.hard_rows, qp.hard_nu, rows, first, last, lo, hi, z_.data(), w, stationarity, feasible, sig);
     const bool pass = feasible && stationarity <= options_.kkt_tolerance;
-    if (ph == 1 && (!pass || stationarity > 0.5 * rep.stationarity)) break;  // polish over
-    std::copy(z_.begin(), z_.begin() + n, t_.begin());  // the next proximal centre
-    if (pass || ph == 0) {
-      rep.stationarity = stationarity;
-      std::copy(z_.begin(), z_.begin() + n, x);
+    if (ph == 1) {  // polish: kept while each step halves the stationarity
+      if (!feasible || stationarity > 0.5 * rep.stationarity) break;
     }
+    std::copy(z_.begin(), z_.begin() + n, t_.begin());  // the next proximal centre
+    rep.stationarity = stationarity;
+    std::copy(z_.begin(), z_.begin() + n, x);
     if (pass) {
       rep.certified = true;
       std::copy(w, w + m, wbest_.begin());
       if (stationarity <= 1e-16 || ++polish > options_.max_polish) break;
       ph = 1;
+      continue;
+    }
+    if (ph == 0) {
+      if (sig == last_sig && sig != tried_sig && feasible && faces < options_.max_faces) {
+        tried_sig = sig;
+        ++faces;
+        double fstat;
+        bool ffeas;
+        std::uint64_t fsig;
+        if (face_step(qp, rows, first, last, lo, hi, z_.data(), w, options_.face_regularization * (big > 0.0 ? big : 1.0))) {
+          certificate(face_rows_, face_nu_, rows, first, last, lo, hi, xf_.data(), wf_.data(), fstat, ffeas, fsig);
+          if (!(ffeas && fstat <= options_.kkt_tolerance)) {
+            // not certified (the face is not the optimum's): its point, as far towards it as the
+            // hard rows allow, is the next centre (the proximal steps take the blocking row)
+            const double alpha = towards_face(rows, first, lo, hi, z_.data());
+            if (alpha > 0.0) {
+              for (int l = 0; l < n; ++l) t_[static_cast<size_t>(l)] = z_[static_cast<size_t>(l)] + alpha * (xf_[static_cast<size_t>(l)] - z_[static_cast<size_t>(l)]);
+              tried_sig = 0;
+              last_sig = 0;
+              continue;
+            }
+          }
+          if (ffeas && fstat <= options_.kkt_tolerance) {
+            std::copy(xf_.begin(), xf_.begin() + n, t_.begin());
+            std::copy(xf_.begin(), xf_.begin() + n, x);
+            std::copy(wf_.begin(), wf_.begin() + m, w);
+            rep.stationarity = fstat;
+            rep.certified = true;
+            ++rep.faces;
+            std::copy(w, w + m, wbest_.begin());
+            if (fstat <= 1e-16) break;
+            ph = 1;
+            continue;
+          }
+        }
+      }
+      last_sig = sig;
     }
   }
   if (rep.certified) std::copy(wbest_.begin(), wbest_.begin() + m, w);
   return rep.certified;
 }
 
-void LeastViolation::certificate(const ProximalQP& qp, const SparseRows& rows, int first, int last, const double* lo,
-                                 const double* hi, const double* xz, double* w, double& stationarity, bool& feasible) {
+// The face's limit from centre xc: with W the hard rows the QP holds (qp.hard_rows, each at
+// the bound its multiplier's sign names) and V the level's rows violated at xc (each against
+// the bound it violates), the minimizer of ½‖A_V x − b_V‖² + ½ε_F‖x − xc‖² with C_W x = d_W,
+// from the quasi-definite system
+//   [ε_F I  A_Vᵀ  C_Wᵀ] [x]   [ε_F xc]
+//   [A_V    −I    0   ] [y] = [b_V   ]      (y = A_V x − b_V, the violations w; ν the
+//   [C_W    0     −δI ] [ν]   [d_W   ]       certificate's multipliers of the rows of W)
+// factored once (sparse LDLᵀ, AMD order; δ = ε_F keeps the pivots of dependent rows of W off
+// zero) and refined against the system with δ = 0 until the residual stops halving. With
+// ε_F ≪ ε each direction the rows see with σ² ≫ ε_F reaches its limit in this one solve.
+bool LeastViolation::face_step(const ProximalQP& qp, const SparseRows& rows, int first, int last, const double* lo,
+                               const double* hi, const double* xc, const double* wc, double eps_f) {
   const int n = rows.cols;
+  if (!face_) face_ = std::make_shared<Face>();
+  Face& F = *face_;
+  F.vrows.clear();
+  F.vb.clear();
+  for (int i = first; i < last; ++i) {
+    const double wi = wc[i - first];
+    if (wi == 0.0) continue;
+    F.vrows.push_back(i);
+    F.vb.push_back(wi > 0.0 ? hi[i] : lo[i]);
+  }
+  face_rows_.clear();
+  F.wb.clear();
+  for (size_t q = 0; q < qp.hard_rows.size(); ++q) {
+    if (qp.hard_nu[q] == 0.0) continue;
+    const int i = qp.hard_rows[q];
+    face_rows_.push_back(i);
+    F.wb.push_back(qp.hard_nu[q] > 0.0 ? hi[i] : lo[i]);
+  }
+  const int nv = static_cast<int>(F.vrows.size()), nw = static_cast<int>(face_rows_.size());
+  const int N = n + nv + nw;
+  const double delta = eps_f;
+  F.trip.clear();
+  for (int l = 0; l < n; ++l) F.trip.emplace_back(l, l, eps_f);
+  auto put_row = [&](int r, int i, double diag) {
+    for (int e = rows.start[static_cast<size_t>(i)]; e < rows.start[static_cast<size_t>(i) + 1]; ++e)
+      F.trip.emplace_back(r, rows.index[static_cast<size_t>(e)], rows.value[static_cast<size_t>(e)]);
+    F.trip.emplace_back(r, r, diag);
+  };
+  for (int k = 0; k < nv; ++k) put_row(n + k, F.vrows[static_cast<size_t>(k)], -1.0);
+  for (int q = 0; q < nw; ++q) put_row(n + nv + q, face_rows_[static_cast<size_t>(q)], -delta);
+  F.K.resize(N, N);
+  F.K.setFromTriplets(F.trip.begin(), F.trip.end());
+  F.ldlt.compute(F.K);
+  if (F.ldlt.info() != Eigen::Success) return false;
+  F.rhs.resize(N);
+  for (int l = 0; l < n; ++l) F.rhs[l] = eps_f * xc[l];
+  for (int k = 0; k < nv; ++k) F.rhs[n + k] = F.vb[static_cast<size_t>(k)];
+  for (int q = 0; q < nw; ++q) F.rhs[n + nv + q] = F.wb[static_cast<size_t>(q)];
+  F.sol = F.ldlt.solve(F.rhs);
+  // residual of the system with δ = 0 (K's lower triangle holds every entry once)
+  auto residual = [&](Eigen::VectorXd& r) {
+    r = F.rhs;
+    for (int col = 0; col < N; ++col)
+      for (Eigen::SparseMatrix<double>::InnerIterator it(F.K, col); it; ++it) {
+        const int row = static_cast<int>(it.row());
+        double v = it.value();
+        if (row == col) {
+          if (row >= n + nv) v = 0.0;
+          r[row] -= v * F.sol[col];
+        } else {
+          r[row] -= v * F.sol[col];
+          r[col] -= v * F.sol[row];
+        }
+      }
+  };
+  double last_norm = std::numeric_limits<double>::infinity();
+  for (int it = 0; it < 10; ++it) {
+    residual(F.res);
+    const double rn = F.res.lpNorm<Eigen::Infinity>();
+    if (!std::isfinite(rn)) return false;
+    if (!(rn < 0.5 * last_norm)) break;
+    last_norm = rn;
+    F.sol += F.ldlt.solve(F.res);
+  }
+  if (!F.sol.allFinite()) return false;
+  grow(xf_, static_cast<size_t>(n));
+  grow(wf_, static_cast<size_t>(last - first));
+  for (int l = 0; l < n; ++l) xf_[static_cast<size_t>(l)] = F.sol[l];
+  face_nu_.resize(static_cast<size_t>(nw));
+  for (int q = 0; q < nw; ++q) face_nu_[static_cast<size_t>(q)] = F.sol[n + nv + q];
+  return true;
+}
+
+// The largest α ≤ 1 with the hard rows [0, first) within their bounds on x + α (xf_ − x)
+// (a row already outside stays ignored: the proximal steps' points hold them to round-off).
+double LeastViolation::towards_face(const SparseRows& rows, int first, const double* lo, const double* hi,
+                                    const double* x) const {
+  double alpha = 1.0;
+  for (int i = 0; i < first; ++i) {
+    const double v0 = rows.dot(i, x), v1 = rows.dot(i, xf_.data()), d = v1 - v0;
+    if (d > 0.0 && v1 > hi[i] && v0 <= hi[i]) alpha = std::min(alpha, (hi[i] - v0) / d);
+    if (d < 0.0 && v1 < lo[i] && v0 >= lo[i]) alpha = std::min(alpha, (lo[i] - v0) / d);
+  }
+  return std::max(0.0, alpha);
+}
+
+void LeastViolation::certificate(const std::vector<int>& hard_rows, const std::vector<double>& hard_nu,
+                                 const SparseRows& rows, int first, int last, const double* lo,
+                                 const double* hi, const double* xz, double* w, double& stationarity, bool& feasible,
+                                 std::uint64_t& sig) {
+  const int n = rows.cols;
+  sig = 0x9E3779B97F4A7C15ull;  // the working set: the level's violated rows (with side), the hard rows held
+  auto mix = [&sig](std::uint64_t v) { sig = (sig ^ (v + 0x9E3779B97F4A7C15ull + (sig << 6) + (sig >> 2))) * 0xFF51AFD7ED558CCDull; };
   // r = Σ w_i a_i + Σ ν_q c_q
   std::fill(r_.begin(), r_.begin() + n, 0.0);
   double scale = 1.0;
@@ -172,15 +333,17 @@ void LeastViolation::certificate(const ProximalQP& qp, const SparseRows& rows, i
     const double wi = violation(rows.dot(i, xz), lo[i], hi[i]);
     w[i - first] = wi;
     if (wi == 0.0) continue;
+    mix(2 * static_cast<std::uint64_t>(i) + (wi > 0.0));
     for (int e = rows.start[static_cast<size_t>(i)]; e < rows.start[static_cast<size_t>(i) + 1]; ++e)
       r_[static_cast<size_t>(rows.index[static_cast<size_t>(e)])] += wi * rows.value[static_cast<size_t>(e)];
     scale += std::abs(wi) * anorm_[static_cast<size_t>(i)];
   }
   feasible = true;
-  for (size_t q = 0; q < qp.hard_rows.size(); ++q) {
-    const int i = qp.hard_rows[q];
-    const double nu = qp.hard_nu[q];
+  for (size_t q = 0; q < hard_rows.size(); ++q) {
+    const int i = hard_rows[q];
+    const double nu = hard_nu[q];
     if (nu == 0.0) continue;
+    mix(2 * static_cast<std::uint64_t>(i) + (nu > 0.0) + (std::uint64_t{1} << 40));
     for (int e = rows.start[static_cast<size_t>(i)]; e < rows.start[static_cast<size_t>(i) + 1]; ++e)
       r_[static_cast<size_t>(rows.index[static_cast<size_t>(e)])] += nu * rows.value[static_cast<size_t>(e)];
     scale += std::abs(nu) * anorm_[static_cast<size_t>(i)];

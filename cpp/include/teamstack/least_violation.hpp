@@ -43,6 +43,8 @@
 // Allocation: none once the workspace has grown to the problem's shape.
 #pragma once
 
+#include <cstdint>
+#include <memory>
 #include <vector>
 
 #include "teamstack/sparse_qp.hpp"
@@ -52,6 +54,10 @@ namespace teamstack {
 struct LeastViolationOptions {
   /// ε relative to the largest squared row norm of rows [0, last).
   double regularization = 1e-3;
+  /// The face's limit (see the header comment): its ε_F, relative as `regularization`, and the
+  /// most such solves per call.
+  double face_regularization = 1e-8;
+  int max_faces = 20;
   /// Proximal steps allowed until the certificate passes (each one warm-started QP solve,
   /// usually of one QP iteration).
   int max_refinements = 200;
@@ -75,6 +81,7 @@ struct LeastViolationReport {
   int qp_iterations = 0;    ///< summed over the proximal steps
   int refinements = 0;      ///< proximal steps taken
   double stationarity = 0;  ///< the certificate's relative stationarity at the returned x
+  int faces = 0;            ///< certified by the face's limit (face_step), not by a proximal step
 };
 
 /// The QP of one proximal step, for LeastViolation::solve(ProximalQP&, ...): the problem's
@@ -129,8 +136,19 @@ class LeastViolation {
  private:
   /// The certificate at x (the step's point): w and the relative stationarity; feasible: the
   /// hard rows within their bounds and the rows of qp.hard_rows at theirs.
-  void certificate(const ProximalQP& qp, const SparseRows& rows, int first, int last, const double* lo,
-                   const double* hi, const double* x, double* w, double& stationarity, bool& feasible);
+  void certificate(const std::vector<int>& hard_rows, const std::vector<double>& hard_nu, const SparseRows& rows,
+                   int first, int last, const double* lo,
+                   const double* hi, const double* x, double* w, double& stationarity, bool& feasible,
+                   std::uint64_t& signature);
+  /// The face's limit from xc (wc: the level's violations there) into xf_, with the hard rows
+  /// face_rows_ and their multipliers face_nu_; false when the system cannot be solved.
+  bool face_step(const ProximalQP& qp, const SparseRows& rows, int first, int last, const double* lo,
+                 const double* hi, const double* xc, const double* wc, double eps_f);
+  double towards_face(const SparseRows& rows, int first, const double* lo, const double* hi, const double* x) const;
+  struct Face;  // its sparse system (least_violation.cpp), made on first use
+  std::shared_ptr<Face> face_;
+  std::vector<int> face_rows_;
+  std::vector<double> face_nu_, xf_, wf_;
   /// The proximal steps by SparseQP in z = (x, v) (the first solve()).
   struct Sparse : ProximalQP {
     bool step(int ph, double eps, const double* t, double* x, LeastViolationReport& rep) override;
