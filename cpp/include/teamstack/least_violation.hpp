@@ -40,7 +40,18 @@
 // passes within max_refinements steps, or the QP stops (cap, or the hard rows have no common
 // point), solve() returns false and the caller takes its general method.
 //
-// Allocation: none once the workspace has grown to the problem's shape.
+// The face's limit. Where the level's rows see directions with σ² ≪ ε the steps stall (each
+// shrinks that error by ε / (σ² + ε)). When a step's working set (the level's violated rows with
+// their sides, the hard rows the QP holds) is the previous step's and the certificate does not
+// pass, the limit those steps have on that working set is solved for once: the minimizer of
+// ½‖A_V x − b_V‖² + ½ε_F‖x − x_j‖² with the held rows at their bounds (ε_F = face_regularization
+// × the largest squared row norm), a sparse quasi-definite system refined against its
+// unregularized form. Its point, with the solve's multipliers, goes through the certificate;
+// if it fails, the next centre is the step's point moved towards it as far as the hard rows
+// allow. docs/design.md#fast-path ("Least violation").
+//
+// Allocation: none once the workspace has grown to the problem's shape, except the face's
+// limit (its sparse factorization allocates; it runs only where the proximal steps stall).
 #pragma once
 
 #include <cstdint>
