@@ -19,6 +19,7 @@
 // so does a singular case.
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <memory>
 #include <string>
@@ -56,8 +57,8 @@ struct BlockProximal : ProximalQP {
     const bool ok = S.solve(qp, x, cap);
     rep.qp_iterations += S.iterations();
     if (!ok) {
-      rep.infeasible = std::string(S.failure()).find("cannot all hold") != std::string::npos;
-      rep.hit_cap = std::string(S.failure()) == "iteration cap";
+      rep.infeasible = std::strstr(S.failure(), "cannot all hold") != nullptr;
+      rep.hit_cap = std::strcmp(S.failure(), "iteration cap") == 0;
       return false;
     }
     hard_rows.clear();
@@ -212,7 +213,7 @@ const char* Controller::FastPath::least_violation(double* out, int cap) {
     }
     for (int i = 0; i < m; ++i) qp.c[static_cast<size_t>(i)] = rlo[static_cast<size_t>(pos[static_cast<size_t>(i)])];
     ok = solver.solve(qp, out, cap);
-    if (ok || std::string(solver.failure()).find("cannot all hold") == std::string::npos) break;
+    if (ok || std::strstr(solver.failure(), "cannot all hold") == nullptr) break;
     solver.warm_start_from_stop(qp);
   }
   std::copy(clo.begin(), clo.end(), qp.c.begin());
@@ -338,7 +339,7 @@ bool Controller::solve_fast(Group& g, int gi, double* out) {
   bool least = false;
   if (!F.solver.solve(p, out, cap)) {
     const char* why = F.solver.failure();
-    if (fast_least_violation_ && std::string(why).find("cannot all hold") != std::string::npos) {
+    if (fast_least_violation_ && std::strstr(why, "cannot all hold") != nullptr) {
       F.centre.assign(2 * static_cast<size_t>(nr), 0.0);
       if (have_prev_)
         for (int lr = 0; lr < nr; ++lr) {

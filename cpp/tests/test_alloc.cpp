@@ -171,7 +171,11 @@ int main() {
   // with active rows refactors the base of the block QP's working set (its first subproblem is
   // factored, later ones often too). The closed loop's states are recorded, the controller is
   // run through them once to warm, then through the same states again: nothing allocated.
-  {
+  // Second, the same crowd driven harder (goal gain 4) under a tighter acceleration limit (0.5 m/s²), so
+  // that robots closing in cannot stop in time: the barrier rows cannot all hold and those steps
+  // take the least-violation step (its proximal steps' block QPs, their factor reuse, the
+  // certificate, the block QP on the relaxed bounds); replayed the same way, nothing allocated.
+  auto crowd = [&](double gain, double max_acceleration, bool jam) {
     const int N = 36, steps = 120;
     const double dt = 0.033;
     Controller c(N);
@@ -180,7 +184,7 @@ int main() {
     const RobotParams rp = RobotParams::preset("create2");
     c.set_robot_model(-1, rp);
     RobotLimits lim;
-    lim.max_acceleration = 1.0;
+    lim.max_acceleration = max_acceleration;
     c.set_limits(-1, lim);
     TaskOptions bo;
     bo.barrier = true;
@@ -195,14 +199,14 @@ int main() {
     }
     for (int i = 0; i < N; ++i) {
       TaskOptions go;
-      go.gain = Gain::constant(1.0);
+      go.gain = Gain::constant(gain);
       c.add_task(std::make_shared<GoalTask>(i, Path::fixed({-q[2 * i], -q[2 * i + 1]}), "g" + std::to_string(i)), 2, go);
       th[i] = std::atan2(-2.0 * q[2 * i + 1], -2.0 * q[2 * i]);
     }
     const Eigen::VectorXd goal = -q;
     std::vector<Eigen::VectorXd> qs, ths;
     Eigen::VectorXd u(2 * N);
-    int fast = 0, fallbacks = 0, at_limit = 0, barrier_rows = 0;  // at_limit: commands held back
+    int fast = 0, fallbacks = 0, at_limit = 0, barrier_rows = 0, least = 0;  // at_limit: commands held back
     for (int k = 0; k < steps; ++k) {  // the closed loop: the states to replay
       qs.push_back(q);
       ths.push_back(th);
@@ -211,6 +215,7 @@ int main() {
       fast += d.fast_groups;
       fallbacks += d.fast_fallbacks;
       barrier_rows += d.barrier_rows;
+      least += d.least_violation;
       for (int i = 0; i < N; ++i) {
         // held back by a limit or barrier row (the goal alone asks for q̇ = goal − q): the block
         // QP has active rows, so its warm working set is factored
@@ -226,11 +231,14 @@ int main() {
     const long before = g_allocations.load();
     run();
     const long a = g_allocations.load() - before;
-    std::printf("crowd of %d robots (block QP: %d fast groups, %d fallbacks, %d barrier rows, %d commands held "
-                "back by active rows in %d steps): %ld allocations replaying the %d steps\n",
-                N, fast, fallbacks, barrier_rows, at_limit, steps, a, steps);
+    std::printf("crowd of %d robots%s (block QP: %d fast groups, %d fallbacks, %d least-violation steps, %d barrier "
+                "rows, %d commands held back by active rows in %d steps): %ld allocations replaying the %d steps\n",
+                N, jam ? " in a jam" : "", fast, fallbacks, least, barrier_rows, at_limit, steps, a, steps);
     failures += a != 0 || fast < steps || at_limit == 0 || barrier_rows == 0;
-  }
+    if (jam) failures += least == 0 || fallbacks != 0;
+  };
+  crowd(1.0, 1.0, false);
+  crowd(4.0, 0.5, true);
   // The sparse LDLᵀ on its own: 50 random patterns of different sizes ordered, factored and
   // solved once to grow the buffers, then the same again, largest first: nothing allocated.
   {
