@@ -289,7 +289,7 @@ def test_levels_lent_to_a_solve_come_back_intact():
     for _ in range(3):
         np.testing.assert_allclose(ts.solve_hierarchy([box, goal]).qdot, np.clip(g, lo, hi), atol=1e-12)
         with pytest.raises(TypeError, match=r"levels\[2\]"):
-            ts.solve_hierarchy([box, goal, "not a level"])
+            ts.solve_hierarchy([box, goal, "not a level"])  # type: ignore[list-item]
         with pytest.raises(ShapeError, match=r"levels\[1\].jacobian: expected 4 columns"):
             ts.HierarchySolver().solve([box, ts.Level(np.ones((1, 3)), upper=[1.0]), goal])
         # the box twice (the second one is a copy of the lent arrays), then the goal twice

@@ -367,7 +367,9 @@ def test_local_cluster_1_and_2_workers_identical_to_serial(tmp_path, reference_s
         # the embedded cluster's start, the wait for it, its stop and the wait for that, timed
         tm = out.timings
         assert set(tm) == {"cluster_start", "cluster_wait", "cluster_stop", "cluster_stop_wait"}
-        assert all(v >= 0 for v in tm.values()) and tm["cluster_wait"] <= tm["cluster_start"]
+        # (the wait ends when the starting thread has exited, a scheduling delay after it took
+        # its own time, so the wait may exceed the start by that much on a loaded machine)
+        assert all(v >= 0 for v in tm.values()) and tm["cluster_wait"] <= tm["cluster_start"] + 0.05
         assert tm["cluster_stop_wait"] <= tm["cluster_stop"] + 0.05
         assert out.wall_time >= tm["cluster_wait"] + tm["cluster_stop_wait"]
         # the worker processes' CPU time covers at least their runs' own

@@ -240,7 +240,8 @@ int main() {
       // The block QP, its factor reuse and the controller's driver allocate nothing here (0 with
       // the proximal steps alone). LeastViolation's face limit (least_violation.hpp: its sparse
       // factorization allocates, where the proximal steps stall) runs in some of these steps, so
-      // the count is printed and the zero is asserted only when no allocation is expected there.
+      // the count is printed, not asserted; what is asserted is that the jam's steps took the
+      // least-violation step on the fast path without a fallback.
       failures += least == 0 || fallbacks != 0 || fast < steps;
     }
   };
