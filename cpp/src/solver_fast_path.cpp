@@ -22,6 +22,7 @@
 #include <limits>
 #include <sstream>
 
+#include "dot4.hpp"
 #include "solver_internal.hpp"
 #include "union_find.hpp"
 #include "teamstack/scaled_norm.hpp"
@@ -296,18 +297,7 @@ int HierarchySolver::append_rank(double* rows, int mf, int c, int& nq) {
   double* Q = comp_q_.data();
   double* thr2 = comp_r_.data();  // per row: threshold² (< 0 once taken)
   double* res2 = comp_r_.data() + mf;  // per row: remaining norm² (downdated)
-  auto dot = [c](const double* a, const double* b) {  // four partial sums (independent chains)
-    double d0 = 0.0, d1 = 0.0, d2 = 0.0, d3 = 0.0;
-    int l = 0;
-    for (; l + 4 <= c; l += 4) {
-      d0 += a[l] * b[l];
-      d1 += a[l + 1] * b[l + 1];
-      d2 += a[l + 2] * b[l + 2];
-      d3 += a[l + 3] * b[l + 3];
-    }
-    for (; l < c; ++l) d0 += a[l] * b[l];
-    return (d0 + d1) + (d2 + d3);
-  };
+  auto dot = [c](const double* a, const double* b) { return detail::dot4(a, b, c); };
   auto project_off = [&](double* v) {
     for (int pass = 0; pass < 2; ++pass)
       for (int q = 0; q < nq; ++q) {

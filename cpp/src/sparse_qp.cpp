@@ -13,30 +13,17 @@
 #include <cmath>
 #include <limits>
 
+#include "dot4.hpp"
 #include "union_find.hpp"
 #include "workspace.hpp"
 
 namespace teamstack {
 
+using detail::dot4;
 using detail::find_root;
 using detail::grow;
 
 namespace {
-
-// Σ a_j b_j over j < n in four partial sums: independent chains (no loop-carried dependency
-// on one accumulator), which the compiler keeps in vector registers.
-inline double dot4(const double* a, const double* b, int n) {
-  double s0 = 0.0, s1 = 0.0, s2 = 0.0, s3 = 0.0;
-  int j = 0;
-  for (; j + 4 <= n; j += 4) {
-    s0 += a[j] * b[j];
-    s1 += a[j + 1] * b[j + 1];
-    s2 += a[j + 2] * b[j + 2];
-    s3 += a[j + 3] * b[j + 3];
-  }
-  for (; j < n; ++j) s0 += a[j] * b[j];
-  return (s0 + s1) + (s2 + s3);
-}
 
 // Rᵀ y = c in place (y holds c on entry), R lower triangular, row-major with stride ld:
 // backward substitution by rows of R (each solved entry's contribution leaves the entries

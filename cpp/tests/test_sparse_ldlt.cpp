@@ -136,6 +136,25 @@ void entry_cliques(const Eigen::MatrixXd& A, std::vector<int>& start, std::vecto
   }
 }
 
+// The factor's order of A's indices (order[k]: the index eliminated k-th) and its positions
+// (pos[i]: the rank of index i): minimum degree on A's entry cliques when `minimum_degree`,
+// else a random permutation.
+void order_of(SparseLDLT& f, const Eigen::MatrixXd& A, bool minimum_degree, std::mt19937& rng, std::vector<int>& order,
+              std::vector<int>& pos) {
+  const int n = static_cast<int>(A.rows());
+  order.resize(static_cast<size_t>(n));
+  pos.resize(static_cast<size_t>(n));
+  if (minimum_degree) {
+    std::vector<int> start, idx;
+    entry_cliques(A, start, idx);
+    f.minimum_degree(n, static_cast<int>(start.size()) - 1, start.data(), idx.data(), order.data());
+  } else {
+    std::iota(order.begin(), order.end(), 0);
+    std::shuffle(order.begin(), order.end(), rng);
+  }
+  for (int k = 0; k < n; ++k) pos[static_cast<size_t>(order[static_cast<size_t>(k)])] = k;
+}
+
 // Eigen's AMD order of A's pattern (the reference ordering).
 std::vector<int> amd_order(const Eigen::MatrixXd& A) {
   const Eigen::SparseMatrix<double> S = A.sparseView();
@@ -299,16 +318,8 @@ int main() {
     }
     const Eigen::MatrixXd A = G * G.transpose();
     const int n = rows;
-    std::vector<int> order(static_cast<size_t>(n)), pos(static_cast<size_t>(n));
-    std::vector<int> start, idx;
-    if (trial % 2 == 0) {
-      entry_cliques(A, start, idx);
-      f.minimum_degree(n, static_cast<int>(start.size()) - 1, start.data(), idx.data(), order.data());
-    } else {
-      std::iota(order.begin(), order.end(), 0);
-      std::shuffle(order.begin(), order.end(), rng);
-    }
-    for (int k = 0; k < n; ++k) pos[static_cast<size_t>(order[static_cast<size_t>(k)])] = k;
+    std::vector<int> order, pos;
+    order_of(f, A, trial % 2 == 0, rng, order, pos);
     const auto t = scatter(A, rng);
     const bool ok = f.factor(n, t.data(), t.size(), pos.data(), 1e-12);
     if (A.diagonal().maxCoeff() == 0.0) {
@@ -397,16 +408,8 @@ int main() {
         for (int j = 0; j < n; ++j)
           if (comp[static_cast<size_t>(i)] == comp[static_cast<size_t>(j)]) A(i, j) = R(i, j);
       for (int i = 0; i < n; ++i) A(i, i) = 1.0 + A.row(i).cwiseAbs().sum();  // diagonally dominant
-      std::vector<int> order(static_cast<size_t>(n)), pos(static_cast<size_t>(n));
-      if (trial % 2 == 0) {
-        std::vector<int> start, idx;
-        entry_cliques(A, start, idx);
-        f.minimum_degree(n, static_cast<int>(start.size()) - 1, start.data(), idx.data(), order.data());
-      } else {
-        std::iota(order.begin(), order.end(), 0);
-        std::shuffle(order.begin(), order.end(), rng);
-      }
-      for (int k = 0; k < n; ++k) pos[static_cast<size_t>(order[static_cast<size_t>(k)])] = k;
+      std::vector<int> order, pos;
+      order_of(f, A, trial % 2 == 0, rng, order, pos);
       const auto t = scatter(A, rng);
       CHECK(f.factor(n, t.data(), t.size(), pos.data()), "components: factor");
       const Eigen::LLT<Eigen::MatrixXd> llt(A);
