@@ -517,10 +517,11 @@ def test_least_violation_step_against_reference(kind):
     # the step must keep answering; the general path takes the rest (measured, of 120 draws:
     # 5 infeasible, 3 degenerate, 3 rank-deficient, HierarchyResult.fallback_reason naming
     # why, mostly a relaxed face that looks empty at every margin; before the face's limit of
-    # a stalled proximal iteration, 3, 2 and 4; before the feasibility probe and the further rounds of proximal steps of an
-    # uncertified level, 3, 3 and 12, mostly levels whose least violation was not certified
-    # within one round of steps; before the round-off rules of SparseQP's Farkas test and the
-    # relaxation margin, 20, 10 and 19: the relaxed rows' face looked empty)
+    # a stalled proximal iteration, 3, 2 and 4; before the feasibility probe and the further
+    # rounds of proximal steps of an uncertified level, 3, 3 and 12, mostly levels whose least
+    # violation was not certified within one round of steps; before the round-off rules of
+    # SparseQP's Farkas test and the relaxation margin, 20, 10 and 19: the relaxed rows' face
+    # looked empty)
     assert answered >= 0.95 * drawn, (kind, answered, fell_back)
 
 
