@@ -105,10 +105,7 @@ double BlockQPSolver::slack_of(const BlockQP& p, const double* x, size_t i, doub
 }
 
 inline double BlockQPSolver::slack(const BlockQP& p, const double* x, size_t i) const {
-  const double* gi = p.g.data() + 4 * i;
-  const int a = p.ra[i], b = p.rb[i];
-  double s = gi[0] * x[2 * a] + gi[1] * x[2 * a + 1];
-  if (b >= 0) s += gi[2] * x[2 * b] + gi[3] * x[2 * b + 1];
+  double s = p.dot(i, x);
   if (p.mu[i] > 0.0) s += p.mu[i] * lam_[i];  // a soft row's slack w_i = μ_i λ_i
   return s - p.c[i];
 }
@@ -716,16 +713,8 @@ bool BlockQPSolver::reuse_solve(const BlockQP& p, double* x) {
   if (!reuse_ready_ || p.rows() != reuse_rows_ || p.robots != reuse_robots_) return false;
   const size_t m = U(p.rows());
   if (m == 0 || (!P_.empty() && !have_base_)) return false;
-  for (size_t i = 0; i < m; ++i) {  // d = c − Gv (w_, mii_ depend on the rows and H only)
-    const double* gi = p.g.data() + 4 * i;
-    const auto a = U(p.ra[i]);
-    double gv = gi[0] * p.v[2 * a] + gi[1] * p.v[2 * a + 1];
-    if (p.rb[i] >= 0) {
-      const auto b = U(p.rb[i]);
-      gv += gi[2] * p.v[2 * b] + gi[3] * p.v[2 * b + 1];
-    }
-    d_[i] = p.c[i] - gv;
-  }
+  // d = c − Gv (w_ and mii_ depend on the rows and H only: kept)
+  for (size_t i = 0; i < m; ++i) d_[i] = p.c[i] - p.dot(i, p.v.data());
   iterations_ = 1;
   factorizations_ = 0;
   exchanges_ = 0;
@@ -806,7 +795,7 @@ bool BlockQPSolver::solve(const BlockQP& p, double* x, int max_iterations) {
     const double* gi = p.g.data() + 4 * i;
     double* wi = w_.data() + 4 * i;
     const int rs[2] = {p.ra[i], p.rb[i]};
-    double gv = 0.0, gw = 0.0;
+    double gw = 0.0;
     for (int s = 0; s < 2; ++s) {
       if (rs[s] < 0) {
         wi[2 * s] = wi[2 * s + 1] = 0.0;
@@ -815,10 +804,9 @@ bool BlockQPSolver::solve(const BlockQP& p, double* x, int max_iterations) {
       const double* hi = Hinv_.data() + 3 * rs[s];
       wi[2 * s] = hi[0] * gi[2 * s] + hi[1] * gi[2 * s + 1];
       wi[2 * s + 1] = hi[1] * gi[2 * s] + hi[2] * gi[2 * s + 1];
-      gv += gi[2 * s] * p.v[2 * U(rs[s])] + gi[2 * s + 1] * p.v[2 * U(rs[s]) + 1];
       gw += gi[2 * s] * wi[2 * s] + gi[2 * s + 1] * wi[2 * s + 1];
     }
-    d_[i] = p.c[i] - gv;
+    d_[i] = p.c[i] - p.dot(i, p.v.data());
     mii_[i] = gw + p.mu[i];
     if (!warm_.empty()) {  // the previous multiplier of the same row (0 for a new row)
       const auto it = std::lower_bound(warm_.begin(), warm_.end(), std::make_pair(p.key[i], -1.0));

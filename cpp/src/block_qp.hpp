@@ -50,6 +50,17 @@ struct BlockQP {
   void clear(int nrobots);
   void add(int a, double ax, double ay, int b, double bx, double by, double bound, std::uint64_t k);
   int rows() const { return static_cast<int>(c.size()); }
+  /// g_iᵀ x over the row's one or two robots (x: 2 per robot).
+  double dot(size_t i, const double* x) const {
+    const double* gi = g.data() + 4 * i;
+    const auto a = static_cast<size_t>(ra[i]);
+    double s = gi[0] * x[2 * a] + gi[1] * x[2 * a + 1];
+    if (rb[i] >= 0) {
+      const auto b = static_cast<size_t>(rb[i]);
+      s += gi[2] * x[2 * b] + gi[3] * x[2 * b + 1];
+    }
+    return s;
+  }
 };
 
 class BlockQPSolver {
