@@ -12,6 +12,30 @@ namespace detail {
 
 namespace {
 inline std::size_t U(int i) { return static_cast<std::size_t>(i); }
+
+// x ← L⁻ᵀ D⁻¹ L⁻¹ x on the elimination positions at(0), …, at(count − 1) (in elimination order,
+// closed under the elimination tree's parents: a whole tree, or every position), x in
+// elimination order; a dropped pivot (D = 0) gives 0.
+template <class At>
+void sweeps(const std::vector<int>& Lp, const std::vector<int>& Li, const std::vector<double>& Lx,
+            const std::vector<double>& D, int count, At at, double* x) {
+  for (int q = 0; q < count; ++q) {
+    const int j = at(q);
+    const double xj = x[j];
+    if (xj != 0.0)
+      for (int p = Lp[U(j)]; p < Lp[U(j) + 1]; ++p) x[Li[U(p)]] -= Lx[U(p)] * xj;
+  }
+  for (int q = 0; q < count; ++q) {
+    const int j = at(q);
+    x[j] = D[U(j)] != 0.0 ? x[j] / D[U(j)] : 0.0;
+  }
+  for (int q = count; q-- > 0;) {
+    const int j = at(q);
+    double s = x[j];
+    for (int p = Lp[U(j)]; p < Lp[U(j) + 1]; ++p) s -= Lx[U(p)] * x[Li[U(p)]];
+    x[j] = s;
+  }
+}
 }  // namespace
 
 // ---- ordering ------------------------------------------------------------------------------
@@ -343,17 +367,7 @@ void SparseLDLT::solve_local(const double* rhs, double* out) {
     const int* b = tnode_.data() + tstart_[U(troot_[U(t)])];
     const int* e = tnode_.data() + tstart_[U(troot_[U(t)]) + 1];
     for (const int* k = b; k < e; ++k) x[*k] = rhs[iperm_[U(*k)]];
-    for (const int* k = b; k < e; ++k) {
-      const double xj = x[*k];
-      if (xj != 0.0)
-        for (int p = Lp_[U(*k)]; p < Lp_[U(*k) + 1]; ++p) x[Li_[U(p)]] -= Lx_[U(p)] * xj;
-    }
-    for (const int* k = b; k < e; ++k) x[*k] = D_[U(*k)] != 0.0 ? x[*k] / D_[U(*k)] : 0.0;
-    for (const int* k = e; k-- > b;) {
-      double s = x[*k];
-      for (int p = Lp_[U(*k)]; p < Lp_[U(*k) + 1]; ++p) s -= Lx_[U(p)] * x[Li_[U(p)]];
-      x[*k] = s;
-    }
+    sweeps(Lp_, Li_, Lx_, D_, static_cast<int>(e - b), [b](int q) { return b[q]; }, x);
   }
   if (out != rhs) std::fill(out, out + n, 0.0);  // in place, rhs is 0 outside the trees already
   for (int t = 0; t < trees; ++t)
@@ -367,17 +381,7 @@ void SparseLDLT::solve(const double* rhs, double* out) const {
   const int n = n_;
   double* x = x_.data();
   for (int i = 0; i < n; ++i) x[pos_[U(i)]] = rhs[i];
-  for (int j = 0; j < n; ++j) {
-    const double xj = x[j];
-    if (xj != 0.0)
-      for (int p = Lp_[U(j)]; p < Lp_[U(j) + 1]; ++p) x[Li_[U(p)]] -= Lx_[U(p)] * xj;
-  }
-  for (int j = 0; j < n; ++j) x[j] = D_[U(j)] != 0.0 ? x[j] / D_[U(j)] : 0.0;
-  for (int j = n - 1; j >= 0; --j) {
-    double s = x[j];
-    for (int p = Lp_[U(j)]; p < Lp_[U(j) + 1]; ++p) s -= Lx_[U(p)] * x[Li_[U(p)]];
-    x[j] = s;
-  }
+  sweeps(Lp_, Li_, Lx_, D_, n, [](int q) { return q; }, x);
   for (int i = 0; i < n; ++i) out[i] = x[pos_[U(i)]];
 }
 
