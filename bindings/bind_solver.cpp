@@ -215,19 +215,7 @@ void bind_solver(nb::module_& m) {
              if (!bounded) {
                if (rate.is_none())
                  throw_invalid("Level: expected rate (equality rows) or lower/upper (bounds), got neither");
-               Level L;
-               L.jacobian = std::move(Jm);
-               L.rate = vector_of(rate, "rate");
-               L.damping = damping;
-               if (L.rate.size() != L.jacobian.rows()) {
-                 std::ostringstream s;
-                 s << "rate: expected " << L.jacobian.rows() << " values (one per Jacobian row), got " << L.rate.size();
-                 throw_shape(s.str());
-               }
-               if (!checked) require_finite(L.jacobian, "jacobian");
-               require_finite(L.rate, "rate");
-               require_nonnegative(L.damping, "damping");
-               new (self) Level(std::move(L));
+               new (self) Level(std::move(Jm), vector_of(rate, "rate"), damping, /*check_jacobian=*/!checked);
                return;
              }
              Eigen::VectorXd lo, hi;
@@ -236,15 +224,8 @@ void bind_solver(nb::module_& m) {
              if (lo.size() == 0 && hi.size() == 0 && Jm.rows() > 0)
                throw_shape("Level: lower/upper: expected one value per Jacobian row, got empty arrays");
              if (lo.size() == 0 && hi.size() == 0) hi = Eigen::VectorXd::Constant(0, 0.0);
-             Level L;
-             L.jacobian = std::move(Jm);
-             L.lower = std::move(lo);
-             L.upper = std::move(hi);
-             L.damping = damping;
-             if (!L.bounded())
-               throw_invalid("bounds: expected lower or upper bounds (one value per Jacobian row), got neither");
-             validate_levels(&L, 1, /*check_jacobian=*/!checked);
-             new (self) Level(std::move(L));
+             new (self)
+                 Level(Level::bounds(std::move(Jm), std::move(lo), std::move(hi), damping, /*check_jacobian=*/!checked));
            },
            "jacobian"_a.none(), "rate"_a.none() = nb::none(), "damping"_a = 0.0, nb::kw_only(),
            "lower"_a.none() = nb::none(), "upper"_a.none() = nb::none())

@@ -46,7 +46,7 @@ inline void apply_reflector(const double* v, double tau, double* y, int len) {
 
 // ------------------------------------------------------------------ Level
 
-Level::Level(Eigen::MatrixXd J, Eigen::VectorXd r, double d)
+Level::Level(Eigen::MatrixXd J, Eigen::VectorXd r, double d, bool check_jacobian)
     : jacobian(std::move(J)), rate(std::move(r)), damping(d) {
   if (rate.size() != jacobian.rows()) {
     std::ostringstream s;
@@ -54,19 +54,19 @@ Level::Level(Eigen::MatrixXd J, Eigen::VectorXd r, double d)
       << rate.size();
     throw_shape(s.str());
   }
-  require_finite(jacobian, "jacobian");
+  if (check_jacobian) require_finite(jacobian, "jacobian");
   require_finite(rate, "rate");
   require_nonnegative(damping, "damping");
 }
 
-Level Level::bounds(Eigen::MatrixXd J, Eigen::VectorXd lower, Eigen::VectorXd upper, double d) {
+Level Level::bounds(Eigen::MatrixXd J, Eigen::VectorXd lower, Eigen::VectorXd upper, double d, bool check_jacobian) {
   Level L;
   L.jacobian = std::move(J);
   L.lower = std::move(lower);
   L.upper = std::move(upper);
   L.damping = d;
   if (!L.bounded()) throw_invalid("bounds: expected lower or upper bounds (one value per Jacobian row), got neither");
-  validate_levels(&L, 1);  // in place (a list of it would copy the Jacobian)
+  validate_levels(&L, 1, check_jacobian);  // in place (a list of it would copy the Jacobian)
   return L;
 }
 
@@ -91,6 +91,14 @@ bool bounds_admissible(const Level& L) {
   }
   return ok;
 }
+
+// levels[k]'s Jacobian has levels[0]'s n columns, else a ShapeError naming it.
+void require_columns(const Level& L, size_t k, Eigen::Index n) {
+  if (L.jacobian.cols() == n) return;
+  std::ostringstream s;
+  s << "levels[" << k << "].jacobian: expected " << n << " columns (as levels[0]), got " << L.jacobian.cols();
+  throw_shape(s.str());
+}
 }  // namespace
 
 int validate_levels(const Level* levels, size_t count) { return validate_levels(levels, count, true); }
@@ -102,12 +110,7 @@ int validate_levels(const Level* levels, size_t count, bool check_jacobian) {
   for (size_t k = 0; k < count; ++k) {
     const Level& L = levels[k];
     const Eigen::Index m = L.jacobian.rows();
-    if (L.jacobian.cols() != n) {
-      std::ostringstream s;
-      s << "levels[" << k << "].jacobian: expected " << n << " columns (as levels[0]), got "
-        << L.jacobian.cols();
-      throw_shape(s.str());
-    }
+    require_columns(L, k, n);
     if (L.bounded() && L.rate.size() == 0 && bounds_admissible(L)) {
       // admissible: nothing to report
     } else if (L.bounded()) {
@@ -470,13 +473,7 @@ int validate_level_columns(const std::vector<Level>& levels) {
   if (levels.empty()) throw_invalid("levels: expected at least one level, got none");
   const Eigen::Index n = levels[0].jacobian.cols();
   if (n < 1) throw_shape("levels[0].jacobian: expected at least one column, got 0");
-  for (size_t k = 1; k < levels.size(); ++k)
-    if (levels[k].jacobian.cols() != n) {
-      std::ostringstream s;
-      s << "levels[" << k << "].jacobian: expected " << n << " columns (as levels[0]), got "
-        << levels[k].jacobian.cols();
-      throw_shape(s.str());
-    }
+  for (size_t k = 1; k < levels.size(); ++k) require_columns(levels[k], k, n);
   return static_cast<int>(n);
 }
 

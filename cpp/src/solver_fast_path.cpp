@@ -122,7 +122,7 @@ bool HierarchySolver::gather_and_compare(const std::vector<Level>& levels, int k
   const int n = static_cast<int>(levels[0].jacobian.cols());
   const bool cached = cache_owner_ == CacheOwner::copy && fast_ks_ == ks && fa_.cols == n &&
                       fdense_.size() >= static_cast<size_t>(ks) + 1;
-  if (fdense_.size() < static_cast<size_t>(ks) + 1) fdense_.resize(static_cast<size_t>(ks) + 1);
+  solver_detail::grow(fdense_, static_cast<size_t>(ks) + 1);
   bool rows_same = cached;
   for (int k = 0; k < ks && rows_same; ++k)
     rows_same = same_dense(fdense_[static_cast<size_t>(k)], levels[static_cast<size_t>(k)].jacobian);
@@ -164,9 +164,9 @@ bool HierarchySolver::gather_and_compare(const std::vector<Level>& levels, int k
 void HierarchySolver::load_fast_bounds(const std::vector<Level>& levels, int ks) {
   const int ma = fa_.rows();
   const int me = static_cast<int>(levels[static_cast<size_t>(ks)].jacobian.rows());
-  if (flo_.size() < static_cast<size_t>(ma)) flo_.resize(static_cast<size_t>(ma));
-  if (fhi_.size() < static_cast<size_t>(ma)) fhi_.resize(static_cast<size_t>(ma));
-  if (ft_.size() < static_cast<size_t>(me)) ft_.resize(static_cast<size_t>(me));
+  solver_detail::grow(flo_, static_cast<size_t>(ma));
+  solver_detail::grow(fhi_, static_cast<size_t>(ma));
+  solver_detail::grow(ft_, static_cast<size_t>(me));
   int r = 0;
   for (int k = 0; k < ks; ++k) {
     const Level& L = levels[static_cast<size_t>(k)];
@@ -185,8 +185,8 @@ bool HierarchySolver::relax_infeasible_levels(int ks, bool same_rows, double mar
     slack_solvers_.resize(static_cast<size_t>(ks));
     slack_version_.resize(static_cast<size_t>(ks), -1);
   }
-  if (fx_.size() < static_cast<size_t>(n)) fx_.resize(static_cast<size_t>(n));
-  if (fw_.size() < static_cast<size_t>(fa_.rows())) fw_.resize(static_cast<size_t>(fa_.rows()));
+  solver_detail::grow(fx_, static_cast<size_t>(n));
+  solver_detail::grow(fw_, static_cast<size_t>(fa_.rows()));
   fslack_.assign(static_cast<size_t>(ks), 0.0);
   fiter_.assign(static_cast<size_t>(ks), 0);
   std::fill(fx_.begin(), fx_.begin() + n, 0.0);  // the first proximal centre; then each level's optimum
@@ -268,9 +268,9 @@ bool HierarchySolver::relax_infeasible_levels(int ks, bool same_rows, double mar
 // SparseQP (identity objective; the rows beyond last unbounded). False when it finds none.
 bool HierarchySolver::feasible_point(int last, const double* x, int& iterations) {
   const int n = fa_.cols, ma = fa_.rows();
-  if (probe_lo_.size() < static_cast<size_t>(ma)) probe_lo_.resize(static_cast<size_t>(ma));
-  if (probe_hi_.size() < static_cast<size_t>(ma)) probe_hi_.resize(static_cast<size_t>(ma));
-  if (probe_x_.size() < static_cast<size_t>(n)) probe_x_.resize(static_cast<size_t>(n));
+  solver_detail::grow(probe_lo_, static_cast<size_t>(ma));
+  solver_detail::grow(probe_hi_, static_cast<size_t>(ma));
+  solver_detail::grow(probe_x_, static_cast<size_t>(n));
   constexpr double inf = std::numeric_limits<double>::infinity();
   std::copy(flo_.begin(), flo_.begin() + last, probe_lo_.begin());
   std::copy(fhi_.begin(), fhi_.begin() + last, probe_hi_.begin());
@@ -293,7 +293,7 @@ int HierarchySolver::append_rank(double* rows, int mf, int c, int& nq) {
   // the pivoted Gram-Schmidt of LevelFactor's rank rule: the row whose remaining norm is
   // largest relative to its threshold max(absolute_tolerance, rank_tolerance × its own norm)
   // joins while that ratio exceeds 1; the others are projected off it.
-  if (comp_r_.size() < static_cast<size_t>(2 * mf)) comp_r_.resize(static_cast<size_t>(2 * mf));
+  solver_detail::grow(comp_r_, static_cast<size_t>(2 * mf));
   double* Q = comp_q_.data();
   double* thr2 = comp_r_.data();  // per row: threshold² (< 0 once taken)
   double* res2 = comp_r_.data() + mf;  // per row: remaining norm² (downdated)

@@ -77,11 +77,12 @@ struct SolverOptions {
 ///    Mixed levels (equalities and inequalities on one level) are written this way.
 struct Level {
   Level() = default;
-  /// Equality level J q̇ = rate.
-  Level(Eigen::MatrixXd jacobian, Eigen::VectorXd rate, double damping = 0.0);
+  /// Equality level J q̇ = rate. check_jacobian = false skips the Jacobian's finiteness (a
+  /// caller that checked it while copying it in); every other check runs.
+  Level(Eigen::MatrixXd jacobian, Eigen::VectorXd rate, double damping = 0.0, bool check_jacobian = true);
   /// Bounded level lower ≤ J q̇ ≤ upper (either vector may be empty: that side is unbounded).
   static Level bounds(Eigen::MatrixXd jacobian, Eigen::VectorXd lower, Eigen::VectorXd upper,
-                      double damping = 0.0);
+                      double damping = 0.0, bool check_jacobian = true);
   Eigen::MatrixXd jacobian;
   Eigen::VectorXd rate;
   double damping = 0.0;
@@ -268,7 +269,7 @@ class HierarchySolver {
   std::vector<long> slack_version_;
   bool last_least_ = false;  // the last fast-path answer needed the least-violation step
   SparseRows fa_, fj_;
-  SparseRows fb_, fjb_;           // the spare rows (gather_and_compare)
+  SparseRows fb_;                 // the spare rows (gather_and_compare)
   std::vector<int> frow0b_, fill_;
   std::vector<Eigen::MatrixXd> fdense_;  // levels 1 … k*: the Jacobians fa_ and fj_ were gathered from
   long objective_version_ = 0;           // advanced when fj_ changes
