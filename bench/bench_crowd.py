@@ -10,6 +10,7 @@ path's sparse components).
     python3 bench/bench_crowd.py               # N = 8, 16, 32 (a few minutes)
     python3 bench/bench_crowd.py --full        # also N = 64
     python3 bench/bench_crowd.py --only-chain  # only the set-versus-pairs and chain tables
+    python3 bench/bench_crowd.py --only-deficient  # only the rank-deficient chain/ring/lattice table
 
 With --save, writes bench/results/crowd.txt and the figures bench/results/crowd/*.png.
 
@@ -399,6 +400,84 @@ def lattice_timing(sides=(10, 20, 30, 40), repeats=3, before_max=400):
     return rows, float(np.polyfit(np.log(ns[-3:]), np.log(y[-3:]), 1)[0])
 
 
+def deficient_timing(sizes=(50, 100, 200, 400, 800, 1600), sides=(10, 20, 30, 40), repeats=3, before_max=400):
+    """Rank-deficient equality pair stacks over goals (docs/design.md#structure): the chain of
+    chain_timing with one pair task duplicated (3-4 twice), the chain on a line closed into a
+    ring (pair 0-(N-1): the ring's rows sum to zero along the line), and the lattice of
+    lattice_timing with one pair task duplicated. Median step with the default options (the
+    structured path: its sparse component when it takes it) and with sparse_rows=0 (the
+    coupled component factored densely, only up to `before_max` robots), the largest
+    difference of the two answers, the level-1 rank (one row less than the pair tasks) and
+    whether the default step used a sparse component. Returns rows and the fitted exponents
+    (last three sizes) per variant and column."""
+    rng = np.random.default_rng(0)
+    cases = [("chain, duplicated pair task", n, None) for n in sizes]
+    cases += [("closed ring on a line", n, None) for n in sizes]
+    cases += [("lattice, duplicated pair task", s * s, s) for s in sides]
+    rows = []
+    for variant, n, side in tqdm(cases, desc="rank-deficient stacks"):
+        if side is None:
+            line = variant.startswith("closed")
+            q = np.column_stack([np.arange(n) * 0.3, np.zeros(n) if line else rng.uniform(-0.1, 0.1, n)])
+            pairs = [(i, i + 1) for i in range(n - 1)] + ([(0, n - 1)] if line else [(3, 4)])
+            goals = [(0.3 * i, 1.0) for i in range(n)]
+        else:
+            q = np.array([(0.3 * i + rng.uniform(-0.03, 0.03), 0.3 * j + rng.uniform(-0.03, 0.03))
+                          for i in range(side) for j in range(side)])
+            pairs = [(a, b) for a in range(n) for b in ([a + 1] if (a % side) + 1 < side else [])
+                     + ([a + side] if a + side < n else [])] + [(0, 1)]
+            goals = [tuple(0.5 * q[a]) for a in range(n)]
+        times, answers, rank, sparse = [], [], -1, False
+        for mode in ("default", "dense"):
+            if mode == "dense" and n > before_max:
+                times.append(float("nan"))
+                continue
+            c = _core.Controller(n, sparse_rows=0) if mode == "dense" else _core.Controller(n)
+            c.add_level()
+            c.add_level()
+            for k, (a, b) in enumerate(pairs):
+                c.add_task(_core.PairAvoidance(a, b, 0.2, name=f"p{k}"), 1, gain=_core.Constant(1.0))
+            for a in range(n):
+                c.add_task(_core.Goal(a, goals[a], name=f"g{a}"), 2, gain=_core.Constant(1.0))
+            c.step(0.0, q)
+            per = []
+            reps = repeats if (mode == "dense" or c.diagnostics.sparse_components == 0) else 7 * repeats
+            for k in range(reps):
+                t0 = time.perf_counter()
+                u = c.step(0.01 * (k + 1), q)
+                per.append(time.perf_counter() - t0)
+            if mode == "default":
+                rank = c.diagnostics.levels[0].rank
+                sparse = c.diagnostics.sparse_components > 0
+            answers.append(np.asarray(u))
+            times.append(float(np.median(per)))
+        assert rank == len(pairs) - 1, (variant, n, rank)
+        diff = float(np.abs(answers[0] - answers[1]).max()) if len(answers) == 2 else float("nan")
+        rows.append((variant, n, len(pairs), *times, diff, sparse))
+    slopes = {}
+    for variant in dict.fromkeys(r[0] for r in rows):
+        sub = [r for r in rows if r[0] == variant]
+        ns = np.log(np.array([r[1] for r in sub], float))
+        out = []
+        for col in (3, 4):
+            y = np.array([r[col] for r in sub])
+            ok = np.isfinite(y)
+            out.append(float(np.polyfit(ns[ok][-3:], np.log(y[ok][-3:]), 1)[0]) if ok.sum() >= 2 else float("nan"))
+        slopes[variant] = out
+    return rows, slopes
+
+
+def deficient_lines(rows, slopes):
+    lines = ["", "## Rank-deficient equality pair stacks over goals (median step, from Python)", "",
+             "| stack | robots | pair tasks | default (structured path) [s] | sparse_rows=0 (dense component) [s] | "
+             "max abs difference [m/s] | sparse component used |", "|---|---|---|---|---|---|---|"]
+    lines += [f"| {v} | {n} | {k} | {a:.5f} | {'—' if math.isnan(b) else f'{b:.4f}'} | "
+              f"{'—' if math.isnan(d) else f'{d:.1e}'} | {'yes' if sp else 'no'} |" for v, n, k, a, b, d, sp in rows]
+    lines.append("\nexponents (log-log fit over the last three sizes measured), default / sparse_rows=0: "
+                 + "; ".join(f"{v} {a:.2f} / {b:.2f}" for v, (a, b) in slopes.items()))
+    return lines
+
+
 def set_vs_pairs(n, repeats=3):
     """crowd<n> with its pair avoidance as one PairAvoidanceSet (as bundled) and as one task per
     pair (the loader's expansion before, forced here by turning its set rule off): building the
@@ -461,6 +540,10 @@ def main() -> None:
     ap.add_argument("--set-sizes", type=int, nargs="*", default=[8, 16, 32, 64],
                     help="crowds run with their pair avoidance as one set and as one task per pair")
     ap.add_argument("--only-chain", action="store_true", help="only the set-versus-pairs and chain tables")
+    ap.add_argument("--lattice-sides", type=int, nargs="*", default=[10, 20, 30, 40],
+                    help="sides of the rank-deficient lattice (robots: side²)")
+    ap.add_argument("--only-deficient", action="store_true",
+                    help="only the rank-deficient chain, ring and lattice table")
     ap.add_argument("--steps-only", action="store_true",
                     help="only the controller step-timing table (N = 100 and 1000, ring and dense disc)")
     ap.add_argument("--only-least-violation", action="store_true",
@@ -476,6 +559,11 @@ def main() -> None:
     if args.jam:
         print("\n".join(machine_info() + [f"load average at start: {os.getloadavg()[0]:.1f}", ""]
                         + jam_table(args.jam, args.jam_steps)))
+        return
+    if args.only_deficient:
+        print("\n".join(machine_info() + [f"load average at start: {os.getloadavg()[0]:.1f}"]
+                        + deficient_lines(*deficient_timing(args.chain_sizes, args.lattice_sides))
+                        + [f"load average at end: {os.getloadavg()[0]:.1f}"]))
         return
     if args.steps_only:
         print("\n".join(machine_info() + [f"load average at start: {os.getloadavg()[0]:.1f}", ""] + step_table()))
@@ -544,6 +632,7 @@ def main() -> None:
     lines += [f"| {n} | {k} | {'—' if math.isnan(a) else f'{a:.4f}'} | {b:.5f} | "
               f"{'—' if math.isnan(d) else f'{d:.1e}'} |" for n, k, a, b, d in rows]
     lines.append(f"\nexponent of the sparse column (log-log fit over the last three sizes): {slope:.2f}")
+    lines += deficient_lines(*deficient_timing(args.chain_sizes, args.lattice_sides))
     report = "\n".join(lines) + "\n"
     print(report)
     if args.save:

@@ -92,8 +92,8 @@ CASES: dict[str, tuple[dict[str, Any], bool, bool]] = {
     "chain": (dict(), True, True),
     "chain on a line": (dict(line=True), True, True),
     "ring": (dict(ring=True), True, True),
-    "ring on a line (rank-deficient)": (dict(ring=True, line=True), False, False),
-    "duplicated pair task (rank-deficient)": (dict(duplicate=True), False, False),
+    "ring on a line (rank-deficient)": (dict(ring=True, line=True), True, True),
+    "duplicated pair task (rank-deficient)": (dict(duplicate=True), True, True),
     "goals on every other robot": (dict(goal_every=2), True, False),
     "damped goal level": (dict(damping=0.05), True, True),
     "damped pair level": (dict(pair_damping=0.1), True, True),
@@ -200,3 +200,73 @@ def test_random_stacks_with_every_component_sparse() -> None:
             used[0] += d.sparse_components
             used[1] += d.kkt_components
     assert used[0] > 100 and used[1] > 10, used
+
+
+def _rank_deficient_stack(seed: int) -> tuple[Stack, np.ndarray, int, dict]:
+    """A random stack whose pair level has dependent rows: a chain (or a random tree) of pair
+    tasks, some of them duplicated with another gain (inconsistent targets), extra pairs that
+    close cycles among robots on a line (each cycle's rows sum to zero along the line), and
+    optionally goals on a few robots above the pairs (a pair between two such robots projects
+    to zero, a pair touching one of them to a single-robot row); goals (and circles) below on
+    all or some robots; random damping of the pair level. Returns the stack, the positions,
+    the number of dependent pair rows the structure implies (without the level above) and
+    the features."""
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(34, 80))
+    line = bool(rng.random() < 0.5)
+    q = _positions(n, rng, line)
+    feats = {"line": line, "above": bool(rng.random() < 0.3), "damped": bool(rng.random() < 0.4),
+             "tree": bool(rng.random() < 0.3), "goal_every": int(rng.choice([1, 1, 1, 2])),
+             "circles": bool(rng.random() < 0.2)}
+    pair_damping = float(rng.choice([0.01, 0.1, 0.5])) if feats["damped"] else 0.0
+    levels = ([0.0] if feats["above"] else []) + [pair_damping, float(rng.choice([0.0, 0.0, 0.05]))]
+    s = Stack(n, levels)
+    top = 2 if feats["above"] else 1
+    if feats["above"]:
+        for i in rng.choice(n, size=int(rng.integers(1, 4)), replace=False):
+            s.add(lambda name, i=int(i): T.Goal(i, (0.3 * i, 0.5), name=name), 1, float(rng.uniform(0.5, 2)))
+    if feats["tree"]:  # each robot paired with an earlier one (at most 4 apart): a tree
+        edges = [(int(rng.integers(max(0, i - 4), i)), i) for i in range(1, n)]
+    else:
+        edges = [(i, i + 1) for i in range(n - 1)]
+    dependent = 0
+    for _ in range(int(rng.integers(1, 4))):  # duplicated pair tasks, another gain
+        edges.append(edges[int(rng.integers(len(edges)))])
+        dependent += 1
+    if line:  # cycles closed on the line
+        for _ in range(int(rng.integers(0, 4))):
+            i = int(rng.integers(0, n - 3))
+            j = int(rng.integers(i + 2, min(n, i + 12)))
+            if (i, j) not in edges:
+                edges.append((i, j))
+                dependent += 1
+    for a, b in edges:
+        s.add(lambda name, a=a, b=b: T.PairAvoidance(a, b, 0.2, name=name), top, float(rng.uniform(0.5, 2)))
+    for i in range(0, n, feats["goal_every"]):
+        target = (0.3 * i + float(rng.uniform(-0.2, 0.2)), 1.0 + float(rng.uniform(-0.2, 0.2)))
+        s.add(lambda name, i=i, target=target: T.Goal(i, target, name=name), top + 1, float(rng.uniform(0.5, 2)))
+        if feats["circles"] and i % 3 == 0:
+            s.add(lambda name, i=i: T.Circle(i, (0.3 * i, 2.0), 1.0, name=name), top + 1)
+    return s, q, dependent, feats
+
+
+RANK_DEFICIENT_SEEDS = list(range(40))
+
+
+def test_random_rank_deficient_components_stay_sparse() -> None:
+    """Random rank-deficient pair levels (_rank_deficient_stack: duplicated pair tasks with
+    other gains, cycles of robots on a line, damping, goals above and below): the sparse
+    component (its independent rows, the dependent ones through their coefficients) must give
+    the dense path's q̇ and ranks and the numpy SVD reference's, to 1e-9 (times max(1, ‖q̇‖∞)),
+    and be taken (not factored densely) in every instance."""
+    sparse_used = 0
+    for seed in RANK_DEFICIENT_SEEDS:
+        stack, q, dependent, feats = _rank_deficient_stack(seed)
+        ranks = _compare(stack, q, [0.0, 0.4])
+        c = stack.build(path="structured")
+        c.step(0.0, q.ravel())
+        sparse_used += c.diagnostics.sparse_components > 0
+        pairs = sum(1 for _, level, *_ in stack.items if level == (2 if feats["above"] else 1))
+        if not feats["above"]:  # the rank the structure implies: one row less per dependency
+            assert ranks["dense"][0] == pairs - dependent, (seed, feats, ranks, pairs, dependent)
+    assert sparse_used == len(RANK_DEFICIENT_SEEDS), sparse_used

@@ -4,10 +4,12 @@
 #include <cmath>
 #include <sstream>
 
+#include <Eigen/Cholesky>
 #include <Eigen/SparseCholesky>
 #include <Eigen/SparseCore>
 
 #include "controller_internal.hpp"
+#include "sparse_ldlt.hpp"
 #include "teamstack/errors.hpp"
 
 namespace teamstack {
@@ -31,6 +33,19 @@ struct Controller::SparseComp {
   int base_comp = -1;
   std::vector<Eigen::Triplet<double, int>> trip;
   Eigen::VectorXd t, y, x, g, h, r1, r2;
+  // Sparse with dependent rows (split_dependent): A holds the independent rows B only (at the
+  // positions `kept` of the component's rows), the others (positions `dep`) are D = C B with
+  // C = D Bᵀ(B Bᵀ)⁻¹, Ct = Cᵀ (mb x md), Y = F⁻¹ Ct with F the factor of B Bᵀ (+ λ²I when
+  // damped), and the md x md Cholesky factor of T = I + C (Cᵀ − λ² Y).
+  std::vector<int> kept, dep;
+  Eigen::MatrixXd Ct, Y;
+  Eigen::LLT<Eigen::MatrixXd> T;
+  Eigen::VectorXd bt, w, dw, kw, s;
+  detail::SparseLDLT reveal;  // the rank-revealing LDLᵀ of the scaled Gram matrix of all rows
+  std::vector<int> order, pos, start, idx, rowsel;
+  std::vector<Eigen::Triplet<double>> gram;
+  // (a member so that it reads the controller's projected rows)
+  static bool split_dependent(Controller& self, StructuredNode::Comp& comp, int n, const SpMat& G);
 };
 
 namespace {
@@ -66,6 +81,9 @@ double dot_col(const SpMat& A, int c, const Eigen::VectorXd& y) {
   for (SpMat::InnerIterator it(A, c); it; ++it) s += it.value() * y[it.row()];
   return s;
 }
+// Most dependent rows a Sparse component may have (each costs a solve when the component is
+// factored and a dense column of Cᵀ in every step); beyond, it is factored densely.
+constexpr int kMaxDependentRows = 64;
 }  // namespace
 
 // Structured factorization of a level: each row r is projected on the complement of the
@@ -364,41 +382,144 @@ bool Controller::factor_components(StructuredNode& node, double damping) {
   return true;
 }
 
-// A Sparse component: its rows A and the LDLᵀ of A Aᵀ. Taken only when every pivot (the
-// squared residual of a row projected off the rows eliminated before it) is clearly above
-// the rank rule's threshold: at least max(κ·‖row‖, 100·absolute_tolerance)² with
-// κ = max(1e-5, 1e3·rank_tolerance), far above the pivots' round-off, so every row is
-// independent under the per-row rule and the component has full row rank. Otherwise the
-// component is factored densely (which applies the rule row by row).
+// A Sparse component: its rows A and the LDLᵀ of A Aᵀ. A row is independent when its pivot
+// (the squared residual of the row projected off the rows eliminated before it) is clearly
+// above the rank rule's threshold: at least max(κ·‖row‖, 100·absolute_tolerance)² with
+// κ = max(1e-5, 1e3·rank_tolerance), far above the pivots' round-off. When every pivot is,
+// the component has full row rank. Otherwise split_dependent looks for the rows that
+// depend on the others (a duplicated pair task, a closed ring of robots on a line); when it
+// finds them the component stays sparse on its independent rows, and when a row is neither
+// clearly independent nor dependent the component is factored densely (which applies the
+// rule row by row).
 bool Controller::factor_sparse(StructuredNode::Comp& comp, int n, double damping) {
   if (!comp.sp) comp.sp = std::make_shared<SparseComp>();
   SparseComp& S = *comp.sp;
   const int mc = static_cast<int>(comp.rows.size());
   rows_matrix(comp.rows, prow_cols_, prow_vals_, n, S.trip, S.A);
-  const SpMat G = S.A * S.A.transpose();
+  SpMat G = S.A * S.A.transpose();
   S.ldlt.compute(G);
-  if (S.ldlt.info() != Eigen::Success) return false;
-  const auto& D = S.ldlt.vectorD();
-  const auto& P = S.ldlt.permutationP().indices();
+  S.kept.clear();
+  S.dep.clear();
   const SolverOptions& o = options_.solver;
   const double kappa = std::max(1e-5, 1e3 * o.rank_tolerance), floor = 100.0 * o.absolute_tolerance;
-  for (int j = 0; j < mc; ++j) {
-    const double th = std::max(kappa * prow_norm_[comp.rows[j]], floor);
-    if (!(D[P[j]] >= th * th)) return false;
+  bool full = S.ldlt.info() == Eigen::Success;
+  if (full) {
+    const auto& D = S.ldlt.vectorD();
+    const auto& P = S.ldlt.permutationP().indices();
+    for (int j = 0; j < mc && full; ++j) {
+      const double th = std::max(kappa * prow_norm_[comp.rows[j]], floor);
+      full = D[P[j]] >= th * th;
+    }
   }
+  if (!full) {
+    if (!SparseComp::split_dependent(*this, comp, n, G)) return false;
+    G = S.A * S.A.transpose();
+  }
+  const int mb = static_cast<int>(S.A.rows());
   S.lambda2 = damping * damping;
   if (damping > 0.0) {  // the step of a damped level: Aᵀ(A Aᵀ + λ²I)⁻¹ b
-    SpMat I(mc, mc);
+    SpMat I(mb, mb);
     I.setIdentity();
     S.damped.compute(G + S.lambda2 * I);
     if (S.damped.info() != Eigen::Success) return false;
   }
-  S.t.resize(mc);
-  S.y.resize(mc);
+  if (!S.dep.empty()) {
+    const int md = static_cast<int>(S.dep.size());
+    S.Y = damping > 0.0 ? Eigen::MatrixXd(S.damped.solve(S.Ct)) : Eigen::MatrixXd(S.ldlt.solve(S.Ct));
+    Eigen::MatrixXd T = S.Ct.transpose() * (S.Ct - S.lambda2 * S.Y);
+    T.diagonal().array() += 1.0;
+    S.T.compute(T);
+    if (S.T.info() != Eigen::Success) return false;
+    S.s.resize(md);
+  }
+  S.t.resize(mb);
+  S.y.resize(mb);
   S.x.resize(n);
   comp.kind = StructuredNode::Comp::Kind::Sparse;
-  comp.rank = mc;
+  comp.rank = mb;
   ++diag_.sparse_components;
+  return true;
+}
+
+// A Sparse component whose Gram matrix G = A Aᵀ (all its rows) has pivots below the bar of
+// factor_sparse. The rows are scaled by 1/max(‖row‖, floor/κ) (norms before projection), so
+// that a row's scaled pivot is below κ² exactly when its pivot is below factor_sparse's bar,
+// and factored by a rank-revealing sparse LDLᵀ (detail::SparseLDLT, minimum-degree order,
+// pivots below κ² dropped: the later rows see a dropped row as removed, so the rows kept are
+// those of an LDLᵀ of their own Gram matrix and clearly independent). Each dropped row d is
+// then projected off the rows kept, accurately (the coefficients c = (B Bᵀ)⁻¹ B dᵀ with one
+// refinement step), and counts as dependent only when its residual ‖d − Bᵀc‖ is below a
+// hundredth of the rank rule's threshold max(absolute_tolerance, rank_tolerance·‖row‖):
+// a row that the rule, applied row by row in any order, finds dependent too (the residual
+// off all the other rows is at most this one). Otherwise (a row nearly but not exactly
+// dependent, which the Gram matrix cannot resolve) or with more than kMaxDependentRows
+// dependent rows: false, and the component is factored densely. On success S.A holds the
+// independent rows B, S.ldlt the LDLᵀ of B Bᵀ, S.kept / S.dep the positions of the rows in
+// comp.rows and S.Ct the coefficients Cᵀ (D = C B to the tolerance above).
+bool Controller::SparseComp::split_dependent(Controller& self, StructuredNode::Comp& comp, int n, const SpMat& G) {
+  SparseComp& S = *comp.sp;
+  const auto& prow_norm_ = self.prow_norm_;
+  const auto& prow_cols_ = self.prow_cols_;
+  const auto& prow_vals_ = self.prow_vals_;
+  auto& sb_ = self.sb_;
+  const int mc = static_cast<int>(comp.rows.size());
+  const SolverOptions& o = self.options_.solver;
+  const double kappa = std::max(1e-5, 1e3 * o.rank_tolerance), floor = 100.0 * o.absolute_tolerance;
+  grow(sb_, mc);
+  for (int j = 0; j < mc; ++j) sb_[j] = 1.0 / std::max(prow_norm_[comp.rows[j]], floor / kappa);
+  S.gram.clear();
+  double dmax = 0.0;
+  for (int k = 0; k < G.outerSize(); ++k)
+    for (SpMat::InnerIterator it(G, k); it; ++it) {
+      if (it.row() > k) continue;
+      const double v = it.value() * sb_[it.row()] * sb_[k];
+      S.gram.emplace_back(static_cast<int>(it.row()), k, v);
+      if (it.row() == k) dmax = std::max(dmax, v);
+    }
+  if (!(dmax > kappa * kappa)) return false;  // every row below the bar: the dense path decides
+  // the pattern of G as cliques: per column of the component, the rows that touch it
+  S.start.assign(1, 0);
+  S.idx.clear();
+  for (int c : comp.cols) {
+    for (SpMat::InnerIterator it(S.A, c); it; ++it) S.idx.push_back(static_cast<int>(it.row()));
+    S.start.push_back(static_cast<int>(S.idx.size()));
+  }
+  S.order.resize(mc);
+  S.pos.resize(mc);
+  S.reveal.minimum_degree(mc, static_cast<int>(S.start.size()) - 1, S.start.data(), S.idx.data(), S.order.data());
+  for (int k = 0; k < mc; ++k) S.pos[S.order[k]] = k;
+  if (!S.reveal.factor(mc, S.gram.data(), S.gram.size(), S.pos.data(), kappa * kappa / dmax)) return false;
+  for (int j = 0; j < mc; ++j) (S.reveal.pivot(S.pos[j]) == 0.0 ? S.dep : S.kept).push_back(j);
+  const int mb = static_cast<int>(S.kept.size()), md = static_cast<int>(S.dep.size());
+  if (md == 0 || mb == 0 || md > kMaxDependentRows) return false;
+  // B (S.A) and D, the rows' indices in the level
+  std::vector<int>& rows = S.rowsel;
+  rows.clear();
+  for (int j : S.kept) rows.push_back(comp.rows[j]);
+  rows_matrix(rows, prow_cols_, prow_vals_, n, S.trip, S.A);
+  rows.clear();
+  for (int j : S.dep) rows.push_back(comp.rows[j]);
+  SpMat Dm;
+  rows_matrix(rows, prow_cols_, prow_vals_, n, S.trip, Dm);
+  S.ldlt.compute(SpMat(S.A * S.A.transpose()));
+  if (S.ldlt.info() != Eigen::Success) return false;
+  {
+    const auto& D = S.ldlt.vectorD();
+    const auto& P = S.ldlt.permutationP().indices();
+    for (int j = 0; j < mb; ++j) {
+      const double th = std::max(kappa * prow_norm_[comp.rows[S.kept[j]]], floor);
+      if (!(D[P[j]] >= th * th)) return false;
+    }
+  }
+  const Eigen::MatrixXd Dt = Eigen::MatrixXd(Dm.transpose());  // n x md
+  S.Ct = S.ldlt.solve(Eigen::MatrixXd(S.A * Dt));
+  Eigen::MatrixXd R = Dt - S.A.transpose() * S.Ct;
+  S.Ct += S.ldlt.solve(Eigen::MatrixXd(S.A * R));
+  R = Dt - S.A.transpose() * S.Ct;
+  for (int j = 0; j < md; ++j) {
+    const double th = std::max(o.absolute_tolerance, o.rank_tolerance * prow_norm_[comp.rows[S.dep[j]]]);
+    if (!(R.col(j).norm() <= 1e-2 * th)) return false;
+  }
   return true;
 }
 
@@ -488,6 +609,37 @@ void Controller::project_sparse(StructuredNode::Comp& comp, std::vector<int>& su
 void Controller::solve_sparse(StructuredNode::Comp& comp, const double* b, double* out) {
   SparseComp& S = *comp.sp;
   const int mc = static_cast<int>(comp.rows.size());
+  if (comp.kind == StructuredNode::Comp::Kind::Sparse && !S.dep.empty()) {
+    // with dependent rows D = C B: the dense path's step on the rank-revealed part [I; C] B,
+    // x = Bᵀw with (W K + λ²I) w = b̃, K = B Bᵀ, W = I + CᵀC, b̃ = b_B + Cᵀ b_D (the normal
+    // equations of ‖[I; C] B x − b‖² + λ²‖x‖² on the row space of B; λ = 0: the minimum-norm
+    // least-squares solution). Solved by (K + λ²I) w = b̃ − Cᵀs, s = C K w, i.e.
+    // T s = C (r − λ²t) with t = (K + λ²I)⁻¹ r, w = t − Y s; one refinement step.
+    const auto& F = S.lambda2 > 0.0 ? S.damped : S.ldlt;
+    const int mb = static_cast<int>(S.kept.size()), md = static_cast<int>(S.dep.size());
+    S.bt.resize(mb);
+    for (int j = 0; j < mb; ++j) S.bt[j] = b[comp.rows[S.kept[j]]];
+    for (int j = 0; j < md; ++j) S.s[j] = b[comp.rows[S.dep[j]]];
+    S.bt.noalias() += S.Ct * S.s;
+    auto apply = [&](const Eigen::VectorXd& r, Eigen::VectorXd& w) {
+      S.t = F.solve(r);
+      S.s.noalias() = S.Ct.transpose() * (r - S.lambda2 * S.t);
+      S.s = S.T.solve(S.s);
+      w = S.t;
+      w.noalias() -= S.Y * S.s;
+    };
+    apply(S.bt, S.w);
+    S.x.setZero();
+    for (int c : comp.cols) S.x[c] = dot_col(S.A, c, S.w);
+    S.kw = S.A * S.x;  // K w
+    S.s.noalias() = S.Ct.transpose() * S.kw;
+    Eigen::VectorXd rho = S.bt - S.kw - S.lambda2 * S.w;
+    rho.noalias() -= S.Ct * S.s;
+    apply(rho, S.dw);
+    S.w += S.dw;
+    for (int c : comp.cols) out[c] += dot_col(S.A, c, S.w);
+    return;
+  }
   if (comp.kind == StructuredNode::Comp::Kind::Sparse && S.lambda2 > 0.0) {
     // damped: y = (A Aᵀ + λ²I)⁻¹ b, one refinement step, x = Aᵀ y
     for (int rr = 0; rr < mc; ++rr) S.t[rr] = b[comp.rows[rr]];
