@@ -318,7 +318,8 @@ static void test_options() {
 // The structured path's sparse components (docs/design.md#structure) against the dense path:
 // a chain of equality pair tasks over goals (sparse chain, goals through the KKT system), with
 // a mean below the goals (its row projected off both), a closed ring on a line (rank-deficient:
-// factored densely), a goal ramping in (subsets without it) and damped levels.
+// sparse on its independent rows, one row dependent), a goal ramping in (subsets without it)
+// and damped levels.
 static void test_sparse_components() {
   for (int variant = 0; variant < 4; ++variant) {
     const int N = 40;
@@ -355,7 +356,8 @@ static void test_sparse_components() {
                             std::to_string(err));
       for (int l = 0; l < 3; ++l)
         CHECK(sp.diagnostics().levels[l].rank == de.diagnostics().levels[l].rank, "sparse components: ranks");
-      CHECK((sp.diagnostics().sparse_components > 0) == (variant != 1), "sparse component used unless dependent");
+      CHECK(sp.diagnostics().sparse_components > 0, "sparse component used, also with a dependent row");
+      if (variant == 1) CHECK(sp.diagnostics().levels[0].rank == N - 1, "closed ring on a line: one row dependent");
       CHECK(de.diagnostics().sparse_components == 0, "dense path: no sparse component");
     }
   }
