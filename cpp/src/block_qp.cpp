@@ -34,6 +34,7 @@ constexpr int kMaxTests = 4;       // violated rows tested per round (joins and 
 constexpr int kMaxExchanges = kMaxTests, kMaxJoins = kMaxTests;
 constexpr size_t kSorted = 64;     // violated rows put in order per round
 constexpr int kTested = 16;        // K⁻¹ columns of tested rows kept for their update slots
+constexpr double kRefill = 2.0;    // L's fill per row above this × the last fresh order's: reorder
 inline size_t U(int i) { return static_cast<size_t>(i); }
 }  // namespace
 
@@ -184,7 +185,11 @@ bool BlockQPSolver::factor_base(const BlockQP& p) {
     if (p.mu[U(P_[U(k)])] > 0.0) trip_.emplace_back(k, k, p.mu[U(P_[U(k)])]);
   // Ordering: minimum degree on the first base of this solve (the pattern of M_BB is the union
   // of one clique per robot, its rows: the buckets), kept as a rank per row; later bases factor
-  // in rank order (rows new since then last), so the ordering is not recomputed.
+  // in rank order (rows new since then last), so the ordering is not recomputed. Rows new since
+  // the ranking come last in no fill-reducing order: when many rows joined (a jam whose working
+  // set moves far from the solve's first base), L fills in (hundreds of thousands of entries
+  // for 2,000 rows). A factor whose L has more than kRefill times the fill per row of the last
+  // fresh order (plus one per row) makes the next base take a fresh minimum degree.
   ord_.resize(U(np));
   const bool fresh_order = !rank_valid_;
   if (!rank_valid_ || base_observer) {
@@ -192,6 +197,7 @@ bool BlockQPSolver::factor_base(const BlockQP& p) {
     for (size_t u = 0; u < bucket_.size(); ++u) bucket_rows_[u] = bucket_[u] / 2;
   }
   if (!rank_valid_) {
+    ++orderings_;
     order_tmp_.resize(U(np));
     ldl_.minimum_degree(np, nr, bucket_start_.data(), bucket_rows_.data(), order_tmp_.data());
     for (int k = 0; k < np; ++k) {
@@ -220,6 +226,12 @@ bool BlockQPSolver::factor_base(const BlockQP& p) {
   // later rows see that row removed; dropped or not, a pivot at most 1e-12 of the largest marks
   // a dependent row
   if (!ldl_.factor(np, trip_.data(), trip_.size(), ord_.data())) return false;
+  if (fresh_order) {
+    fill_ref_ = static_cast<double>(ldl_.nnz_L()) / np;
+  } else if (static_cast<double>(ldl_.nnz_L()) > kRefill * fill_ref_ * np + np) {
+    std::fill(rank_.begin(), rank_.end(), std::numeric_limits<int>::max());
+    rank_valid_ = false;  // the next base is ordered afresh
+  }
   double dmax = 0.0;
   for (int k = 0; k < np; ++k) dmax = std::max(dmax, std::abs(ldl_.pivot(k)));
   if (!(dmax > 0.0)) return false;
@@ -717,6 +729,7 @@ bool BlockQPSolver::reuse_solve(const BlockQP& p, double* x) {
   for (size_t i = 0; i < m; ++i) d_[i] = p.c[i] - p.dot(i, p.v.data());
   iterations_ = 1;
   factorizations_ = 0;
+  orderings_ = 0;
   exchanges_ = 0;
   tcol_base_ = -1;
   failure_ = "";
@@ -762,6 +775,7 @@ bool BlockQPSolver::solve(const BlockQP& p, double* x, int max_iterations) {
   const auto mu = U(m);
   iterations_ = 0;
   factorizations_ = 0;
+  orderings_ = 0;
   tcol_base_ = -1;
   exchanges_ = 0;
   max_iterations_ = max_iterations;

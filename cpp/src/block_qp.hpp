@@ -97,6 +97,9 @@ class BlockQPSolver {
   int iterations() const { return iterations_; }
   /// Sparse factorizations of the last solve (the rest of the subproblems were updates).
   int factorizations() const { return factorizations_; }
+  /// Fresh minimum-degree orderings of the last solve: its first base's, and one after each
+  /// factor that filled in (block_qp.cpp's factor_base); the other bases factor in rank order.
+  int orderings() const { return orderings_; }
   /// Rows exchanged for a dependent one without a new factorization in the last solve.
   int exchanges() const { return exchanges_; }
   /// Why the last solve returned false ("" after a success).
@@ -149,6 +152,7 @@ class BlockQPSolver {
   std::vector<Eigen::Triplet<double>> trip_;  ///< M_BB's entries (lower triangle, base positions)
   SparseLDLT ldl_;                            ///< K in the order ord_ (its buffers grow once)
   bool rank_valid_ = false;
+  double fill_ref_ = 0.0;  ///< nnz(L) per row of the last base ordered afresh
   int nranked_ = 0;  ///< rows ranked by the first base's ordering (ranks 0 … nranked_ − 1)
   // updates on the base: joined rows A, left base positions R, cached columns per base
   std::vector<int> A_, R_, psys_, slot_join_, slot_left_, slot_row_, upd_slot_;
@@ -173,7 +177,7 @@ class BlockQPSolver {
   // exchange rounds
   std::vector<int> eta_pos_, joins_, touch_, loc_;
   std::vector<double> eta_, bslack_, jmpj_, jfac_, sfac_, rhoP_, rhsP_;
-  int iterations_ = 0, factorizations_ = 0, exchanges_ = 0, max_iterations_ = 0;
+  int iterations_ = 0, factorizations_ = 0, orderings_ = 0, exchanges_ = 0, max_iterations_ = 0;
   const char* failure_ = "";
 };
 

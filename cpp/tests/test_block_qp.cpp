@@ -10,7 +10,9 @@
 // solved densely (the KKT system of the penalized QP in x with w = μλ), and jams whose pair
 // rows cannot all hold as hard rows, solved soft and checked by the penalized KKT conditions.
 // Factor reuse (assume_same_rows): sequences where only v or c moves, answered from the kept
-// factorization (counted), against a fresh solver and the KKT conditions.
+// factorization (counted), against a fresh solver and the KKT conditions. The base's ordering:
+// on a jam whose working set moves far from the first base, every base's fill (Eigen's
+// SimplicialLDLT in the base's order) against the refill rule, and the answers by KKT.
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -19,12 +21,35 @@
 #include <vector>
 
 #include <Eigen/Dense>
+#include <Eigen/SparseCholesky>
 
 #include "../src/block_qp.hpp"
 #include "check.hpp"
 
 using teamstack::detail::BlockQP;
 using teamstack::detail::BlockQPSolver;
+
+namespace {
+struct BaseFill {
+  int n;
+  long nnz;  // strictly lower nonzeros of L in the base's order (Eigen's SimplicialLDLT)
+  bool fresh;
+};
+std::vector<BaseFill> g_bases;
+void record_base(int n, const Eigen::Triplet<double>* entries, size_t count, int, const int*, const int*, const int* pos,
+                 const int*, bool fresh) {
+  std::vector<Eigen::Triplet<double>> t;
+  for (size_t e = 0; e < count; ++e) {  // lower triangle, permuted to elimination positions
+    const int i = pos[entries[e].row()], j = pos[entries[e].col()];
+    t.emplace_back(std::max(i, j), std::min(i, j), entries[e].value());
+  }
+  Eigen::SparseMatrix<double> K(n, n);
+  K.setFromTriplets(t.begin(), t.end());
+  Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>, Eigen::Lower, Eigen::NaturalOrdering<int>> f(K);
+  const Eigen::SparseMatrix<double> L = f.matrixL();
+  g_bases.push_back({n, static_cast<long>(L.nonZeros()) - n, fresh});
+}
+}  // namespace
 
 namespace {
 
@@ -666,6 +691,66 @@ int main() {
     }
     CHECK(worst <= 1e-9, "reuse: the fresh solver's answer");
     CHECK(wk.dual <= 0.0 && wk.primal <= 1e-10 && wk.comp <= 1e-9 && wk.stat <= 1e-9, "reuse: KKT to round-off");
+  }
+  {
+    // The base's ordering on a jam whose working set moves far from the solve's first base (the
+    // robots pushed apart, then pulled together from that warm start): the rows new since the ranking
+    // come last in rank order, and a base whose L has more than twice the fill per row of the
+    // last fresh order (plus one per row) makes the next base take a fresh minimum degree.
+    // Each base's fill measured by Eigen's SimplicialLDLT in the base's order; answers by KKT.
+    std::mt19937 rng(77u);
+    const int side = 16, n = side * side;
+    std::normal_distribution<double> jit(0.0, 0.03);
+    std::vector<double> pos(2 * static_cast<size_t>(n)), u(pos.size(), 0.0), v(pos.size());
+    for (int i = 0; i < n; ++i) {
+      pos[2 * i] = i % side + jit(rng);
+      pos[2 * i + 1] = i / side + jit(rng);
+    }
+    const double cx = 0.5 * (side - 1);
+    BlockQP p;
+    BlockQPSolver s;
+    std::vector<double> x(pos.size());
+    for (int i = 0; i < n; ++i) {  // first pushed apart: the box rows hold, the pair rows do not
+      v[2 * i] = 0.8 * (pos[2 * i] - cx);
+      v[2 * i + 1] = 0.8 * (pos[2 * i + 1] - cx);
+    }
+    jam(p, pos, u, v, rng, 1.0, 0, false);
+    CHECK(s.solve(p, x.data(), 50 + 4 * p.rows()), "reorder: the warm start solved");
+    for (int i = 0; i < n; ++i) {  // then pulled together, from that warm start: the pair rows join
+      v[2 * i] = 0.8 * (cx - pos[2 * i]);
+      v[2 * i + 1] = 0.8 * (cx - pos[2 * i + 1]);
+    }
+    jam(p, pos, u, v, rng, 1.0, 0, false);
+    g_bases.clear();
+    teamstack::detail::base_observer = record_base;
+    const bool ok = s.solve(p, x.data(), 50 + 4 * p.rows());
+    teamstack::detail::base_observer = nullptr;
+    CHECK(ok, std::string("reorder: solved: ") + s.failure());
+    const Kkt k = kkt(p, s, x);
+    CHECK(k.dual <= 0.0 && k.primal <= 1e-10 && k.comp <= 1e-9 && k.stat <= 1e-9, "reorder: KKT to round-off");
+    int refilled = 0, fresh = 0, rule_kept = 1;
+    double ref = 0.0, worst = 0.0;  // fill per row of the last fresh order; the worst ratio
+    for (size_t b = 0; b < g_bases.size(); ++b) {
+      const BaseFill& f = g_bases[b];
+      if (f.fresh) {
+        ++fresh;
+        ref = static_cast<double>(f.nnz) / f.n;
+        continue;
+      }
+      worst = std::max(worst, static_cast<double>(f.nnz) / (f.n * (ref + 1.0)));
+      if (f.nnz > 2.0 * ref * f.n + f.n && b + 1 < g_bases.size()) {
+        ++refilled;
+        if (!g_bases[b + 1].fresh) rule_kept = 0;
+      }
+    }
+    std::printf("reorder: %zu bases, %d fresh orders (solver: %d), %d filled in, worst fill per row %.2f x (fresh + 1), "
+                "subproblems %d, factorizations %d\n",
+                g_bases.size(), fresh, s.orderings(), refilled, worst, s.iterations(), s.factorizations());
+    CHECK(static_cast<int>(g_bases.size()) == s.factorizations(), "reorder: every base observed");
+    CHECK(fresh == s.orderings(), "reorder: the solver counts its fresh orders");
+    CHECK(refilled > 0, "reorder: the jam fills the rank order in (the test's premise)");
+    CHECK(rule_kept == 1, "reorder: a base that filled in is followed by a fresh order");
+    CHECK(fresh == refilled + 1, "reorder: fresh orders only on the first base and after a fill-in");
   }
   std::printf("%d checks, %d failures\n", g_checks, g_failures);
   return g_failures == 0 ? 0 : 1;
