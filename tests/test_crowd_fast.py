@@ -312,3 +312,50 @@ def test_least_violation_step_through_the_antipodal_ring_jam(n, jam):
     assert tuple(least) == jam and fell_back == 0, (least, fell_back)
     assert slack > 1e-5                              # the jam's least violation is not zero
     assert worst <= 1e-9
+
+
+def test_least_violation_step_through_the_ring_of_24():
+    # the ring of the test above at N = 24: at step 150 the block QP stops on a degenerate
+    # vertex of the jam ("dependent active rows": active rows it finds dependent, not a dual
+    # ray); the least-violation step answers there too, as on a ray, and equals the
+    # lexicographic solver. Lockstep through step 150. From step 151 on the two differ by
+    # about 1e-5: there the relaxed barrier rows meet on a thin face, and the lexicographic
+    # solver's point is off its own barrier level's optimum by about 1e-10 (residual above its
+    # slack) and its acceleration rows by 4e-11, while the least-violation answer holds both
+    # (bench/README.md, "The ring through its jam"). Then the controller on its own closed
+    # loop through and past the jam: no fallback, finite commands within the wheel rows' speed
+    # bound (the controlled point's largest speed, cpp/src/limits.cpp's speed_bound).
+    n = 24
+    radius = round(0.9 * n / (2 * np.pi), 3)
+    q0 = ring_closing(n, radius)
+    goals = -q0
+    lim = _core.RobotLimits(max_acceleration=1.0)
+    fast = pair_set_controller(q0, goals, lim, fast=True)
+    lex = pair_set_controller(q0, goals, lim, fast=False)
+    worst, least, fell_back = 0.0, [], 0
+    for k, u, r in lockstep(fast, lex, q0, goals, 151):
+        d = fast.diagnostics
+        if d.least_violation:
+            least.append(k)
+        fell_back += d.fast_fallbacks
+        assert np.all(np.isfinite(u))
+        worst = max(worst, float(np.abs(u - r).max()))
+        same_slacks(fast, lex)
+    assert 150 in least and fell_back == 0, (least, fell_back)
+    assert worst <= 1e-9
+    alone = pair_set_controller(q0, goals, lim, fast=True)
+    q = q0.copy()
+    th = np.arctan2(goals[:, 1] - q[:, 1], goals[:, 0] - q[:, 0])
+    least, fell_back = [], 0
+    for k in range(260):
+        u = alone.step(0.033 * k, q, headings=th).reshape(-1, 2)
+        d = alone.diagnostics
+        fell_back += d.fast_fallbacks
+        if d.least_violation:
+            least.append(k)
+        assert np.all(np.isfinite(u)), k
+        assert np.linalg.norm(u, axis=1).max() <= CREATE.max_point_speed * (1 + 1e-9), k
+        q = q + 0.033 * u
+        moving = np.linalg.norm(u, axis=1) > 1e-3
+        th = np.where(moving, np.arctan2(u[:, 1], u[:, 0]), th)
+    assert fell_back == 0 and len(least) >= 2, (least, fell_back)

@@ -200,8 +200,11 @@ const char* Controller::FastPath::least_violation(double* out, int cap) {
   solver.warm_start_from_stop(qp);
   clo.assign(qp.c.begin(), qp.c.end());
   // The relaxed rows with nonzero slack hold the set on a face of theirs; when round-off
-  // makes it look empty to the block QP, the bounds are relaxed again with a margin of
-  // round-off scale (LeastViolation::relax), which moves the answer by that much at most.
+  // makes it look empty to the block QP, or leaves it rows it finds dependent or singular on
+  // that face (many relaxed rows through one point), the bounds are relaxed again with a
+  // margin of round-off scale (LeastViolation::relax), which moves the answer by that much at
+  // most. A retry after a ray starts from where that attempt stopped; after dependent rows,
+  // from the same start as that attempt (its stop's working set is the dependent one).
   bool ok = false;
   for (double margin : {0.0, 1e-13, 1e-11}) {
     if (margin > 0.0) {
@@ -213,8 +216,8 @@ const char* Controller::FastPath::least_violation(double* out, int cap) {
     }
     for (int i = 0; i < m; ++i) qp.c[static_cast<size_t>(i)] = rlo[static_cast<size_t>(pos[static_cast<size_t>(i)])];
     ok = solver.solve(qp, out, cap);
-    if (ok || std::strstr(solver.failure(), "cannot all hold") == nullptr) break;
-    solver.warm_start_from_stop(qp);
+    if (ok || std::strcmp(solver.failure(), "iteration cap") == 0) break;
+    if (std::strstr(solver.failure(), "cannot all hold") != nullptr) solver.warm_start_from_stop(qp);
   }
   std::copy(clo.begin(), clo.end(), qp.c.begin());
   if (ok) {  // each row's violation at the answer, on its own bound
@@ -339,7 +342,14 @@ bool Controller::solve_fast(Group& g, int gi, double* out) {
   bool least = false;
   if (!F.solver.solve(p, out, cap)) {
     const char* why = F.solver.failure();
-    if (fast_least_violation_ && std::strstr(why, "cannot all hold") != nullptr) {
+    // The least-violation step answers whenever the block QP stopped on its rows (a dual ray,
+    // or active rows it found dependent or singular on a degenerate vertex of a jam), not only
+    // on a ray: it is exact either way (each level's optimum certified from the point itself,
+    // then the block QP on the relaxed bounds, whose KKT test is the same), and where the rows
+    // can all hold every level's slack is 0 to round-off, so the relaxation moves no bound by
+    // more than that. Its iteration cap and a robot the equality level does not fix still go
+    // to the lexicographic solver.
+    if (fast_least_violation_ && std::strcmp(why, "iteration cap") != 0 && std::strstr(why, "does not fix") == nullptr) {
       F.centre.assign(2 * static_cast<size_t>(nr), 0.0);
       if (have_prev_)
         for (int lr = 0; lr < nr; ++lr) {
