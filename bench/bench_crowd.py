@@ -401,25 +401,30 @@ def lattice_timing(sides=(10, 20, 30, 40), repeats=3, before_max=400):
 
 
 def deficient_timing(sizes=(50, 100, 200, 400, 800, 1600), sides=(10, 20, 30, 40), repeats=3, before_max=400):
-    """Rank-deficient equality pair stacks over goals (docs/design.md#structure): the chain of
-    chain_timing with one pair task duplicated (3-4 twice), the chain on a line closed into a
-    ring (pair 0-(N-1): the ring's rows sum to zero along the line), and the lattice of
-    lattice_timing with one pair task duplicated. Median step with the default options (the
+    """Equality pair stacks over goals that the sparse components once left dense
+    (docs/design.md#structure): the chain of chain_timing with one pair task duplicated (3-4
+    twice), the chain on a line closed into a ring (pair 0-(N-1): the ring's rows sum to zero
+    along the line), the lattice of lattice_timing with one pair task duplicated (these three
+    rank-deficient), and the chain with goals on every other robot only (the goal level does
+    not fix every robot: stacked on the chain). Median step with the default options (the
     structured path: its sparse component when it takes it) and with sparse_rows=0 (the
     coupled component factored densely, only up to `before_max` robots), the largest
-    difference of the two answers, the level-1 rank (one row less than the pair tasks) and
-    whether the default step used a sparse component. Returns rows and the fitted exponents
-    (last three sizes) per variant and column."""
+    difference of the two answers, the level-1 rank (one row less than the pair tasks when
+    rank-deficient) and whether the default step used a sparse component. Returns rows and
+    the fitted exponents (last three sizes) per variant and column."""
     rng = np.random.default_rng(0)
     cases = [("chain, duplicated pair task", n, None) for n in sizes]
     cases += [("closed ring on a line", n, None) for n in sizes]
     cases += [("lattice, duplicated pair task", s * s, s) for s in sides]
+    cases += [("chain, goals on every other robot", n, None) for n in sizes]
     rows = []
-    for variant, n, side in tqdm(cases, desc="rank-deficient stacks"):
+    for variant, n, side in tqdm(cases, desc="stacks once dense"):
+        every = 2 if variant.endswith("every other robot") else 1
+        dependent = 0 if every == 2 else 1
         if side is None:
             line = variant.startswith("closed")
             q = np.column_stack([np.arange(n) * 0.3, np.zeros(n) if line else rng.uniform(-0.1, 0.1, n)])
-            pairs = [(i, i + 1) for i in range(n - 1)] + ([(0, n - 1)] if line else [(3, 4)])
+            pairs = [(i, i + 1) for i in range(n - 1)] + ([(0, n - 1)] if line else [(3, 4)] * dependent)
             goals = [(0.3 * i, 1.0) for i in range(n)]
         else:
             q = np.array([(0.3 * i + rng.uniform(-0.03, 0.03), 0.3 * j + rng.uniform(-0.03, 0.03))
@@ -437,7 +442,7 @@ def deficient_timing(sizes=(50, 100, 200, 400, 800, 1600), sides=(10, 20, 30, 40
             c.add_level()
             for k, (a, b) in enumerate(pairs):
                 c.add_task(_core.PairAvoidance(a, b, 0.2, name=f"p{k}"), 1, gain=_core.Constant(1.0))
-            for a in range(n):
+            for a in range(0, n, every):
                 c.add_task(_core.Goal(a, goals[a], name=f"g{a}"), 2, gain=_core.Constant(1.0))
             c.step(0.0, q)
             per = []
@@ -451,7 +456,7 @@ def deficient_timing(sizes=(50, 100, 200, 400, 800, 1600), sides=(10, 20, 30, 40
                 sparse = c.diagnostics.sparse_components > 0
             answers.append(np.asarray(u))
             times.append(float(np.median(per)))
-        assert rank == len(pairs) - 1, (variant, n, rank)
+        assert rank == len(pairs) - dependent, (variant, n, rank)
         diff = float(np.abs(answers[0] - answers[1]).max()) if len(answers) == 2 else float("nan")
         rows.append((variant, n, len(pairs), *times, diff, sparse))
     slopes = {}
@@ -468,7 +473,7 @@ def deficient_timing(sizes=(50, 100, 200, 400, 800, 1600), sides=(10, 20, 30, 40
 
 
 def deficient_lines(rows, slopes):
-    lines = ["", "## Rank-deficient equality pair stacks over goals (median step, from Python)", "",
+    lines = ["", "## Rank-deficient equality pair stacks, and goals on some robots (median step, from Python)", "",
              "| stack | robots | pair tasks | default (structured path) [s] | sparse_rows=0 (dense component) [s] | "
              "max abs difference [m/s] | sparse component used |", "|---|---|---|---|---|---|---|"]
     lines += [f"| {v} | {n} | {k} | {a:.5f} | {'—' if math.isnan(b) else f'{b:.4f}'} | "

@@ -1,7 +1,8 @@
 """The structured path's sparse components (docs/design.md#structure): a chain or crowd of
 equality pair tasks (one component of many rows, each touching two robots) keeps its row
-space as sparse rows with an LDLᵀ factor of their Gram matrix, and a level of single-robot
-rows below it that fixes every robot is solved through the sparse KKT system.
+space as sparse rows with an LDLᵀ factor of their Gram matrix (also when some rows depend on
+the others), a level of single-robot rows below it that fixes every robot is solved through
+the sparse KKT system, and one that does not (goals on some robots) is stacked on it.
 
 References: the dense path (``path="dense"``: a null-space basis over all columns), the
 structured path with the sparse factorization switched off (``sparse_rows=0``), and the
@@ -270,3 +271,39 @@ def test_random_rank_deficient_components_stay_sparse() -> None:
         if not feats["above"]:  # the rank the structure implies: one row less per dependency
             assert ranks["dense"][0] == pairs - dependent, (seed, feats, ranks, pairs, dependent)
     assert sparse_used == len(RANK_DEFICIENT_SEEDS), sparse_used
+
+
+# case: (options of _chain, sparse components expected: the chain and the goal level stacked on
+# it (2), or the goal level projected as before (1))
+STACKED: dict[str, tuple[dict[str, Any], int]] = {
+    "goals on every other robot": (dict(goal_every=2), 2),
+    "one goal under the chain": (dict(goal_every=1000), 2),
+    "goals on every third robot, duplicated pair task": (dict(goal_every=3, duplicate=True), 2),
+    "goals on every other robot, ring on a line (goals' x rows dependent: projected)":
+        (dict(goal_every=2, ring=True, line=True), 1),
+    "goals on every other robot, ring": (dict(goal_every=2, ring=True), 2),
+    "goals on every other robot, damped pairs": (dict(goal_every=2, pair_damping=0.1), 2),
+    "goals on every other robot, damped goals (projected)": (dict(goal_every=2, damping=0.05), 1),
+    "goals and circles on every other robot (dependent: projected)": (dict(goal_every=2, circles=True), 1),
+}
+
+
+@pytest.mark.parametrize("case", list(STACKED))
+def test_goals_on_some_robots_stack_on_the_chain(case: str) -> None:
+    """A level of single-robot rows below a chain that does not fix every robot (goals on some
+    robots only) is stacked on the chain's sparse component when undamped and its rows with
+    the chain's are clearly independent (the minimum-norm solution of [A; R] Δ = [0; b]),
+    instead of its rows projected into a dense component: q̇ and ranks equal to the dense
+    path's and the SVD reference's; the goal level's rank is its row count."""
+    n = 60
+    rng = np.random.default_rng(sum(map(ord, case)))
+    opts, expected = STACKED[case]
+    stack = _chain(n, rng, **opts)
+    q = _positions(n, rng, opts.get("line", False))
+    ranks = _compare(stack, q, [0.0, 0.5])
+    c = stack.build(path="structured")
+    c.step(0.0, q.ravel())
+    assert c.diagnostics.sparse_components == expected and c.diagnostics.kkt_components == 0, case
+    goals = len(range(0, n, opts["goal_every"]))
+    if expected == 2:
+        assert ranks["dense"][1] == 2 * goals

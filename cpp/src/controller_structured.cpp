@@ -44,8 +44,14 @@ struct Controller::SparseComp {
   detail::SparseLDLT reveal;  // the rank-revealing LDLᵀ of the scaled Gram matrix of all rows
   std::vector<int> order, pos, start, idx, rowsel;
   std::vector<Eigen::Triplet<double>> gram;
-  // (a member so that it reads the controller's projected rows)
+  // Sparse: the norms of the rows of A before projection (the rank rule's). Stacked (a level
+  // below a Sparse component whose single-robot rows do not fix every robot): A = [A_base; R],
+  // the first `stacked` rows the base's (target 0), the level's own rows R after them.
+  std::vector<double> norms;
+  int stacked = 0;
+  // (members so that they read the controller's projected rows)
   static bool split_dependent(Controller& self, StructuredNode::Comp& comp, int n, const SpMat& G);
+  static bool factor_stacked(Controller& self, StructuredNode::Comp& comp, StructuredNode::Comp& base, int n);
 };
 
 namespace {
@@ -151,38 +157,14 @@ void Controller::mark_fixed_rows(Group& g, const StructuredNode* parent, size_t 
     }
   }
   if (sfix_.empty()) return;
-  // per robot of a candidate: H_r (h00, h01, h11) from the level's single-robot rows
-  grow(sx_, 3 * static_cast<size_t>(nrob));
-  for (const auto& fc : sfix_)
-    for (int c : fc.node->comps[fc.comp].cols) std::fill(sx_.begin() + 3 * (c / 2), sx_.begin() + 3 * (c / 2) + 3, 0.0);
+  // a candidate's rows must all be single-robot rows (whether they fix every robot, or the
+  // level is stacked on the component instead, factor_fixed decides)
   for (size_t i = s0; i < s1; ++i) {
     const Entry& en = entries_[g.entries[i]];
-    if (!present(en)) continue;
-    const double* Je = J_.data() + en.off_J;
+    if (!present(en) || en.k == 1) continue;
     for (int j = 0; j < en.k; ++j) {
-      const int rl = local_of_[static_cast<size_t>(en.task->robot(j))];
-      const int k = sfix_robot_[rl];
-      if (k < 0) continue;
-      if (en.k > 1) {
-        sfix_[k].ok = false;  // a row coupling this component to other columns
-        continue;
-      }
-      double* h = sx_.data() + 3 * rl;
-      for (int ii = 0; ii < en.m; ++ii) {
-        const double a = Je[ii], b = Je[ii + en.m];
-        h[0] += a * a;
-        h[1] += a * b;
-        h[2] += b * b;
-      }
-    }
-  }
-  for (auto& fc : sfix_) {
-    if (!fc.ok) continue;
-    const auto& cols = fc.node->comps[fc.comp].cols;
-    for (size_t t = 0; t < cols.size() && fc.ok; ++t) {
-      const double* h = sx_.data() + 3 * (cols[t] / 2);
-      const double tr = h[0] + h[2], det = h[0] * h[2] - h[1] * h[1];
-      fc.ok = tr > 0.0 && det > 1e-8 * tr * tr;  // λ_min/λ_max above about 1e-8
+      const int k = sfix_robot_[local_of_[static_cast<size_t>(en.task->robot(j))]];
+      if (k >= 0) sfix_[k].ok = false;  // a row coupling this component to other columns
     }
   }
   int row = 0;
@@ -231,6 +213,7 @@ int Controller::project_level_rows(Group& g, const StructuredNode* parent, size_
         if (comp.stamp == sstamp_ || comp.rank == 0) return;
         comp.stamp = sstamp_;
         if (comp.kind == StructuredNode::Comp::Kind::Sparse) {
+          if (comp.sp->stacked > 0) comp.sp->base_node->comps[comp.sp->base_comp].stamp = sstamp_;  // within it
           project_sparse(comp, sup);
           return;
         }
@@ -416,6 +399,9 @@ bool Controller::factor_sparse(StructuredNode::Comp& comp, int n, double damping
     G = S.A * S.A.transpose();
   }
   const int mb = static_cast<int>(S.A.rows());
+  S.stacked = 0;
+  S.norms.resize(mb);
+  for (int j = 0; j < mb; ++j) S.norms[j] = prow_norm_[comp.rows[S.kept.empty() ? j : S.kept[j]]];
   S.lambda2 = damping * damping;
   if (damping > 0.0) {  // the step of a damped level: Aᵀ(A Aᵀ + λ²I)⁻¹ b
     SpMat I(mb, mb);
@@ -532,14 +518,23 @@ bool Controller::factor_fixed(StructuredNode::Comp& comp, int n, double damping)
   const int k = srow_fix_[static_cast<size_t>(comp.rows[0])];
   const FixCandidate& fc = sfix_[static_cast<size_t>(k)];
   auto& base = fc.node->comps[fc.comp];
-  if (comp.cols != base.cols) return false;
   if (!comp.sp) comp.sp = std::make_shared<SparseComp>();
   SparseComp& S = *comp.sp;
   S.base = base.sp;
   S.base_node = fc.node;
   S.base_comp = fc.comp;
+  S.stacked = 0;
   rows_matrix(comp.rows, prow_cols_, prow_vals_, n, S.trip, S.R);
   const SpMat H = S.R.transpose() * S.R;
+  bool fixes = comp.cols == base.cols;  // every robot has rows, and they fix it:
+  for (size_t t = 0; t + 1 < comp.cols.size() && fixes; t += 2) {
+    const int c = comp.cols[t];
+    if (comp.cols[t + 1] != c + 1 || c % 2 != 0) return false;
+    const double h00 = H.coeff(c, c), h01 = H.coeff(c, c + 1), h11 = H.coeff(c + 1, c + 1);
+    const double tr = h00 + h11, det = h00 * h11 - h01 * h01;
+    fixes = tr > 0.0 && det > 1e-8 * tr * tr;  // λ_min/λ_max above about 1e-8
+  }
+  if (!fixes) return damping == 0.0 && SparseComp::factor_stacked(*this, comp, base, n);
   S.lambda2 = damping * damping;
   S.trip.clear();
   for (size_t t = 0; t + 1 < comp.cols.size(); t += 2) {
@@ -580,6 +575,54 @@ bool Controller::factor_fixed(StructuredNode::Comp& comp, int n, double damping)
   comp.kind = StructuredNode::Comp::Kind::Fixed;
   comp.rank = static_cast<int>(comp.cols.size()) - base.rank;
   ++diag_.kkt_components;
+  return true;
+}
+
+// A level below a Sparse component A (rows B of factor_sparse) whose rows R on its columns
+// are single-robot rows that do not fix every robot (goals on some robots, a goal ramping in),
+// undamped. The dense path projects R off A (R̄ = R − R A⁺A: dense rows, a dense component)
+// and takes the minimum-norm solution of R̄ Δ = b. When the stacked rows [A; R] are clearly
+// independent (every pivot of the LDLᵀ of their Gram matrix at least factor_sparse's bar, the
+// rows of A with their own norms), R̄ has full row rank and R̄ Δ = R Δ on the null space of A,
+// so that solution is the minimum-norm solution of [A; R] Δ = [0; b]: the component is kept
+// as a Sparse component of the stacked rows (rank: the rows of R), and the rows of the levels
+// below are projected off its row space, span(A) + span(R̄). Otherwise false (the level is
+// factored again without Fixed components, as before).
+bool Controller::SparseComp::factor_stacked(Controller& self, StructuredNode::Comp& comp, StructuredNode::Comp& base,
+                                            int n) {
+  SparseComp& S = *comp.sp;
+  const SparseComp& Bs = *base.sp;
+  // (Bs.A: the base's independent rows, which span its row space; its damping does not change it)
+  const int mb = static_cast<int>(Bs.A.rows()), mr = static_cast<int>(S.R.rows());
+  S.trip.clear();
+  for (int k = 0; k < Bs.A.outerSize(); ++k)
+    for (SpMat::InnerIterator it(Bs.A, k); it; ++it) S.trip.emplace_back(static_cast<int>(it.row()), k, it.value());
+  for (int k = 0; k < S.R.outerSize(); ++k)
+    for (SpMat::InnerIterator it(S.R, k); it; ++it) S.trip.emplace_back(mb + static_cast<int>(it.row()), k, it.value());
+  S.A.resize(mb + mr, n);
+  S.A.setFromTriplets(S.trip.begin(), S.trip.end());
+  S.ldlt.compute(SpMat(S.A * S.A.transpose()));
+  if (S.ldlt.info() != Eigen::Success) return false;
+  const SolverOptions& o = self.options_.solver;
+  const double kappa = std::max(1e-5, 1e3 * o.rank_tolerance), floor = 100.0 * o.absolute_tolerance;
+  const auto& D = S.ldlt.vectorD();
+  const auto& P = S.ldlt.permutationP().indices();
+  for (int j = 0; j < mb + mr; ++j) {
+    const double norm = j < mb ? Bs.norms[j] : self.prow_norm_[comp.rows[j - mb]];
+    const double th = std::max(kappa * norm, floor);
+    if (!(D[P[j]] >= th * th)) return false;
+  }
+  S.stacked = mb;
+  S.lambda2 = 0.0;
+  S.kept.clear();
+  S.dep.clear();
+  S.t.resize(mb + mr);
+  S.y.resize(mb + mr);
+  S.x.resize(n);
+  comp.cols = base.cols;
+  comp.kind = StructuredNode::Comp::Kind::Sparse;
+  comp.rank = mr;
+  ++self.diag_.sparse_components;
   return true;
 }
 
@@ -652,7 +695,8 @@ void Controller::solve_sparse(StructuredNode::Comp& comp, const double* b, doubl
     return;
   }
   if (comp.kind == StructuredNode::Comp::Kind::Sparse) {
-    for (int rr = 0; rr < mc; ++rr) S.t[rr] = b[comp.rows[rr]];
+    S.t.head(S.stacked).setZero();  // Stacked: the base's rows keep their values (target 0)
+    for (int rr = 0; rr < mc; ++rr) S.t[S.stacked + rr] = b[comp.rows[rr]];
     S.y = S.ldlt.solve(S.t);
     S.x.setZero();
     for (int c : comp.cols) S.x[c] = dot_col(S.A, c, S.y);
