@@ -118,11 +118,13 @@ void Controller::factor_structured(Group& g, StructuredNode& node, const Structu
 }
 
 // Step 0 (sparse path): the level's rows that complete a Sparse component above into the
-// whole of its columns. A Sparse component is a candidate when no other component with
-// rank, on any level above, touches its robots (the row space above is then span(A) on
-// its columns); its rows are kept when the level is undamped, every row of the level that
-// touches its robots is a single-robot row, and those rows fix each of its robots
-// (H_r = Σ J_rᵀJ_r positive definite). Kept rows are not projected (srow_fix_[row] = candidate).
+// whole of its columns, or are stacked on it. A Sparse component is a candidate when no
+// other component with rank, on any level above, touches its robots (the row space above is
+// then span(A) on its columns); its rows are kept when every row of the level that touches
+// its robots is a single-robot row. Kept rows are not projected (srow_fix_[row] =
+// candidate); factor_fixed then takes the KKT system when they fix each of its robots
+// (H_r = Σ J_rᵀJ_r positive definite), else factor_stacked when the level is undamped, else
+// the level is factored again without candidates.
 void Controller::mark_fixed_rows(Group& g, const StructuredNode* parent, size_t s0, size_t s1, int mask,
                                  double damping) {
   auto present = [mask](const Entry& en) { return !en.member || ((mask >> en.bit) & 1); };
