@@ -201,10 +201,11 @@ const char* Controller::FastPath::least_violation(double* out, int cap) {
   clo.assign(qp.c.begin(), qp.c.end());
   // The relaxed rows with nonzero slack hold the set on a face of theirs; when round-off
   // makes it look empty to the block QP, or leaves it rows it finds dependent or singular on
-  // that face (many relaxed rows through one point), the bounds are relaxed again with a
-  // margin of round-off scale (LeastViolation::relax), which moves the answer by that much at
-  // most. A retry after a ray starts from where that attempt stopped; after dependent rows,
-  // from the same start as that attempt (its stop's working set is the dependent one).
+  // that face (many relaxed rows through one point), or cycling there to its iteration cap,
+  // the bounds are relaxed again with a margin of round-off scale (LeastViolation::relax),
+  // which moves the answer by that much at most. A retry after a ray starts from where that
+  // attempt stopped; after any other stop, cold (that stop's working set is the dependent or
+  // cycling one; N = 24 ring of tests/test_crowd_fast.py, step 151).
   bool ok = false;
   for (double margin : {0.0, 1e-13, 1e-11}) {
     if (margin > 0.0) {
@@ -216,8 +217,11 @@ const char* Controller::FastPath::least_violation(double* out, int cap) {
     }
     for (int i = 0; i < m; ++i) qp.c[static_cast<size_t>(i)] = rlo[static_cast<size_t>(pos[static_cast<size_t>(i)])];
     ok = solver.solve(qp, out, cap);
-    if (ok || std::strcmp(solver.failure(), "iteration cap") == 0) break;
-    if (std::strstr(solver.failure(), "cannot all hold") != nullptr) solver.warm_start_from_stop(qp);
+    if (ok) break;
+    if (std::strstr(solver.failure(), "cannot all hold") != nullptr)
+      solver.warm_start_from_stop(qp);
+    else
+      solver.reset_warm_start();
   }
   std::copy(clo.begin(), clo.end(), qp.c.begin());
   if (ok) {  // each row's violation at the answer, on its own bound
