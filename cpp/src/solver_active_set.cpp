@@ -229,6 +229,7 @@ void HierarchySolver::level_qp_start(LevelQP& c) {
 
 // Hard working set on Z, kept linearly independent: null basis Z2 in hard_factor_.
 void HierarchySolver::level_qp_factor_hard(LevelQP& c) {
+  for (int j = 0; j < c.nh; ++j) hard_[j].dependent = false;
   for (;;) {
     hard_w_.clear();
     for (int j = 0; j < c.nh; ++j)
@@ -241,7 +242,11 @@ void HierarchySolver::level_qp_factor_hard(LevelQP& c) {
     }
     hard_factor_.factor(c.Z, c.r, jw_.data(), c.nw, c.nw, c.n, 0.0, options_);
     if (hard_factor_.rank() == c.nw) break;
-    for (int q = hard_factor_.rank(); q < c.nw; ++q) hard_[hard_w_[hard_factor_.pivot(q)]].state = kFree;
+    for (int q = hard_factor_.rank(); q < c.nw; ++q) {
+      HardRow& h = hard_[hard_w_[hard_factor_.pivot(q)]];
+      h.state = kFree;
+      h.dependent = true;
+    }
   }
 }
 
@@ -397,24 +402,30 @@ void HierarchySolver::level_qp_primal(LevelQP& c, bool guess, LevelReport& rep) 
     int block = -1;  // >= 0: level row; < -1: hard row −2 − j
     signed char block_side = kFree;
     if (dn > 0.0) {
+      // a row blocks when its rate along d exceeds thr; a hard row the rank test just left out
+      // (its part off the working set's span within its rank threshold, so |rate| ≤ that × |d|)
+      // blocks only above that: else it would be taken, left out again, and block the same
+      // step forever (a degenerate vertex: more rows through the point than its dimension)
       const double eps = 1e-13 * dn;
-      auto test = [&](double v, double s, double lo, double hi, double norm, int who) {
-        if (s > eps * norm && !std::isinf(hi)) {
+      auto test = [&](double v, double s, double lo, double hi, double thr, int who) {
+        if (s > thr && !std::isinf(hi)) {
           const double a = std::max(0.0, (hi - v) / s);
           if (a < alpha) alpha = a, block = who, block_side = kUpper;
-        } else if (s < -eps * norm && !std::isinf(lo)) {
+        } else if (s < -thr && !std::isinf(lo)) {
           const double a = std::max(0.0, (lo - v) / s);
           if (a < alpha) alpha = a, block = who, block_side = kLower;
         }
       };
       for (int i = 0; i < c.m; ++i) {
         ls_[i] = row_dot(c.L->jacobian, i, d_.data());
-        if (state_[i] == kFree) test(lv_[i], ls_[i], c.L->lo(i), c.L->hi(i), an_[i], i);
+        if (state_[i] == kFree) test(lv_[i], ls_[i], c.L->lo(i), c.L->hi(i), eps * an_[i], i);
       }
       for (int j = 0; j < c.nh; ++j) {
         const HardRow& h = hard_[j];
         hs_[j] = row_dot(c.level(h.level).jacobian, h.row, d_.data());
-        if (h.state == kFree) test(hv_[j], hs_[j], h.lo, h.hi, h.norm, -2 - j);
+        const double thr = h.dependent ? std::max(options_.absolute_tolerance, options_.rank_tolerance * h.norm) * dn
+                                       : eps * h.norm;
+        if (h.state == kFree) test(hv_[j], hs_[j], h.lo, h.hi, thr, -2 - j);
       }
       for (int l = 0; l < c.n; ++l) c.x[l] += alpha * d_[l];
       for (int i = 0; i < c.m; ++i) lv_[i] += alpha * ls_[i];

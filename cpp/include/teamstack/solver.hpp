@@ -333,6 +333,7 @@ class HierarchySolver {
     int level, row;
     double lo, hi, norm;
     signed char state;  // 0: free, +1: held at hi, −1: held at lo
+    bool dependent = false;  // left out of the working set by its rank test at the last factoring
   };
   std::vector<HardRow> hard_;                // inequality rows of the levels above, at zero slack
   std::vector<std::vector<signed char>> warm_;  // per level and row: its active side at the last solve
