@@ -8,10 +8,7 @@
 #include <cstdint>
 #include <limits>
 
-#include <Eigen/OrderingMethods>
-#include <Eigen/SparseCholesky>
-#include <Eigen/SparseCore>
-
+#include "face_system.hpp"
 #include "workspace.hpp"
 
 namespace teamstack {
@@ -31,12 +28,9 @@ inline double violation(double v, double lo, double hi) {
 }  // namespace
 
 struct LeastViolation::Face {
-  std::vector<int> vrows;
-  std::vector<double> vb, wb;
-  std::vector<Eigen::Triplet<double>> trip;
-  Eigen::SparseMatrix<double> K;
-  Eigen::SimplicialLDLT<Eigen::SparseMatrix<double>, Eigen::Lower, Eigen::AMDOrdering<int>> ldlt;
-  Eigen::VectorXd rhs, sol, res;
+  std::vector<int> rows;  // the system's rows: the level's violated rows V, then the held rows W
+  std::vector<double> rhs, sol;
+  detail::FaceSystem system;
 };
 
 void LeastViolation::relax(const SparseRows& rows, int first, int last, const double* x, double* lo, double* hi,
@@ -227,82 +221,43 @@ bool LeastViolation::solve(ProximalQP& qp, const SparseRows& rows, int first, in
 //   [ε_F I  A_Vᵀ  C_Wᵀ] [x]   [ε_F xc]
 //   [A_V    −I    0   ] [y] = [b_V   ]      (y = A_V x − b_V, the violations w; ν the
 //   [C_W    0     −δI ] [ν]   [d_W   ]       certificate's multipliers of the rows of W)
-// factored once (sparse LDLᵀ, AMD order; δ = ε_F keeps the pivots of dependent rows of W off
-// zero) and refined against the system with δ = 0 until the residual stops halving. With
+// factored once (detail::FaceSystem: sparse LDLᵀ with signed pivots in minimum-degree order;
+// δ = ε_F keeps the pivots of dependent rows of W off zero) and refined against the system
+// with δ = 0 until the residual stops halving. With
 // ε_F ≪ ε each direction the rows see with σ² ≫ ε_F reaches its limit in this one solve.
 bool LeastViolation::face_step(const ProximalQP& qp, const SparseRows& rows, int first, int last, const double* lo,
                                const double* hi, const double* xc, const double* wc, double eps_f) {
   const int n = rows.cols;
   if (!face_) face_ = std::make_shared<Face>();
   Face& F = *face_;
-  F.vrows.clear();
-  F.vb.clear();
+  F.rows.clear();
+  F.rhs.resize(static_cast<size_t>(n));
+  for (int l = 0; l < n; ++l) F.rhs[static_cast<size_t>(l)] = eps_f * xc[l];
   for (int i = first; i < last; ++i) {
     const double wi = wc[i - first];
     if (wi == 0.0) continue;
-    F.vrows.push_back(i);
-    F.vb.push_back(wi > 0.0 ? hi[i] : lo[i]);
+    F.rows.push_back(i);
+    F.rhs.push_back(wi > 0.0 ? hi[i] : lo[i]);
   }
+  const int nv = static_cast<int>(F.rows.size());
   face_rows_.clear();
-  F.wb.clear();
   for (size_t q = 0; q < qp.hard_rows.size(); ++q) {
     if (qp.hard_nu[q] == 0.0) continue;
     const int i = qp.hard_rows[q];
     face_rows_.push_back(i);
-    F.wb.push_back(qp.hard_nu[q] > 0.0 ? hi[i] : lo[i]);
+    F.rows.push_back(i);
+    F.rhs.push_back(qp.hard_nu[q] > 0.0 ? hi[i] : lo[i]);
   }
-  const int nv = static_cast<int>(F.vrows.size()), nw = static_cast<int>(face_rows_.size());
-  const int N = n + nv + nw;
+  const int nw = static_cast<int>(face_rows_.size());
   const double delta = eps_f;
-  F.trip.clear();
-  for (int l = 0; l < n; ++l) F.trip.emplace_back(l, l, eps_f);
-  auto put_row = [&](int r, int i, double diag) {
-    for (int e = rows.start[static_cast<size_t>(i)]; e < rows.start[static_cast<size_t>(i) + 1]; ++e)
-      F.trip.emplace_back(r, rows.index[static_cast<size_t>(e)], rows.value[static_cast<size_t>(e)]);
-    F.trip.emplace_back(r, r, diag);
-  };
-  for (int k = 0; k < nv; ++k) put_row(n + k, F.vrows[static_cast<size_t>(k)], -1.0);
-  for (int q = 0; q < nw; ++q) put_row(n + nv + q, face_rows_[static_cast<size_t>(q)], -delta);
-  F.K.resize(N, N);
-  F.K.setFromTriplets(F.trip.begin(), F.trip.end());
-  F.ldlt.compute(F.K);
-  if (F.ldlt.info() != Eigen::Success) return false;
-  F.rhs.resize(N);
-  for (int l = 0; l < n; ++l) F.rhs[l] = eps_f * xc[l];
-  for (int k = 0; k < nv; ++k) F.rhs[n + k] = F.vb[static_cast<size_t>(k)];
-  for (int q = 0; q < nw; ++q) F.rhs[n + nv + q] = F.wb[static_cast<size_t>(q)];
-  F.sol = F.ldlt.solve(F.rhs);
-  // residual of the system with δ = 0 (K's lower triangle holds every entry once)
-  auto residual = [&](Eigen::VectorXd& r) {
-    r = F.rhs;
-    for (int col = 0; col < N; ++col)
-      for (Eigen::SparseMatrix<double>::InnerIterator it(F.K, col); it; ++it) {
-        const int row = static_cast<int>(it.row());
-        double v = it.value();
-        if (row == col) {
-          if (row >= n + nv) v = 0.0;
-          r[row] -= v * F.sol[col];
-        } else {
-          r[row] -= v * F.sol[col];
-          r[col] -= v * F.sol[row];
-        }
-      }
-  };
-  double last_norm = std::numeric_limits<double>::infinity();
-  for (int it = 0; it < 10; ++it) {
-    residual(F.res);
-    const double rn = F.res.lpNorm<Eigen::Infinity>();
-    if (!std::isfinite(rn)) return false;
-    if (!(rn < 0.5 * last_norm)) break;
-    last_norm = rn;
-    F.sol += F.ldlt.solve(F.res);
-  }
-  if (!F.sol.allFinite()) return false;
+  if (!F.system.factor(rows, F.rows.data(), nv, nw, eps_f, delta)) return false;
+  grow(F.sol, F.rhs.size());
+  if (!F.system.solve(F.rhs.data(), F.sol.data())) return false;
   grow(xf_, static_cast<size_t>(n));
   grow(wf_, static_cast<size_t>(last - first));
-  for (int l = 0; l < n; ++l) xf_[static_cast<size_t>(l)] = F.sol[l];
+  std::copy(F.sol.begin(), F.sol.begin() + n, xf_.begin());
   face_nu_.resize(static_cast<size_t>(nw));
-  for (int q = 0; q < nw; ++q) face_nu_[static_cast<size_t>(q)] = F.sol[n + nv + q];
+  std::copy(F.sol.begin() + n + nv, F.sol.begin() + n + nv + nw, face_nu_.begin());
   return true;
 }
 
@@ -361,4 +316,70 @@ void LeastViolation::certificate(const std::vector<int>& hard_rows, const std::v
   stationarity = rmax / scale;
 }
 
+namespace detail {
+
+bool FaceSystem::factor(const SparseRows& rows, const int* src, int nv, int nw, double eps, double delta) {
+  const int n = rows.cols, N = n + nv + nw;
+  n_ = n;
+  nv_ = nv;
+  size_ = 0;
+  trip_.clear();
+  cidx_.clear();
+  cstart_.assign(1, 0);  // the pattern for the ordering: one clique per off-diagonal entry
+  for (int l = 0; l < n; ++l) trip_.emplace_back(l, l, eps);
+  for (int k = 0; k < nv + nw; ++k) {
+    const int r = n + k, i = src[k];
+    for (int e = rows.start[static_cast<size_t>(i)]; e < rows.start[static_cast<size_t>(i) + 1]; ++e) {
+      const int c = rows.index[static_cast<size_t>(e)];
+      trip_.emplace_back(r, c, rows.value[static_cast<size_t>(e)]);
+      cidx_.push_back(r);
+      cidx_.push_back(c);
+      cstart_.push_back(static_cast<int>(cidx_.size()));
+    }
+    trip_.emplace_back(r, r, k < nv ? -1.0 : -delta);
+  }
+  grow(order_, static_cast<size_t>(N));
+  grow(pos_, static_cast<size_t>(N));
+  grow(res_, static_cast<size_t>(N));
+  ldlt_.minimum_degree(N, static_cast<int>(cstart_.size()) - 1, cstart_.data(), cidx_.data(), order_.data());
+  for (int k = 0; k < N; ++k) pos_[static_cast<size_t>(order_[static_cast<size_t>(k)])] = k;
+  // signed pivots; only an exact zero (or one not finite) is dropped: K_δ has none in exact
+  // arithmetic, but a held row dependent on held rows before it (its pivot about −2δ) can come
+  // out 0 by cancellation against the x block's 1/ε_F; dropping it solves K_0 without that row
+  // (the refinement below then meets a consistent K_0 to round-off, else its residual stays)
+  if (!ldlt_.factor(N, trip_.data(), trip_.size(), pos_.data(), 0.0, true)) return false;
+  size_ = N;
+  return true;
+}
+
+bool FaceSystem::solve(const double* rhs, double* sol, int max_refinements) {
+  const int N = size_, held = n_ + nv_;
+  double* r = res_.data();
+  ldlt_.solve(rhs, sol);
+  double last_norm = std::numeric_limits<double>::infinity();
+  for (int it = 0; it < max_refinements; ++it) {
+    std::copy(rhs, rhs + N, r);  // r = rhs − K_0 sol (trip_ holds each entry of the lower triangle once)
+    for (const Eigen::Triplet<double>& t : trip_) {
+      const int i = t.row(), j = t.col();
+      if (i == j) {
+        if (i < held) r[i] -= t.value() * sol[j];
+      } else {
+        r[i] -= t.value() * sol[j];
+        r[j] -= t.value() * sol[i];
+      }
+    }
+    double rn = 0.0;
+    for (int k = 0; k < N; ++k) rn = std::max(rn, std::abs(r[k]));
+    if (!std::isfinite(rn)) return false;
+    if (!(rn < 0.5 * last_norm)) break;
+    last_norm = rn;
+    ldlt_.solve(r, r);
+    for (int k = 0; k < N; ++k) sol[k] += r[k];
+  }
+  for (int k = 0; k < N; ++k)
+    if (!std::isfinite(sol[k])) return false;
+  return true;
+}
+
+}  // namespace detail
 }  // namespace teamstack

@@ -212,7 +212,7 @@ void SparseLDLT::minimum_degree(int n, int ncliques, const int* start, const int
 // ---- factorization --------------------------------------------------------------------------
 
 bool SparseLDLT::factor(int n, const Eigen::Triplet<double>* entries, std::size_t count, const int* pos,
-                        double drop_tol) {
+                        double drop_tol, bool signed_pivots) {
   n_ = 0;
   dropped_ = 0;
   if (n < 0) return false;
@@ -299,7 +299,7 @@ bool SparseLDLT::factor(int n, const Eigen::Triplet<double>* entries, std::size_
       Lx_[U(p1)] = l;
       ++cnt_[U(i)];
     }
-    if (!(d > drop) || !std::isfinite(d)) {
+    if (!((signed_pivots ? std::abs(d) : d) > drop) || !std::isfinite(d)) {
       d = 0.0;
       ++dropped_;
     }

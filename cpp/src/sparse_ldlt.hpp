@@ -19,6 +19,9 @@
 // stored as 0, its column of L is empty and the later rows see it as removed, so the
 // pivots of the rows kept are those of the matrix without the dropped rows. The caller
 // reads the pivots in elimination order to decide which rows are dependent.
+// Signed pivots (signed_pivots = true, for a quasi-definite matrix [H Aᵀ; A −G] with H, G
+// positive definite, which has an LDLᵀ factorization in every symmetric order, D with
+// both signs): a pivot is dropped when |D_kk| ≤ drop_tol · max_k |A_kk| (or not finite).
 #pragma once
 
 #include <cstddef>
@@ -39,9 +42,9 @@ class SparseLDLT {
   /// Factors P A Pᵀ = L D Lᵀ, with A given by entries (i, j, v) of either triangle (an
   /// off-diagonal entry and its mirror are one entry: give it once; repeated entries are
   /// summed) and pos[i] the elimination position of index i. False only when n < 0 or the
-  /// matrix has no positive diagonal entry; dropped pivots (see above) are counted.
+  /// matrix has no nonzero diagonal entry; dropped pivots (see above) are counted.
   bool factor(int n, const Eigen::Triplet<double>* entries, std::size_t count, const int* pos,
-              double drop_tol = 1e-14);
+              double drop_tol = 1e-14, bool signed_pivots = false);
 
   /// out = A⁻¹ rhs in the original coordinates (dropped pivots: their component is 0).
   /// rhs and out may be the same array.

@@ -237,12 +237,10 @@ int main() {
     if (!jam) {
       failures += a != 0 || fast < steps || at_limit == 0 || barrier_rows == 0;
     } else {
-      // The block QP, its factor reuse and the controller's driver allocate nothing here (0 with
-      // the proximal steps alone). LeastViolation's face limit (least_violation.hpp: its sparse
-      // factorization allocates, where the proximal steps stall) runs in some of these steps, so
-      // the count is printed, not asserted; what is asserted is that the jam's steps took the
-      // least-violation step on the fast path without a fallback.
-      failures += least == 0 || fallbacks != 0 || fast < steps;
+      // The block QP, its factor reuse, the controller's driver and LeastViolation (its face's
+      // limit included: cpp/src/face_system.hpp) allocate nothing here, and the jam's steps took
+      // the least-violation step on the fast path without a fallback.
+      failures += a != 0 || least == 0 || fallbacks != 0 || fast < steps;
     }
   };
   crowd(1.0, 1.0, false);

@@ -50,8 +50,9 @@
 // if it fails, the next centre is the step's point moved towards it as far as the hard rows
 // allow. docs/design.md#fast-path ("Least violation").
 //
-// Allocation: none once the workspace has grown to the problem's shape, except the face's
-// limit (its sparse factorization allocates; it runs only where the proximal steps stall).
+// Allocation: none once the workspace has grown to the problem's shape, the face's limit
+// included (its system is factored by teamstack's sparse LDLᵀ with signed pivots,
+// cpp/src/face_system.hpp, whose buffers grow to the largest face seen).
 #pragma once
 
 #include <cstdint>
