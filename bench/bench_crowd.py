@@ -355,6 +355,12 @@ def chain_timing(sizes=(50, 100, 200, 400), repeats=3, before_max=400):
     return rows, [slope(1), slope(2), slope(3)]
 
 
+def _jittered_lattice(side, rng):
+    """side × side positions on a 0.3 m square lattice, each coordinate jittered by ±3 cm."""
+    return np.array([(0.3 * i + rng.uniform(-0.03, 0.03), 0.3 * j + rng.uniform(-0.03, 0.03))
+                     for i in range(side) for j in range(side)])
+
+
 def lattice_timing(sides=(10, 20, 30, 40), repeats=3, before_max=400):
     """A crowd of equality pair tasks: robots on a jittered square lattice, a pair task between
     each robot and its right and upper neighbours (level 1), a goal per robot (level 2), on the
@@ -364,8 +370,7 @@ def lattice_timing(sides=(10, 20, 30, 40), repeats=3, before_max=400):
     rows = []
     for side in sides:
         n = side * side
-        q = np.array([(0.3 * i + rng.uniform(-0.03, 0.03), 0.3 * j + rng.uniform(-0.03, 0.03))
-                      for i in range(side) for j in range(side)])
+        q = _jittered_lattice(side, rng)
         times, answers, pairs = [], [], 0
         for mode in ("before", "now"):
             if mode == "before" and n > before_max:
@@ -427,8 +432,7 @@ def deficient_timing(sizes=(50, 100, 200, 400, 800, 1600), sides=(10, 20, 30, 40
             pairs = [(i, i + 1) for i in range(n - 1)] + ([(0, n - 1)] if line else [(3, 4)] * dependent)
             goals = [(0.3 * i, 1.0) for i in range(n)]
         else:
-            q = np.array([(0.3 * i + rng.uniform(-0.03, 0.03), 0.3 * j + rng.uniform(-0.03, 0.03))
-                          for i in range(side) for j in range(side)])
+            q = _jittered_lattice(side, rng)
             pairs = [(a, b) for a in range(n) for b in ([a + 1] if (a % side) + 1 < side else [])
                      + ([a + side] if a + side < n else [])] + [(0, 1)]
             goals = [tuple(0.5 * q[a]) for a in range(n)]

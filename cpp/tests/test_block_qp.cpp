@@ -100,6 +100,17 @@ Kkt kkt(const BlockQP& p, const BlockQPSolver& s, const std::vector<double>& x) 
   return k;
 }
 
+// side × side robots on a unit grid, each jittered by N(0, 0.03²) per coordinate.
+std::vector<double> jittered_grid(int side, std::mt19937& rng) {
+  std::normal_distribution<double> jit(0.0, 0.03);
+  std::vector<double> pos(2 * static_cast<size_t>(side) * static_cast<size_t>(side));
+  for (int i = 0; i < side * side; ++i) {
+    pos[2 * i] = i % side + jit(rng);
+    pos[2 * i + 1] = i / side + jit(rng);
+  }
+  return pos;
+}
+
 // A jam: n robots on a jittered grid at spacing 1, each pulled towards the opposite side
 // (v), boxed by an 8-gon of half-width `box` around its previous velocity u (rows on one
 // robot), pairs of neighbours within 1.5 kept apart by e·(x_a − x_b) ≥ −γ(dist − 0.9) (rows on
@@ -342,12 +353,7 @@ int main() {
   for (int variant = 0; variant < 2; ++variant) {
     std::mt19937 rng(99u + static_cast<unsigned>(variant));
     const int side = 6, n = side * side;
-    std::normal_distribution<double> jit(0.0, 0.03);
-    std::vector<double> pos(2 * static_cast<size_t>(n)), u(pos.size(), 0.0), v(pos.size()), x(pos.size());
-    for (int i = 0; i < n; ++i) {
-      pos[2 * i] = i % side + jit(rng);
-      pos[2 * i + 1] = i / side + jit(rng);
-    }
+    std::vector<double> pos = jittered_grid(side, rng), u(pos.size(), 0.0), v(pos.size()), x(pos.size());
     BlockQP p;
     BlockQPSolver s;
     Kkt worst;
@@ -410,12 +416,7 @@ int main() {
   for (int variant = 0; variant < 6; ++variant) {
     std::mt19937 rng(1234u + static_cast<unsigned>(variant));
     const int side = variant < 3 ? 6 : 12, n = side * side;
-    std::normal_distribution<double> jit(0.0, 0.03);
-    std::vector<double> pos(2 * static_cast<size_t>(n)), u(pos.size(), 0.0), v(pos.size());
-    for (int i = 0; i < n; ++i) {
-      pos[2 * i] = i % side + jit(rng);
-      pos[2 * i + 1] = i / side + jit(rng);
-    }
+    std::vector<double> pos = jittered_grid(side, rng), u(pos.size(), 0.0), v(pos.size());
     const double cx = 0.5 * (side - 1);
     BlockQP p;
     BlockQPSolver s;
@@ -700,12 +701,7 @@ int main() {
     // Each base's fill measured by Eigen's SimplicialLDLT in the base's order; answers by KKT.
     std::mt19937 rng(77u);
     const int side = 16, n = side * side;
-    std::normal_distribution<double> jit(0.0, 0.03);
-    std::vector<double> pos(2 * static_cast<size_t>(n)), u(pos.size(), 0.0), v(pos.size());
-    for (int i = 0; i < n; ++i) {
-      pos[2 * i] = i % side + jit(rng);
-      pos[2 * i + 1] = i / side + jit(rng);
-    }
+    std::vector<double> pos = jittered_grid(side, rng), u(pos.size(), 0.0), v(pos.size());
     const double cx = 0.5 * (side - 1);
     BlockQP p;
     BlockQPSolver s;
