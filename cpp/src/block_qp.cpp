@@ -473,7 +473,7 @@ int BlockQPSolver::polish(const BlockQP& p, double* x) {
   lsave_.resize(P_.size());
   for (size_t k = 0; k < P_.size(); ++k) lsave_[k] = lam_[U(P_[k])];
   while (!P_.empty()) {
-    if (++iterations_ > max_iterations_) { failure_ = "iteration cap"; return -1; }
+    if (++iterations_ > max_iterations_) { stop_ = Stop::iteration_cap; return -1; }
     if (!subproblem(p)) {
       if (dep_.empty()) {  // not a dependence: start the iteration from nothing
         for (int i : P_) inP_[U(i)] = 0;
@@ -638,7 +638,7 @@ int BlockQPSolver::exchange_round(const BlockQP& p) {
         const double tk = lam_[U(P_[U(k)])] / rho[k];
         if (tk < t) t = tk, out = k;
       }
-    if (out < 0) { failure_ = "the rows cannot all hold (dual ray)"; return -1; }
+    if (out < 0) { stop_ = Stop::dual_ray; return -1; }
     for (int k = 0; k < np; ++k) {
       double& lk = lam_[U(P_[U(k)])];
       lk = k == out ? 0.0 : std::max(0.0, lk - t * rho[k]);
@@ -670,7 +670,7 @@ bool BlockQPSolver::dependent_exchange(const BlockQP& p, int jrow) {
   const auto j = U(jrow);
   P_.pop_back();
   inP_[j] = 0;
-  if (!prepare(p)) { failure_ = "singular exchange"; return false; }
+  if (!prepare(p)) { stop_ = Stop::singular_exchange; return false; }
   const size_t ns = U(nb_) + A_.size();
   sys_a_.resize(ns);
   sys_b_.resize(ns);
@@ -682,7 +682,7 @@ bool BlockQPSolver::dependent_exchange(const BlockQP& p, int jrow) {
   double t = std::numeric_limits<double>::infinity();
   for (int k = 0; k < np; ++k)
     if (rhoP_[U(k)] > 1e-12) t = std::min(t, lam_[U(P_[U(k)])] / rhoP_[U(k)]);
-  if (!std::isfinite(t)) { failure_ = "the rows cannot all hold (dual ray)"; return false; }
+  if (!std::isfinite(t)) { stop_ = Stop::dual_ray; return false; }
   for (int k = 0; k < np; ++k) lam_[U(P_[U(k)])] -= t * rhoP_[U(k)];
   size_t w = 0;
   bool removed = false;
@@ -732,7 +732,7 @@ bool BlockQPSolver::reuse_solve(const BlockQP& p, double* x) {
   orderings_ = 0;
   exchanges_ = 0;
   tcol_base_ = -1;
-  failure_ = "";
+  stop_ = Stop::none;
   if (!P_.empty()) {
     sys_a_.resize(U(nb_));
     for (int k = 0; k < nb_; ++k) sys_a_[U(k)] = d_[U(base_rows_[U(k)])];
@@ -764,6 +764,19 @@ void BlockQPSolver::warm_start_from_stop(const BlockQP& p) {
   std::sort(warm_.begin(), warm_.end());
 }
 
+const char* BlockQPSolver::failure() const {
+  switch (stop_) {
+    case Stop::none: return "";
+    case Stop::iteration_cap: return "iteration cap";
+    case Stop::dual_ray: return "the rows cannot all hold (dual ray)";
+    case Stop::dependent_rows: return "dependent active rows";
+    case Stop::singular_exchange: return "singular exchange";
+    case Stop::ill_conditioned: return "ill-conditioned active rows";
+    case Stop::robot_not_fixed: return "a robot the equality level does not fix";
+  }
+  return "";
+}
+
 bool BlockQPSolver::solve(const BlockQP& p, double* x, int max_iterations) {
   reused_ = false;
   if (same_rows_) {
@@ -779,12 +792,12 @@ bool BlockQPSolver::solve(const BlockQP& p, double* x, int max_iterations) {
   tcol_base_ = -1;
   exchanges_ = 0;
   max_iterations_ = max_iterations;
-  failure_ = "";
+  stop_ = Stop::none;
   Hinv_.resize(3 * U(nr));
   for (int r = 0; r < nr; ++r) {
     const double* h = p.H.data() + 3 * r;
     const double det = h[0] * h[2] - h[1] * h[1];
-    if (!(det > 1e-14 * (h[0] + h[2]) * (h[0] + h[2]))) { failure_ = "a robot the equality level does not fix"; return false; }
+    if (!(det > 1e-14 * (h[0] + h[2]) * (h[0] + h[2]))) { stop_ = Stop::robot_not_fixed; return false; }
     double* hi = Hinv_.data() + 3 * r;
     hi[0] = h[2] / det;
     hi[1] = -h[1] / det;
@@ -869,14 +882,14 @@ bool BlockQPSolver::solve(const BlockQP& p, double* x, int max_iterations) {
   while (true) {
     // Lawson-Hanson inner loop: from λ ≥ 0 (supported on P) towards the subproblem optimum
     while (!P.empty() && !skip_inner) {
-      if (++iterations_ > max_iterations) { failure_ = "iteration cap"; return false; }
+      if (++iterations_ > max_iterations) { stop_ = Stop::iteration_cap; return false; }
       if (!subproblem(p)) {
         if (!multi && fresh_row >= 0) {
           if (!dependent_exchange(p, fresh_row)) return false;
           fresh_row = -1;  // P is independent again; the inner loop goes on from here
           continue;
         }
-        if (!multi || added == 0) { failure_ = "dependent active rows"; return false; }
+        if (!multi || added == 0) { stop_ = Stop::dependent_rows; return false; }
         // the round made the active rows dependent: undo its joins, add only the first
         multi = false;
         size_t w = 0;
@@ -960,7 +973,7 @@ bool BlockQPSolver::solve(const BlockQP& p, double* x, int max_iterations) {
       // through updates that leaves rows of P off their bound by more than 1e-11 is redone on a
       // fresh factorization, which must bring them within 1e-9 (else: ill-conditioned, refused).
       if (pres <= 1e-11 || P.empty() || (refactored_check && pres <= 1e-9)) break;
-      if (refactored_check) { failure_ = "ill-conditioned active rows"; return false; }
+      if (refactored_check) { stop_ = Stop::ill_conditioned; return false; }
       refactored_check = true;
       have_base_ = false;
       continue;
@@ -971,10 +984,10 @@ bool BlockQPSolver::solve(const BlockQP& p, double* x, int max_iterations) {
     }
     mark_.assign(U(nr), 0);
     added = 0;
-    if (++iterations_ > max_iterations) { failure_ = "iteration cap"; return false; }
+    if (++iterations_ > max_iterations) { stop_ = Stop::iteration_cap; return false; }
     if (multi && !P.empty()) {
       if (!prepare(p)) {  // P's rows dependent (an inaccurate update): refactor from P
-        failure_ = "dependent active rows";
+        stop_ = Stop::dependent_rows;
         return false;
       }
       const int st = exchange_round(p);

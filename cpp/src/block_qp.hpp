@@ -102,8 +102,11 @@ class BlockQPSolver {
   int orderings() const { return orderings_; }
   /// Rows exchanged for a dependent one without a new factorization in the last solve.
   int exchanges() const { return exchanges_; }
-  /// Why the last solve returned false ("" after a success).
-  const char* failure() const { return failure_; }
+  /// Why the last solve returned false (Stop::none after a success).
+  enum class Stop { none, iteration_cap, dual_ray, dependent_rows, singular_exchange, ill_conditioned, robot_not_fixed };
+  Stop stop() const { return stop_; }
+  /// The same, in words ("" after a success).
+  const char* failure() const;
   /// Rows at their bound (positive multiplier) in the last solve.
   int active() const { return static_cast<int>(P_.size()); }
   /// Multiplier of row i after a successful solve (0 when inactive); a soft row's slack
@@ -178,7 +181,7 @@ class BlockQPSolver {
   std::vector<int> eta_pos_, joins_, touch_, loc_;
   std::vector<double> eta_, bslack_, jmpj_, jfac_, sfac_, rhoP_, rhsP_;
   int iterations_ = 0, factorizations_ = 0, orderings_ = 0, exchanges_ = 0, max_iterations_ = 0;
-  const char* failure_ = "";
+  Stop stop_ = Stop::none;
 };
 
 }  // namespace detail

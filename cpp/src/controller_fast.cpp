@@ -19,7 +19,6 @@
 // so does a singular case.
 #include <algorithm>
 #include <cmath>
-#include <cstring>
 #include <limits>
 #include <memory>
 #include <string>
@@ -57,8 +56,8 @@ struct BlockProximal : ProximalQP {
     const bool ok = S.solve(qp, x, cap);
     rep.qp_iterations += S.iterations();
     if (!ok) {
-      rep.infeasible = std::strstr(S.failure(), "cannot all hold") != nullptr;
-      rep.hit_cap = std::strcmp(S.failure(), "iteration cap") == 0;
+      rep.infeasible = S.stop() == detail::BlockQPSolver::Stop::dual_ray;
+      rep.hit_cap = S.stop() == detail::BlockQPSolver::Stop::iteration_cap;
       return false;
     }
     hard_rows.clear();
@@ -218,7 +217,7 @@ const char* Controller::FastPath::least_violation(double* out, int cap) {
     for (int i = 0; i < m; ++i) qp.c[static_cast<size_t>(i)] = rlo[static_cast<size_t>(pos[static_cast<size_t>(i)])];
     ok = solver.solve(qp, out, cap);
     if (ok) break;
-    if (std::strstr(solver.failure(), "cannot all hold") != nullptr)
+    if (solver.stop() == detail::BlockQPSolver::Stop::dual_ray)
       solver.warm_start_from_stop(qp);
     else
       solver.reset_warm_start();
@@ -353,7 +352,9 @@ bool Controller::solve_fast(Group& g, int gi, double* out) {
     // can all hold every level's slack is 0 to round-off, so the relaxation moves no bound by
     // more than that. Its iteration cap and a robot the equality level does not fix still go
     // to the lexicographic solver.
-    if (fast_least_violation_ && std::strcmp(why, "iteration cap") != 0 && std::strstr(why, "does not fix") == nullptr) {
+    const detail::BlockQPSolver::Stop stop = F.solver.stop();
+    if (fast_least_violation_ && stop != detail::BlockQPSolver::Stop::iteration_cap &&
+        stop != detail::BlockQPSolver::Stop::robot_not_fixed) {
       F.centre.assign(2 * static_cast<size_t>(nr), 0.0);
       if (have_prev_)
         for (int lr = 0; lr < nr; ++lr) {
