@@ -192,8 +192,7 @@ bool LeastViolation::solve(ProximalQP& qp, const SparseRows& rows, int first, in
               last_sig = 0;
               continue;
             }
-          }
-          if (ffeas && fstat <= options_.kkt_tolerance) {
+          } else {
             std::copy(xf_.begin(), xf_.begin() + n, t_.begin());
             std::copy(xf_.begin(), xf_.begin() + n, x);
             std::copy(wf_.begin(), wf_.begin() + m, w);
