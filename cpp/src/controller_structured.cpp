@@ -90,6 +90,28 @@ double dot_col(const SpMat& A, int c, const Eigen::VectorXd& y) {
 // Most dependent rows a Sparse component may have (each costs a solve when the component is
 // factored and a dense column of Cᵀ in every step); beyond, it is factored densely.
 constexpr int kMaxDependentRows = 64;
+
+// factor_sparse's bar for a clearly independent row: its pivot at least max(κ·‖row‖, floor)²
+// with κ = max(1e-5, 1e3·rank_tolerance) and floor = 100·absolute_tolerance.
+struct PivotBar {
+  double kappa, floor;
+  explicit PivotBar(const SolverOptions& o)
+      : kappa(std::max(1e-5, 1e3 * o.rank_tolerance)), floor(100.0 * o.absolute_tolerance) {}
+  double threshold(double norm) const { return std::max(kappa * norm, floor); }
+};
+
+// Every pivot of F (an LDLᵀ of the Gram matrix of m rows, succeeded) above the bar, with
+// norm(j) the norm the rank rule gives row j.
+template <class Norm>
+bool pivots_clear(const Eigen::SimplicialLDLT<SpMat>& F, int m, const PivotBar& bar, Norm norm) {
+  const auto& D = F.vectorD();
+  const auto& P = F.permutationP().indices();
+  for (int j = 0; j < m; ++j) {
+    const double th = bar.threshold(norm(j));
+    if (!(D[P[j]] >= th * th)) return false;
+  }
+  return true;
+}
 }  // namespace
 
 // Structured factorization of a level: each row r is projected on the complement of the
@@ -385,17 +407,8 @@ bool Controller::factor_sparse(StructuredNode::Comp& comp, int n, double damping
   S.ldlt.compute(G);
   S.kept.clear();
   S.dep.clear();
-  const SolverOptions& o = options_.solver;
-  const double kappa = std::max(1e-5, 1e3 * o.rank_tolerance), floor = 100.0 * o.absolute_tolerance;
-  bool full = S.ldlt.info() == Eigen::Success;
-  if (full) {
-    const auto& D = S.ldlt.vectorD();
-    const auto& P = S.ldlt.permutationP().indices();
-    for (int j = 0; j < mc && full; ++j) {
-      const double th = std::max(kappa * prow_norm_[comp.rows[j]], floor);
-      full = D[P[j]] >= th * th;
-    }
-  }
+  const bool full = S.ldlt.info() == Eigen::Success &&
+                    pivots_clear(S.ldlt, mc, PivotBar(options_.solver), [&](int j) { return prow_norm_[comp.rows[j]]; });
   if (!full) {
     if (!SparseComp::split_dependent(*this, comp, n, G)) return false;
     G = S.A * S.A.transpose();
@@ -452,7 +465,8 @@ bool Controller::SparseComp::split_dependent(Controller& self, StructuredNode::C
   auto& sb_ = self.sb_;
   const int mc = static_cast<int>(comp.rows.size());
   const SolverOptions& o = self.options_.solver;
-  const double kappa = std::max(1e-5, 1e3 * o.rank_tolerance), floor = 100.0 * o.absolute_tolerance;
+  const PivotBar bar(o);
+  const double kappa = bar.kappa, floor = bar.floor;
   grow(sb_, mc);
   for (int j = 0; j < mc; ++j) sb_[j] = 1.0 / std::max(prow_norm_[comp.rows[j]], floor / kappa);
   S.gram.clear();
@@ -490,15 +504,9 @@ bool Controller::SparseComp::split_dependent(Controller& self, StructuredNode::C
   SpMat Dm;
   rows_matrix(rows, prow_cols_, prow_vals_, n, S.trip, Dm);
   S.ldlt.compute(SpMat(S.A * S.A.transpose()));
-  if (S.ldlt.info() != Eigen::Success) return false;
-  {
-    const auto& D = S.ldlt.vectorD();
-    const auto& P = S.ldlt.permutationP().indices();
-    for (int j = 0; j < mb; ++j) {
-      const double th = std::max(kappa * prow_norm_[comp.rows[S.kept[j]]], floor);
-      if (!(D[P[j]] >= th * th)) return false;
-    }
-  }
+  if (S.ldlt.info() != Eigen::Success ||
+      !pivots_clear(S.ldlt, mb, bar, [&](int j) { return prow_norm_[comp.rows[S.kept[j]]]; }))
+    return false;
   const Eigen::MatrixXd Dt = Eigen::MatrixXd(Dm.transpose());  // n x md
   S.Ct = S.ldlt.solve(Eigen::MatrixXd(S.A * Dt));
   Eigen::MatrixXd R = Dt - S.A.transpose() * S.Ct;
@@ -604,16 +612,10 @@ bool Controller::SparseComp::factor_stacked(Controller& self, StructuredNode::Co
   S.A.resize(mb + mr, n);
   S.A.setFromTriplets(S.trip.begin(), S.trip.end());
   S.ldlt.compute(SpMat(S.A * S.A.transpose()));
-  if (S.ldlt.info() != Eigen::Success) return false;
-  const SolverOptions& o = self.options_.solver;
-  const double kappa = std::max(1e-5, 1e3 * o.rank_tolerance), floor = 100.0 * o.absolute_tolerance;
-  const auto& D = S.ldlt.vectorD();
-  const auto& P = S.ldlt.permutationP().indices();
-  for (int j = 0; j < mb + mr; ++j) {
-    const double norm = j < mb ? Bs.norms[j] : self.prow_norm_[comp.rows[j - mb]];
-    const double th = std::max(kappa * norm, floor);
-    if (!(D[P[j]] >= th * th)) return false;
-  }
+  if (S.ldlt.info() != Eigen::Success ||
+      !pivots_clear(S.ldlt, mb + mr, PivotBar(self.options_.solver),
+                    [&](int j) { return j < mb ? Bs.norms[j] : self.prow_norm_[comp.rows[j - mb]]; }))
+    return false;
   S.stacked = mb;
   S.lambda2 = 0.0;
   S.kept.clear();
