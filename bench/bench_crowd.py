@@ -302,6 +302,15 @@ def least_violation_table(n=100, steps=300):
     return lines
 
 
+def _two_level_controller(n, dense):
+    """A controller of n robots with two levels; dense: sparse_rows=0 (coupled components
+    factored densely, as before the sparse components)."""
+    c = _core.Controller(n, sparse_rows=0) if dense else _core.Controller(n)
+    c.add_level()
+    c.add_level()
+    return c
+
+
 def chain_timing(sizes=(50, 100, 200, 400), repeats=3, before_max=400):
     """A chain of pair tasks over goals, N = 50 .. 400: the pair tasks as equality tasks
     (level 1, structured path) with the sparse factorization of the chain's rows
@@ -317,9 +326,7 @@ def chain_timing(sizes=(50, 100, 200, 400), repeats=3, before_max=400):
             if mode == "before" and n > before_max:
                 times.append(float("nan"))
                 continue
-            c = _core.Controller(n, sparse_rows=0) if mode == "before" else _core.Controller(n)
-            c.add_level()
-            c.add_level()
+            c = _two_level_controller(n, dense=mode == "before")
             q = np.column_stack([np.arange(n) * 0.3, np.zeros(n)])
             barrier = mode == "barrier"
             if barrier:
@@ -376,9 +383,7 @@ def lattice_timing(sides=(10, 20, 30, 40), repeats=3, before_max=400):
             if mode == "before" and n > before_max:
                 times.append(float("nan"))
                 continue
-            c = _core.Controller(n, sparse_rows=0) if mode == "before" else _core.Controller(n)
-            c.add_level()
-            c.add_level()
+            c = _two_level_controller(n, dense=mode == "before")
             pairs = 0
             for i in range(side):
                 for j in range(side):
@@ -441,9 +446,7 @@ def deficient_timing(sizes=(50, 100, 200, 400, 800, 1600), sides=(10, 20, 30, 40
             if mode == "dense" and n > before_max:
                 times.append(float("nan"))
                 continue
-            c = _core.Controller(n, sparse_rows=0) if mode == "dense" else _core.Controller(n)
-            c.add_level()
-            c.add_level()
+            c = _two_level_controller(n, dense=mode == "dense")
             for k, (a, b) in enumerate(pairs):
                 c.add_task(_core.PairAvoidance(a, b, 0.2, name=f"p{k}"), 1, gain=_core.Constant(1.0))
             for a in range(0, n, every):
