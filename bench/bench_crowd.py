@@ -205,24 +205,67 @@ def step_timing(n, steps):
     return out
 
 
-def jam_table(n, steps=None, slowest=10):
-    """The bundled crowd's ring run through its jam in the middle (by default about 22 R
-    periods, R the ring radius): the step-time summary and the slowest steps, each with its
-    least-violation flag and any fallback with its reason."""
-    ring, goals = _ring(n)
-    steps = steps or int(math.ceil(22 * ring_radius(n))) + 30
+def jam_table(n, steps=None, slowest=10, start="ring", save=False):
+    """The crowd run through its jam: from the bundled ring (by default about 22 R periods, R the
+    ring radius: the robots meet in the middle once) or from the dense disc (by default 300
+    periods: every robot pushes through the crowded middle, a jam that lasts). The step-time
+    summary, per window of steps (CPU median, p99, max; barrier rows kept; block-QP
+    subproblems), and the slowest steps, each with its least-violation flag and any fallback
+    with its reason. With save, a figure of the CPU time per step (bench/results/crowd/)."""
+    if start == "ring":
+        q0, goals = _ring(n)
+        steps = steps or int(math.ceil(22 * ring_radius(n))) + 30
+    else:
+        q0 = _disc(n, np.random.default_rng(n))
+        goals = -q0
+        steps = steps or 300
     rows = []
-    for k, (_, cpu, d) in enumerate(_closed_loop(n, ring, goals, steps, desc=f"ring N={n}")):
-        rows.append((cpu, k, d.least_violation, d.fast_fallbacks, d.fast_fallback_reason if d.fast_fallbacks else ""))
+    for k, (_, cpu, d) in enumerate(_closed_loop(n, q0, goals, steps, desc=f"{start} N={n}")):
+        rows.append((cpu, k, d.least_violation, d.fast_fallbacks, d.fast_fallback_reason if d.fast_fallbacks else "",
+                     d.barrier_rows, d.limit_levels[0].iterations if d.limit_levels else 0))
     cpu = np.array([r[0] for r in rows])
-    lines = [f"## The N = {n} ring through its jam ({steps} steps, CPU per step)", "",
+    window = max(50, 50 * round(steps / 500))  # about ten windows
+    kept = np.array([r[5] for r in rows])
+    sub = np.array([r[6] for r in rows])
+    what = "ring" if start == "ring" else "dense disc"
+    lines = [f"## The N = {n} {what} through its jam ({steps} steps, CPU per step)", "",
              f"median {np.median(cpu) * 1e3:.3f} ms, p99 {np.percentile(cpu, 99) * 1e3:.3f} ms, "
              f"max {cpu.max() * 1e3:.3f} ms; least-violation steps {sum(r[2] for r in rows)}, "
              f"fallbacks {sum(r[3] for r in rows)}", "",
-             "| step | CPU [ms] | least violation | fallback (why) |", "|---|---|---|---|"]
-    for c, k, lv, fb, why in sorted(rows, reverse=True)[:slowest]:
+             "| steps | CPU median [ms] | CPU p99 [ms] | CPU max [ms] | barrier rows kept (mean) | "
+             "block-QP subproblems (median) |", "|---|---|---|---|---|---|"]
+    for a in range(0, steps, window):
+        b = min(steps, a + window)
+        w = cpu[a:b] * 1e3
+        lines.append(f"| {a}–{b - 1} | {np.median(w):.3f} | {np.percentile(w, 99):.3f} | {w.max():.3f} | "
+                     f"{kept[a:b].mean():.0f} | {np.median(sub[a:b]):.0f} |")
+    lines += ["", "| step | CPU [ms] | least violation | fallback (why) |", "|---|---|---|---|"]
+    for c, k, lv, fb, why, _, _ in sorted(rows, reverse=True)[:slowest]:
         lines.append(f"| {k} | {c * 1e3:.3f} | {'yes' if lv else ''} | {f'{fb} ({why})' if fb else ''} |")
+    if save:
+        path = OUT / "crowd" / f"jam_{start}{n}.png"
+        jam_figure(cpu, kept, f"N = {n}, {what}", path)
+        lines += ["", f"figure: {path.relative_to(OUT.parent.parent)}"]
     return lines
+
+
+def jam_figure(cpu, kept, title, path):
+    """CPU time per step (log scale) beside the barrier rows the step kept."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(8, 4))
+    ax.semilogy(cpu * 1e3, lw=0.8, color="C0", label="CPU per step")
+    ax.set_xlabel("control step (30 Hz)")
+    ax.set_ylabel("CPU per step [ms]", color="C0")
+    ax2 = ax.twinx()
+    ax2.plot(kept, lw=0.8, color="C1")
+    ax2.set_ylabel("barrier rows kept", color="C1")
+    ax.set_title(title)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
 
 
 def rps_step_timing(n, steps):
@@ -249,14 +292,15 @@ def rps_step_timing(n, steps):
 
 
 def step_table():
-    """The step-timing table's lines (N = 100: 300 steps, N = 1000: 150 steps)."""
+    """The step-timing table's lines (300 steps at N = 100 and 1000: at N = 1000 far enough into the
+    dense disc for its jam to have built up)."""
     lines = ["## Controller step of the crowd (one PairAvoidanceSet in barrier form, a goal per robot, "
              "Create wheel and acceleration limits), closed loop, from Python", "",
              "| N | start | steps | step median [ms] | step max [ms] | CPU median [ms] | CPU p99 [ms] | CPU max [ms] | "
              "QP iterations median / slowest step | rows kept / dropped (mean) | groups (mean) | fallbacks (why) |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for n in tqdm((100, 1000), desc="step timing"):
-        steps = 300 if n == 100 else 150
+        steps = 300
         for label, r in step_timing(n, steps).items():
             why = f" ({r['reasons']})" if r["fallbacks"] else ""
             lines.append(f"| {n} | {label} | {steps} | {r['median'] * 1e3:.3f} | {r['max'] * 1e3:.3f} | "
@@ -561,8 +605,13 @@ def main() -> None:
     ap.add_argument("--only-least-violation", action="store_true",
                     help="only the N = 100 ring start with the least-violation step off and on")
     ap.add_argument("--jam", type=int, metavar="N",
-                    help="only the N-robot ring run through its jam: the slowest steps with their reasons")
-    ap.add_argument("--jam-steps", type=int, help="steps of the --jam run (default about 22 ring radii)")
+                    help="only the N-robot crowd run through its jam: per-window step times, the slowest steps "
+                         "with their reasons (with --save, a figure)")
+    ap.add_argument("--jam-steps", type=int,
+                    help="steps of the --jam run (default: about 22 ring radii from the ring, 300 from the disc)")
+    ap.add_argument("--jam-start", choices=("ring", "disc"), default="ring",
+                    help="the --jam run's start: the bundled ring (one jam in the middle) or the dense disc "
+                         "(a jam that lasts)")
     args = ap.parse_args()
     if args.only_least_violation:
         print("\n".join(machine_info() + [f"load average at start: {os.getloadavg()[0]:.1f}", ""]
@@ -570,7 +619,7 @@ def main() -> None:
         return
     if args.jam:
         print("\n".join(machine_info() + [f"load average at start: {os.getloadavg()[0]:.1f}", ""]
-                        + jam_table(args.jam, args.jam_steps)))
+                        + jam_table(args.jam, args.jam_steps, start=args.jam_start, save=args.save)))
         return
     if args.only_deficient:
         print("\n".join(machine_info() + [f"load average at start: {os.getloadavg()[0]:.1f}"]
