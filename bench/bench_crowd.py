@@ -250,12 +250,15 @@ def jam_table(n, steps=None, slowest=10, start="ring", save=False):
 
 
 def jam_figure(cpu, kept, title, path):
-    """CPU time per step (log scale) beside the barrier rows the step kept."""
+    """CPU time per step (log scale, with the 30 Hz control period) beside the barrier rows the
+    step kept."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     fig, ax = plt.subplots(figsize=(8, 4))
     ax.semilogy(cpu * 1e3, lw=0.8, color="C0", label="CPU per step")
+    ax.axhline(33.0, ls=":", color="0.4", lw=1.0, label="control period (33 ms)")
+    ax.legend(loc="upper left", fontsize=8)
     ax.set_xlabel("control step (30 Hz)")
     ax.set_ylabel("CPU per step [ms]", color="C0")
     ax2 = ax.twinx()
