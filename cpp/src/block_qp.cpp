@@ -111,12 +111,20 @@ inline double BlockQPSolver::slack(const BlockQP& p, const double* x, size_t i) 
   return s - p.c[i];
 }
 
-// s_i < −vtol (1 + scale_i): the scale (|c_i| and the row's terms at x) only for a negative slack.
-inline bool BlockQPSolver::violated(const BlockQP& p, const double* x, size_t i, double vtol, double& s) const {
+// s_i < −tol (1 + scale_i): the scale (|c_i| and the row's terms at x) only for a negative slack.
+// pres: the largest relative slack of the rows of P (their round-off). A hard row counts when its
+// violation exceeds 10 pres and 1e-12: a row that duplicates one of P, or depends on P's rows, is
+// not "violated" by round-off. A soft row (μ_i > 0) is never dependent on P (M + diag(μ)), so it
+// counts above 10 pres alone: its slack w_i = μ_i λ_i is then resolved to round-off, not left up
+// to 1e-12 of its scale, which a least-violation level's certificate would count as violation
+// (N = 1000 dense disc of bench/bench_crowd.py, step 915: 267 pair rows left so, the proximal
+// steps stalled at a relative stationarity of 1e-12).
+inline bool BlockQPSolver::violated(const BlockQP& p, const double* x, size_t i, double pres, double& s) const {
   if (!(slack(p, x, i) < 0.0)) return false;
   double scale = 0.0;
   s = slack_of(p, x, i, scale);
-  return s < -vtol * (1.0 + scale);
+  const double tol = p.mu[i] > 0.0 ? 10.0 * pres : std::max(1e-12, 10.0 * pres);
+  return s < -tol * (1.0 + scale);
 }
 
 void BlockQPSolver::primal(const BlockQP& p, double* x) const {
@@ -515,10 +523,9 @@ int BlockQPSolver::polish(const BlockQP& p, double* x) {
     pres = std::max(pres, std::abs(slack_of(p, x, U(i), scale)) / (1.0 + scale));
   }
   if (pres > 1e-11) return 0;  // solve() refactors and decides
-  const double vtol = std::max(1e-12, 10.0 * pres);  // as in solve()
   double s = 0.0;
   for (size_t i = 0; i < m; ++i)
-    if (!inP_[i] && violated(p, x, i, vtol, s)) return 0;
+    if (!inP_[i] && violated(p, x, i, pres, s)) return 0;
   return 1;
 }
 
@@ -749,10 +756,9 @@ bool BlockQPSolver::reuse_solve(const BlockQP& p, double* x) {
     pres = std::max(pres, std::abs(slack_of(p, x, U(i), scale)) / (1.0 + scale));
   }
   if (pres > 1e-11) return false;
-  const double vtol = std::max(1e-12, 10.0 * pres);  // as in solve()
   double s = 0.0;
   for (size_t i = 0; i < m; ++i)
-    if (!inP_[i] && violated(p, x, i, vtol, s)) return false;
+    if (!inP_[i] && violated(p, x, i, pres, s)) return false;
   store_warm(p);
   return true;
 }
@@ -963,10 +969,9 @@ bool BlockQPSolver::solve(const BlockQP& p, double* x, int max_iterations) {
       double scale = 0.0;
       pres = std::max(pres, std::abs(slack_of(p, x, U(i), scale)) / (1.0 + scale));
     }
-    const double vtol = std::max(1e-12, 10.0 * pres);
     for (size_t i = 0; i < mu; ++i) {
       double s = 0.0;
-      if (!inP_[i] && violated(p, x, i, vtol, s)) viol_.emplace_back(s, static_cast<int>(i));
+      if (!inP_[i] && violated(p, x, i, pres, s)) viol_.emplace_back(s, static_cast<int>(i));
     }
     if (viol_.empty()) {
       // KKT: λ ≥ 0, every row feasible, λ_i > 0 only on rows at their bound. A subproblem solved

@@ -128,7 +128,7 @@ class BlockQPSolver {
   void add_row(const BlockQP& p, double* x, size_t i, double delta) const;
   double slack_of(const BlockQP& p, const double* x, size_t i, double& scale) const;
   double slack(const BlockQP& p, const double* x, size_t i) const;  // slack_of without the scale
-  bool violated(const BlockQP& p, const double* x, size_t i, double vtol, double& s) const;
+  bool violated(const BlockQP& p, const double* x, size_t i, double pres, double& s) const;
   void tested_solve(size_t j);  // sys_b_ = the system's solution for sys_a_ = mcol(j), K⁻¹ part kept
   void primal(const BlockQP& p, double* x) const;
   int polish(const BlockQP& p, double* x);

@@ -283,6 +283,40 @@ int main() {
     CHECK(std::abs(x[0] - 0.5) < 1e-15 && std::abs(x[1] - 2.0) < 1e-15, "soft row: x = v + λg");
     CHECK(std::abs(s.multiplier(0) - 0.5) < 1e-15, "soft row: λ = 0.5");
   }
+  // a soft row violated by less than 1e-12 of its scale at v (where a hard row counts as
+  // holding: the floor for rows dependent on P's) is still resolved: one robot, H = I, v = 0,
+  // x + w ≥ c with c = 5e-13, μ = 0.5: λ = c / (1 + μ), x = (λ, 0), w = μλ. The steps of a
+  // least-violation level near a feasible optimum are such rows (N = 1000 dense disc of
+  // bench/bench_crowd.py, step 915): left at λ = 0, every proximal step returned its centre.
+  // Then the proximal steps from x (each centre the last answer, factor reused) shrink the
+  // violation c − x by μ / (1 + μ) each, to round-off.
+  {
+    BlockQP p;
+    p.clear(1);
+    p.H = {1.0, 0.0, 1.0};
+    p.v = {0.0, 0.0};
+    const double c = 5e-13, mu = 0.5;
+    p.add(0, 1.0, 0.0, -1, 0, 0, c, 1);
+    p.mu[0] = mu;
+    BlockQPSolver s;
+    std::vector<double> x(2);
+    CHECK(s.solve(p, x.data(), 100), "tiny soft violation: solved");
+    const double lam = c / (1.0 + mu);
+    std::printf("soft row violated by 5e-13: λ %.6e (closed form %.6e)\n", s.multiplier(0), lam);
+    CHECK(std::abs(s.multiplier(0) - lam) <= 1e-12 * lam, "tiny soft violation: λ = c / (1 + μ)");
+    CHECK(std::abs(x[0] - lam) <= 1e-12 * lam && x[1] == 0.0, "tiny soft violation: x = v + λg");
+    double viol = c - x[0];
+    for (int step = 0; step < 40; ++step) {
+      p.v = x;
+      s.assume_same_rows();
+      CHECK(s.solve(p, x.data(), 100), "tiny soft violation: proximal step solved");
+      const double next = c - x[0];
+      if (viol > 1e-22)
+        CHECK(std::abs(next - viol * mu / (1.0 + mu)) <= 1e-3 * viol, "proximal step: the violation × μ / (1 + μ)");
+      viol = next;
+    }
+    CHECK(viol <= 1e-27, "tiny soft violation: the proximal steps resolve it to round-off");
+  }
   // soft rows against enumeration: 3 robots, 9 rows (single- and two-robot, some duplicated
   // or parallel, each soft or hard; the hard rows hold at a point x0, the soft ones need not)
   {
