@@ -6,7 +6,8 @@
 // complementarity, stationarity H(x − v) = Σ λ_i g_i): for a strictly convex QP they hold
 // only at its unique minimizer. Also: a problem whose rows cannot all hold is refused, and a
 // closed-form case (one robot, one binding row). Soft rows (μ_i > 0: the penalty w_i²/(2μ_i)
-// on the row's slack w_i): a closed form, small random problems against every active set
+// on the row's slack w_i): a closed form (and one with the row violated by less than the
+// hard rows' floor of 1e-12, resolved by proximal steps to round-off), small random problems against every active set
 // solved densely (the KKT system of the penalized QP in x with w = μλ), and jams whose pair
 // rows cannot all hold as hard rows, solved soft and checked by the penalized KKT conditions.
 // Factor reuse (assume_same_rows): sequences where only v or c moves, answered from the kept
