@@ -21,7 +21,7 @@
 #include <cstdio>
 #include <vector>
 
-#include "../src/block_qp.hpp"
+#include "../src/block_proximal.hpp"
 #include "check.hpp"
 #include "teamstack/least_violation.hpp"
 
@@ -29,37 +29,21 @@ using namespace teamstack;
 
 namespace {
 
-/// The proximal steps on the block QP, as the controller takes them: H = I, v = the centre,
-/// rows [0, first) hard, the level's rows soft with μ = ε, factor reused between steps of a phase.
-struct BlockSteps : ProximalQP {
-  detail::BlockQP qp;
-  detail::BlockQPSolver solver[2];
-  int first = 0, last_ph = -1;
-  bool step(int ph, double eps, const double* t, double* x, LeastViolationReport& rep) override {
-    if (ph == 1 && last_ph == 0) solver[1].warm_start_from(solver[0]);
-    if (last_ph == ph) solver[ph].assume_same_rows();
-    last_ph = ph;
-    std::copy(t, t + 2 * qp.robots, qp.v.begin());
-    for (int r = first; r < qp.rows(); ++r) qp.mu[static_cast<size_t>(r)] = eps;
-    detail::BlockQPSolver& S = solver[ph];
-    const bool ok = S.solve(qp, x, 1000);
-    rep.qp_iterations += S.iterations();
-    if (!ok) {
-      rep.infeasible = S.stop() == detail::BlockQPSolver::Stop::dual_ray;
-      rep.hit_cap = S.stop() == detail::BlockQPSolver::Stop::iteration_cap;
-      return false;
-    }
-    hard_rows.clear();
-    hard_nu.clear();
-    for (int r = 0; r < first; ++r) {
-      const double l = S.multiplier(r);
-      if (l == 0.0) continue;
-      hard_rows.push_back(r);
-      hard_nu.push_back(-eps * l);
-    }
-    return true;
-  }
-};
+/// The level's least violation on the controller's block-QP proximal steps (BlockProximal, as
+/// cpp/src/controller_fast.cpp takes them: H = I, v = the centre, rows [0, first) hard, the
+/// level's rows [first, last) soft with μ = ε), both solvers' warm starts cleared first.
+bool solve_on_block_steps(detail::BlockProximal& B, const SparseRows& rows, int last, const std::vector<double>& lo,
+                          const std::vector<double>& hi, int faces, std::vector<double>& x, std::vector<double>& w,
+                          LeastViolationReport& rep) {
+  LeastViolationOptions o;
+  o.max_faces = faces;
+  LeastViolation lv(o);
+  B.cap = 1000;
+  B.solver[0].reset_warm_start();
+  B.solver[1].reset_warm_start();
+  B.last_ph = -1;
+  return lv.solve(B, rows, B.first, last, lo.data(), hi.data(), x.data(), w.data(), rep);
+}
 
 /// A feasible level on three robots: hard rows 10 x_k ≥ −1000 (never binding; they set
 /// ε = 1e-3 × 100), the level's rows 0.3 y_k ≥ 100 and 0.3 (x_k − x_{k+1}) ≥ 50 (σ² from 0.09
@@ -68,7 +52,7 @@ struct BlockSteps : ProximalQP {
 /// stalls there: the certificate asks 0.3 w ≤ 1e-13.
 void feasible_level() {
   const int R = 3, n = 2 * R;
-  BlockSteps B;
+  detail::BlockProximal B;
   SparseRows rows;
   rows.clear(n);
   std::vector<double> lo, hi;
@@ -92,15 +76,9 @@ void feasible_level() {
   for (int r = 0; r + 1 < R; ++r) add(r, 0.3, 0.0, r + 1, -0.3, 0.0, 50.0);
   const int first = B.first, last = static_cast<int>(lo.size());
   for (int faces : {0, 20}) {
-    LeastViolationOptions o;
-    o.max_faces = faces;
-    LeastViolation lv(o);
-    B.solver[0].reset_warm_start();
-    B.solver[1].reset_warm_start();
-    B.last_ph = -1;
     std::vector<double> x(static_cast<size_t>(n), 0.0), w(static_cast<size_t>(last - first));
     LeastViolationReport rep;
-    const bool ok = lv.solve(B, rows, first, last, lo.data(), hi.data(), x.data(), w.data(), rep);
+    const bool ok = solve_on_block_steps(B, rows, last, lo, hi, faces, x, w, rep);
     double wmax = 0.0, hard = 0.0;
     for (int i = first; i < last; ++i) wmax = std::max(wmax, std::max(0.0, lo[static_cast<size_t>(i)] - rows.dot(i, x.data())));
     for (int i = 0; i < first; ++i) hard = std::max(hard, std::max(0.0, lo[static_cast<size_t>(i)] - rows.dot(i, x.data())));
@@ -164,7 +142,7 @@ namespace {
 /// that floor never took it, its steps converged to the first row's bound and stopped there,
 /// and the certificate saw 0.3 δ ≈ 3e-12 (the stall of the N = 1000 dense disc, step 915).
 void conflict_below_floor() {
-  BlockSteps B;
+  detail::BlockProximal B;
   SparseRows rows;
   rows.clear(2);
   std::vector<double> lo, hi;
@@ -185,15 +163,9 @@ void conflict_below_floor() {
   hi.assign(3, INFINITY);
   B.first = 1;
   for (int faces : {0, 20}) {
-    LeastViolationOptions o;
-    o.max_faces = faces;
-    LeastViolation lv(o);
-    B.solver[0].reset_warm_start();
-    B.solver[1].reset_warm_start();
-    B.last_ph = -1;
     std::vector<double> x(2, 0.0), w(2);
     LeastViolationReport rep;
-    const bool ok = lv.solve(B, rows, 1, 3, lo.data(), hi.data(), x.data(), w.data(), rep);
+    const bool ok = solve_on_block_steps(B, rows, 3, lo, hi, faces, x, w, rep);
     std::printf("conflict of 1e-11 on block-QP steps, face's limit %s: certified %d, %d proximal steps, "
                 "stationarity %.2e, w + δ/2 = (%.2e, %.2e)\n",
                 faces ? "on" : "off", static_cast<int>(ok), rep.refinements, rep.stationarity, w[0] + 0.5 * delta,
