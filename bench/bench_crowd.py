@@ -160,6 +160,15 @@ def _ring(n):
     return ring, -ring
 
 
+def _crowd_start(n, start):
+    """The crowd's start and goals: "ring" (the bundled ring, each robot bound for its antipode)
+    or "disc" (the dense disc of seed n, each robot bound for the point opposite the centre)."""
+    if start == "ring":
+        return _ring(n)
+    disc = _disc(n, np.random.default_rng(n))
+    return disc, -disc
+
+
 def _closed_loop(n, q0, goals, steps, desc=None):
     """The crowd controller stepped over `steps` periods (points integrated, headings along the
     motion): per step (wall time, CPU time, diagnostics)."""
@@ -182,10 +191,9 @@ def step_timing(n, steps):
     loop of `steps` periods (points integrated, headings along the motion), from the ring and
     from a dense disc: median and max step time (CPU: median, 99th percentile, max), kept/dropped
     rows, groups, fallbacks."""
-    ring, _ = _ring(n)
-    disc = _disc(n, np.random.default_rng(n))
     out = {}
-    for label, q0, goals in (("ring start", ring, -ring), ("dense disc", disc, -disc)):
+    for label, start in (("ring start", "ring"), ("dense disc", "disc")):
+        q0, goals = _crowd_start(n, start)
         per, cpu, kept, dropped, groups, iters, fallbacks, reasons = [], [], [], [], [], [], 0, set()
         for wall, thread, d in _closed_loop(n, q0, goals, steps):
             per.append(wall)
@@ -212,13 +220,8 @@ def jam_table(n, steps=None, slowest=10, start="ring", save=False):
     summary, per window of steps (CPU median, p99, max; barrier rows kept; block-QP
     subproblems), and the slowest steps, each with its least-violation flag and any fallback
     with its reason. With save, a figure of the CPU time per step (bench/results/crowd/)."""
-    if start == "ring":
-        q0, goals = _ring(n)
-        steps = steps or int(math.ceil(22 * ring_radius(n))) + 30
-    else:
-        q0 = _disc(n, np.random.default_rng(n))
-        goals = -q0
-        steps = steps or 300
+    q0, goals = _crowd_start(n, start)
+    steps = steps or (int(math.ceil(22 * ring_radius(n))) + 30 if start == "ring" else 300)
     rows = []
     for k, (_, cpu, d) in enumerate(_closed_loop(n, q0, goals, steps, desc=f"{start} N={n}")):
         rows.append((cpu, k, d.least_violation, d.fast_fallbacks, d.fast_fallback_reason if d.fast_fallbacks else "",
@@ -280,10 +283,7 @@ def rps_step_timing(n, steps):
     cert = create_single_integrator_barrier_certificate(barrier_gain=100,
                                                         safety_radius=2 * p.footprint_radius + 0.05,
                                                         magnitude_limit=0.2)
-    R = ring_radius(n)
-    a = 2 * np.pi * np.arange(n) / n
-    q = np.column_stack([R * np.cos(a), R * np.sin(a)])
-    goals = -q
+    q, goals = _crowd_start(n, "ring")
     per = []
     for _ in range(steps):
         dxi = (goals - q).T.copy()
@@ -317,9 +317,7 @@ def least_violation_table(n=100, steps=300):
     """The N = n ring start closed loop (as step_timing) twice in one run: the least-violation
     step off (the group falls back to the lexicographic solver when the rows cannot all hold,
     "before") and on ("after"); CPU time of the process per step."""
-    R = ring_radius(n)
-    a = 2 * np.pi * np.arange(n) / n
-    ring = np.column_stack([R * np.cos(a), R * np.sin(a)])
+    ring, _ = _crowd_start(n, "ring")
     lines = [f"## N = {n} ring start, {steps} steps: the steps whose limits and barriers cannot all hold", "",
              "| least-violation step | CPU median [ms] | CPU max [ms] | wall max [ms] | fallbacks | "
              "least-violation steps | slowest steps (step: CPU ms) | NaN |", "|---|---|---|---|---|---|---|---|"]

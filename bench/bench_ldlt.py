@@ -27,7 +27,7 @@ from tqdm import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import bench_ext, machine_info  # noqa: E402
-from bench_crowd import _crowd_controller, _disc, ring_radius  # noqa: E402
+from bench_crowd import _crowd_controller, _crowd_start  # noqa: E402
 
 
 def main() -> None:
@@ -49,13 +49,7 @@ def main() -> None:
     jobs = [(n, label) for n in (100, 1000) for label in ("ring start", "dense disc")]
     for n, label in tqdm(jobs, desc="crowds"):
         steps = 300 if n == 100 else 150
-        if label == "ring start":
-            R = ring_radius(n)
-            a = 2 * np.pi * np.arange(n) / n
-            q0 = np.column_stack([R * np.cos(a), R * np.sin(a)])
-        else:
-            q0 = _disc(n, np.random.default_rng(n))
-        goals = -q0
+        q0, goals = _crowd_start(n, "ring" if label == "ring start" else "disc")
         th = np.arctan2(goals[:, 1] - q0[:, 1], goals[:, 0] - q0[:, 0])
         c = _crowd_controller(n, q0, goals)
         # a first pass counts the bases, so that the recorded ones spread over the whole run
